@@ -1,0 +1,188 @@
+"""Plain description of a `frame2d` model, as it stands in a model file.
+
+`FrameSpec` is numpy/Python only (IO builds it, the JAX structure is made from
+it at the end); `validate` checks every reference and range and names the
+field of the first problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+
+from ._dofs import FRAME2D_DOFS
+from ._errors import InputError
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameSpec:
+    """A plane frame: nodes, elements, supports, springs, point masses, subdomains.
+
+    Ids are positive integers chosen by the user; materials and sections are
+    named. `supports` maps a node id to the fixed DOF names, `springs` are
+    `(node, dof, stiffness)`, `point_masses` are `(node, kg)` (translational,
+    both directions) and `subdomains` map a name to element ids.
+    """
+
+    name: str
+    mass: str
+    materials: Mapping[str, Mapping[str, float]]
+    sections: Mapping[str, Mapping[str, float]]
+    nodes: tuple[tuple[int, float, float], ...]
+    elements: tuple[tuple[int, int, int, str, str], ...]
+    supports: tuple[tuple[int, tuple[str, ...]], ...] = ()
+    springs: tuple[tuple[int, str, float], ...] = ()
+    point_masses: tuple[tuple[int, float], ...] = ()
+    subdomains: Mapping[str, tuple[int, ...]] = dataclasses.field(default_factory=dict)
+    candidates: tuple[str, ...] = ()
+
+    # ---- derived views -------------------------------------------------
+    @property
+    def node_index(self) -> dict[int, int]:
+        return {nid: k for k, (nid, _, _) in enumerate(self.nodes)}
+
+    @property
+    def element_index(self) -> dict[int, int]:
+        return {eid: k for k, (eid, *_rest) in enumerate(self.elements)}
+
+    @property
+    def fixed(self) -> dict[int, set[str]]:
+        out: dict[int, set[str]] = {}
+        for node, dofs in self.supports:
+            out.setdefault(node, set()).update(dofs)
+        return out
+
+    def free_dofs(self) -> list[tuple[int, str]]:
+        """`(node id, dof)` of every unconstrained DOF, in global order."""
+        fixed = self.fixed
+        return [(nid, d) for nid, _, _ in self.nodes for d in FRAME2D_DOFS if d not in fixed.get(nid, ())]
+
+    def replace(self, **changes) -> "FrameSpec":
+        return dataclasses.replace(self, **changes)
+
+
+def _positive(value, source, field) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"expected a number, got {value!r}", source=source, field=field) from None
+    if isinstance(value, bool) or not math.isfinite(x):
+        raise InputError(f"expected a finite number, got {value!r}", source=source, field=field)
+    if x <= 0.0:
+        raise InputError(f"must be positive, got {x:g}", source=source, field=field)
+    return x
+
+
+def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
+    """Check ranges and references; raise `InputError` naming the first bad field."""
+    if spec.mass not in ("consistent", "lumped"):
+        raise InputError(f"must be 'consistent' or 'lumped', got {spec.mass!r}", source=source, field="mass")
+    for name, mat in spec.materials.items():
+        for key in ("E", "rho"):
+            if key not in mat:
+                raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
+            _positive(mat[key], source, f"materials.{name}.{key}")
+        if float(mat["E"]) < 1.0e6:
+            raise InputError(
+                f"E = {float(mat['E']):g} Pa is implausibly small (given in MPa or GPa? SI units are Pa)",
+                source=source,
+                field=f"materials.{name}.E",
+            )
+    for name, sec in spec.sections.items():
+        for key in ("A", "I"):
+            if key not in sec:
+                raise InputError(f"missing {key!r}", source=source, field=f"sections.{name}")
+            _positive(sec[key], source, f"sections.{name}.{key}")
+    if not spec.nodes:
+        raise InputError("no nodes", source=source, field="nodes")
+    if not spec.elements:
+        raise InputError("no elements", source=source, field="elements")
+    seen: dict[int, int] = {}
+    coords: dict[tuple[float, float], int] = {}
+    for k, (nid, x, y) in enumerate(spec.nodes):
+        if nid in seen:
+            raise InputError(f"duplicate node id {nid}", source=source, field=f"nodes[{k}]")
+        seen[nid] = k
+        if (x, y) in coords:
+            raise InputError(
+                f"node {nid} lies on node {coords[(x, y)]} (same coordinates)", source=source, field=f"nodes[{k}]"
+            )
+        coords[(x, y)] = nid
+    eseen: set[int] = set()
+    for k, (eid, ni, nj, mat, sec) in enumerate(spec.elements):
+        field = f"elements[{k}]"
+        if eid in eseen:
+            raise InputError(f"duplicate element id {eid}", source=source, field=field)
+        eseen.add(eid)
+        for n in (ni, nj):
+            if n not in seen:
+                raise InputError(f"element {eid} refers to unknown node {n}", source=source, field=field)
+        if ni == nj:
+            raise InputError(f"element {eid} has zero length (both ends at node {ni})", source=source, field=field)
+        if mat not in spec.materials:
+            raise InputError(f"element {eid} refers to unknown material {mat!r}", source=source, field=field)
+        if sec not in spec.sections:
+            raise InputError(f"element {eid} refers to unknown section {sec!r}", source=source, field=field)
+    nodes_used = {n for _, ni, nj, _, _ in spec.elements for n in (ni, nj)}
+    for k, (nid, _, _) in enumerate(spec.nodes):
+        if nid not in nodes_used:
+            raise InputError(f"node {nid} is connected to no element", source=source, field=f"nodes[{k}]")
+    for k, (node, dofs) in enumerate(spec.supports):
+        field = f"supports[{k}]"
+        if node not in seen:
+            raise InputError(f"unknown node {node}", source=source, field=field)
+        if not dofs:
+            raise InputError("no DOF named", source=source, field=field)
+        for d in dofs:
+            if d not in FRAME2D_DOFS:
+                raise InputError(f"unknown DOF {d!r} (expected ux, uy, rz)", source=source, field=field)
+    fixed = spec.fixed
+    for k, (node, dof, stiff) in enumerate(spec.springs):
+        field = f"springs[{k}]"
+        if node not in seen:
+            raise InputError(f"unknown node {node}", source=source, field=field)
+        if dof not in FRAME2D_DOFS:
+            raise InputError(f"unknown DOF {dof!r} (expected ux, uy, rz)", source=source, field=field)
+        if dof in fixed.get(node, ()):
+            raise InputError(f"spring on DOF {node}:{dof}, which is fixed by a support", source=source, field=field)
+        _positive(stiff, source, field)
+    for k, (node, m) in enumerate(spec.point_masses):
+        field = f"point_masses[{k}]"
+        if node not in seen:
+            raise InputError(f"unknown node {node}", source=source, field=field)
+        _positive(m, source, field)
+    elem_ids = set(eseen)
+    owner: dict[int, str] = {}
+    for name, elems in spec.subdomains.items():
+        field = f"subdomains.{name}"
+        if not name or "." in name:
+            raise InputError("subdomain names must be non-empty and contain no '.'", source=source, field=field)
+        if not elems:
+            raise InputError("empty subdomain", source=source, field=field)
+        for e in elems:
+            if e not in elem_ids:
+                raise InputError(f"unknown element {e}", source=source, field=field)
+            if e in owner:
+                raise InputError(f"element {e} is already in subdomain {owner[e]!r}", source=source, field=field)
+            owner[e] = name
+    _check_connected(spec, source)
+    return spec
+
+
+def _check_connected(spec: FrameSpec, source: str | None) -> None:
+    parent = {nid: nid for nid, _, _ in spec.nodes}
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for _, ni, nj, _, _ in spec.elements:
+        parent[find(ni)] = find(nj)
+    roots = {find(n) for n in parent}
+    if len(roots) > 1:
+        raise InputError(
+            f"the frame falls apart into {len(roots)} unconnected parts", source=source, field="elements"
+        )

@@ -1,0 +1,112 @@
+"""Modal analysis of an `AffineModel`: checks, rigid-body modes, elastic modes.
+
+The jitted core (`eigenpairs`) computes every eigenpair of `K(p), M(p)`;
+`modal_analysis` wraps it with the checks that must happen outside `jit`
+(positive-definite mass, no mechanism) and separates rigid-body modes, detected
+by `lambda < rigid_rtol * lambda_max` (default `1e-10`, i.e. a frequency below
+1e-5 of the highest one), from the elastic modes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ._affine import AffineModel
+from ._config import check_x64
+from ._eigen import condensation_sets, condensed_eigh
+from ._errors import NumericalError
+
+RIGID_RTOL = 1e-10
+
+
+@eqx.filter_jit
+def eigenpairs(model: AffineModel, p):
+    """All eigenpairs `(lam, phi)` of the model at parameters `p` (ascending)."""
+    K, M = model.matrices(p)
+    return condensed_eigh(K, M, model.massless)
+
+
+@dataclasses.dataclass(frozen=True)
+class Modes:
+    """Eigenpairs of a model.
+
+    `eigenvalues` (rad^2/s^2) and `shapes` (`(dof, mode)`, mass-normalized)
+    hold the rigid-body modes first, then the elastic ones, as many as asked.
+    """
+
+    eigenvalues: np.ndarray
+    shapes: np.ndarray
+    n_rigid: int
+    dof_labels: tuple[str, ...]
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        return np.sqrt(np.maximum(self.eigenvalues, 0.0)) / (2.0 * np.pi)
+
+    @property
+    def elastic_eigenvalues(self) -> np.ndarray:
+        return self.eigenvalues[self.n_rigid :]
+
+    @property
+    def elastic_frequencies_hz(self) -> np.ndarray:
+        return self.frequencies_hz[self.n_rigid :]
+
+    @property
+    def elastic_shapes(self) -> np.ndarray:
+        return self.shapes[:, self.n_rigid :]
+
+
+def check_mass(model: AffineModel, M: np.ndarray) -> None:
+    t, _ = condensation_sets(model.n_dof, model.massless)
+    Mt = M[np.ix_(t, t)]
+    try:
+        np.linalg.cholesky(Mt)
+    except np.linalg.LinAlgError:
+        w, v = np.linalg.eigh(Mt)
+        worst = model.dof_labels[t[int(np.argmax(np.abs(v[:, 0])))]]
+        raise NumericalError(
+            f"mass matrix is not positive definite (smallest eigenvalue {w[0]:.3g}, mostly at DOF {worst})"
+        ) from None
+
+
+def count_rigid(lam: np.ndarray, rigid_rtol: float = RIGID_RTOL) -> int:
+    scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
+    return int(np.sum(lam < rigid_rtol * scale))
+
+
+def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigid_rtol: float = RIGID_RTOL) -> Modes:
+    """Rigid-body modes and the lowest `count` elastic modes (all when `None`).
+
+    Raises `NumericalError` for a non-positive-definite mass, for massless DOFs
+    without stiffness, and for a mechanism (more zero-energy modes than the
+    supports leave: `model.expected_rigid`).
+    """
+    check_x64("modal_analysis")
+    p = jnp.zeros(model.n_params) if p is None else jnp.asarray(p, dtype=jnp.float64)
+    K, M = (np.asarray(a) for a in model.matrices(p))
+    check_mass(model, M)
+    if model.massless:
+        m = np.asarray(model.massless)
+        try:
+            np.linalg.cholesky(K[np.ix_(m, m)])
+        except np.linalg.LinAlgError:
+            raise NumericalError(
+                "massless DOFs without stiffness (a mechanism): e.g. "
+                + ", ".join(model.dof_labels[i] for i in m[:5])
+            ) from None
+    lam, phi = (np.asarray(a) for a in eigenpairs(model, p))
+    if not np.all(np.isfinite(lam)):
+        raise NumericalError("the eigensolution is not finite (ill-conditioned K or M)")
+    n_rigid = count_rigid(lam, rigid_rtol)
+    if model.expected_rigid is not None and n_rigid > model.expected_rigid:
+        worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]
+        raise NumericalError(
+            f"the model is a mechanism: {n_rigid} zero-energy modes where its supports allow "
+            f"{model.expected_rigid} (the last one moves DOF {worst} most)"
+        )
+    stop = lam.size if count is None else min(lam.size, n_rigid + int(count))
+    return Modes(eigenvalues=lam[:stop], shapes=phi[:, :stop], n_rigid=n_rigid, dof_labels=model.dof_labels)

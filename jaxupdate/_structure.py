@@ -1,0 +1,224 @@
+"""Plane frames as JAX pytrees, their assembly, and their affine parameterization.
+
+`Frame2D` holds the element properties as arrays (differentiable leaves) and
+the topology as integer arrays; `assemble` builds `K`, `M` on the free DOFs by
+a vmapped element routine and a scatter-add. `frame_affine_model` turns a
+`FrameSpec` into the `AffineModel` of the contract's parameters
+(`<subdomain>.EA|EI|rhoA|A`, `mass.<node>`, `spring.<node>.<dof>`).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from ._affine import AffineModel, make_affine
+from ._config import check_x64
+from ._dofs import FRAME2D_DOFS, dof_label
+from ._errors import InputError
+from ._frame import FrameSpec
+from .elements.frame2d import frame2d_element_matrices
+
+#: Parameter kinds of subdomains, in the contract's order.
+SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A")
+EXTENSION_KINDS = ("mass", "spring")
+DEFAULT_KINDS = ("EA", "EI", "rhoA", "mass", "spring")
+
+
+class Frame2D(eqx.Module):
+    """A plane Euler-Bernoulli frame ready for assembly.
+
+    Element properties (`E`, `A`, `I`, `rho`), spring stiffnesses and point
+    masses are float leaves, so `jax.jacfwd(assemble)` differentiates with
+    respect to them. `element_dofs[e]` are the free-DOF indices of element
+    `e`'s six DOFs, `n_dof` for a fixed DOF (dropped by the scatter).
+    """
+
+    xy: Float[Array, "node 2"]
+    conn: Int[Array, "elem 2"]
+    E: Float[Array, " elem"]
+    A: Float[Array, " elem"]
+    I: Float[Array, " elem"]
+    rho: Float[Array, " elem"]
+    element_dofs: Int[Array, "elem 6"]
+    spring_dofs: Int[Array, " spring"]
+    spring_k: Float[Array, " spring"]
+    mass_dofs: Int[Array, "pmass 2"]
+    point_mass: Float[Array, " pmass"]
+    n_dof: int = eqx.field(static=True)
+    lumped: bool = eqx.field(static=True)
+
+    def element_matrices(self):
+        """Global `(k_axial, k_bending, m)` of every element, `(elem, 6, 6)`."""
+        xy_i = self.xy[self.conn[:, 0]]
+        xy_j = self.xy[self.conn[:, 1]]
+        return frame2d_element_matrices(
+            xy_i, xy_j, self.E * self.A, self.E * self.I, self.rho * self.A, self.lumped
+        )
+
+
+def _scatter(n, dofs, blocks):
+    r = jnp.broadcast_to(dofs[:, :, None], blocks.shape)
+    c = jnp.broadcast_to(dofs[:, None, :], blocks.shape)
+    return jnp.zeros((n, n), blocks.dtype).at[r, c].add(blocks, mode="drop")
+
+
+def assemble(frame: Frame2D) -> tuple[Float[Array, "dof dof"], Float[Array, "dof dof"]]:
+    """Stiffness and mass on the free DOFs, springs and point masses included."""
+    ka, kb, m = frame.element_matrices()
+    n = frame.n_dof
+    K = _scatter(n, frame.element_dofs, ka + kb)
+    M = _scatter(n, frame.element_dofs, m)
+    K = K.at[frame.spring_dofs, frame.spring_dofs].add(frame.spring_k, mode="drop")
+    for k in range(2):
+        d = frame.mass_dofs[:, k]
+        M = M.at[d, d].add(frame.point_mass, mode="drop")
+    return K, M
+
+
+class FrameIndex:
+    """Maps between the ids of a `FrameSpec` and the indices of its arrays."""
+
+    def __init__(self, spec: FrameSpec):
+        self.spec = spec
+        self.node = spec.node_index
+        self.element = spec.element_index
+        self.free = spec.free_dofs()
+        self.dof = {(nid, d): k for k, (nid, d) in enumerate(self.free)}
+        self.labels = tuple(dof_label(nid, d) for nid, d in self.free)
+
+    def dof_of(self, node: int, dof: str) -> int:
+        """Free-DOF index of `(node, dof)`, or `n_dof` if it is fixed."""
+        return self.dof.get((node, dof), len(self.free))
+
+
+def frame_from_spec(spec: FrameSpec) -> tuple[Frame2D, FrameIndex]:
+    """The JAX structure of a validated `FrameSpec`."""
+    check_x64("frame_from_spec")
+    idx = FrameIndex(spec)
+    n = len(idx.free)
+    conn = np.array([[idx.node[ni], idx.node[nj]] for _, ni, nj, _, _ in spec.elements], dtype=np.int32)
+    el_nodes = [(ni, nj) for _, ni, nj, _, _ in spec.elements]
+    element_dofs = np.array(
+        [[idx.dof_of(nd, d) for nd in pair for d in FRAME2D_DOFS] for pair in el_nodes], dtype=np.int32
+    )
+    mat = lambda key: np.array([float(spec.materials[m][key]) for _, _, _, m, _ in spec.elements])
+    sec = lambda key: np.array([float(spec.sections[s][key]) for _, _, _, _, s in spec.elements])
+    frame = Frame2D(
+        xy=jnp.asarray(np.array([[x, y] for _, x, y in spec.nodes], dtype=np.float64)),
+        conn=jnp.asarray(conn),
+        E=jnp.asarray(mat("E")),
+        A=jnp.asarray(sec("A")),
+        I=jnp.asarray(sec("I")),
+        rho=jnp.asarray(mat("rho")),
+        element_dofs=jnp.asarray(element_dofs),
+        spring_dofs=jnp.asarray(np.array([idx.dof_of(nd, d) for nd, d, _ in spec.springs], dtype=np.int32)),
+        spring_k=jnp.asarray(np.array([float(k) for _, _, k in spec.springs], dtype=np.float64)),
+        mass_dofs=jnp.asarray(
+            np.array([[idx.dof_of(nd, "ux"), idx.dof_of(nd, "uy")] for nd, _ in spec.point_masses], dtype=np.int32).reshape(-1, 2)
+        ),
+        point_mass=jnp.asarray(np.array([float(m) for _, m in spec.point_masses], dtype=np.float64)),
+        n_dof=n,
+        lumped=spec.mass == "lumped",
+    )
+    return frame, idx
+
+
+def candidate_names(spec: FrameSpec, kinds=DEFAULT_KINDS, source: str | None = None) -> list[str]:
+    """The correction parameters of a frame for the chosen kinds, in a stable order.
+
+    Subdomain kinds come subdomain by subdomain; `mass.<node>` stands at every
+    node with a free translation, `spring.<node>.<dof>` at every free DOF of a
+    supported node, and the model file's `candidates` add others.
+    """
+    kinds = tuple(kinds)
+    for k in kinds:
+        if k not in SUBDOMAIN_KINDS + EXTENSION_KINDS:
+            raise InputError(
+                f"unknown parameter kind {k!r} (expected {', '.join(SUBDOMAIN_KINDS + EXTENSION_KINDS)})",
+                source=source or "argument",
+                field="--params",
+            )
+    idx = FrameIndex(spec)
+    names = [f"{sd}.{k}" for sd in spec.subdomains for k in SUBDOMAIN_KINDS if k in kinds]
+    extra = list(spec.candidates)
+    if "mass" in kinds:
+        names += [f"mass.{nid}" for nid, _, _ in spec.nodes if (nid, "ux") in idx.dof or (nid, "uy") in idx.dof]
+    if "spring" in kinds:
+        fixed = spec.fixed
+        names += [f"spring.{nid}.{d}" for nid, _, _ in spec.nodes if nid in fixed for d in FRAME2D_DOFS if (nid, d) in idx.dof]
+    for c in extra:
+        kind = c.split(".", 1)[0]
+        if kind in kinds and c not in names:
+            names.append(c)
+    return names
+
+
+def _entries_for(name, spec, idx, dofs_all, ka, kb, m, source):
+    """COO entries `(rows, cols, k, m)` of one parameter."""
+    parts = name.split(".")
+    if parts[0] == "mass" and len(parts) == 2:
+        node = _node_id(parts[1], name, idx, source)
+        d = [idx.dof[(node, x)] for x in ("ux", "uy") if (node, x) in idx.dof]
+        if not d:
+            raise InputError(f"node {node} has no free translation", source=source, field=name)
+        return np.array(d), np.array(d), np.zeros(len(d)), np.ones(len(d))
+    if parts[0] == "spring" and len(parts) == 3:
+        node = _node_id(parts[1], name, idx, source)
+        if (node, parts[2]) not in idx.dof:
+            raise InputError(f"DOF {node}:{parts[2]} is not a free DOF", source=source, field=name)
+        d = idx.dof[(node, parts[2])]
+        return np.array([d]), np.array([d]), np.ones(1), np.zeros(1)
+    if len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in SUBDOMAIN_KINDS:
+        sd, kind = parts
+        els = [idx.element[e] for e in spec.subdomains[sd]]
+        K = {"EA": ka, "EI": kb, "rhoA": None, "A": ka}[kind]
+        M = m if kind in ("rhoA", "A") else None
+        dofs = dofs_all[els]  # (e, 6)
+        r = np.broadcast_to(dofs[:, :, None], (len(els), 6, 6)).ravel()
+        c = np.broadcast_to(dofs[:, None, :], (len(els), 6, 6)).ravel()
+        kv = (K[els] if K is not None else np.zeros((len(els), 6, 6))).ravel()
+        mv = (M[els] if M is not None else np.zeros((len(els), 6, 6))).ravel()
+        n = len(idx.free)
+        keep = (r < n) & (c < n) & ((kv != 0.0) | (mv != 0.0))
+        return r[keep], c[keep], kv[keep], mv[keep]
+    raise InputError(
+        f"unknown correction parameter {name!r} (expected <subdomain>.EA|EI|rhoA|A, mass.<node>, spring.<node>.<dof>)",
+        source=source,
+        field="candidates",
+    )
+
+
+def _node_id(text, name, idx, source):
+    try:
+        node = int(text)
+    except ValueError:
+        node = None
+    if node not in idx.node:
+        raise InputError(f"unknown node {text!r}", source=source, field=name)
+    return node
+
+
+def idx_dofs(spec: FrameSpec, idx: FrameIndex) -> np.ndarray:
+    return np.array(
+        [[idx.dof_of(nd, d) for nd in (ni, nj) for d in FRAME2D_DOFS] for _, ni, nj, _, _ in spec.elements],
+        dtype=np.int64,
+    )
+
+
+def frame_affine_model(
+    spec: FrameSpec, params: list[str] | None = None, *, kinds=DEFAULT_KINDS, source: str | None = None
+) -> AffineModel:
+    """The `AffineModel` of a frame with the named parameters (default: candidates of `kinds`)."""
+    frame, idx = frame_from_spec(spec)
+    K0, M0 = (np.asarray(a) for a in assemble(frame))
+    ka, kb, m = (np.asarray(a) for a in frame.element_matrices())
+    names = candidate_names(spec, kinds, source) if params is None else list(params)
+    if len(set(names)) != len(names):
+        raise InputError("duplicate parameter names", source=source or "argument", field="params")
+    dofs_all = idx_dofs(spec, idx)
+    entries = [_entries_for(nm, spec, idx, dofs_all, ka, kb, m, source) for nm in names]
+    free_free = not spec.supports and not spec.springs
+    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=3 if free_free else 0)
