@@ -1,0 +1,10 @@
+"""Bundled examples."""
+
+from .garteur import (
+    garteur_measured as garteur_measured,
+    garteur_model as garteur_model,
+    garteur_nominal as garteur_nominal,
+    garteur_perturbation as garteur_perturbation,
+    garteur_sensors as garteur_sensors,
+    garteur_truth as garteur_truth,
+)

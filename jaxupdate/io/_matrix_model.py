@@ -1,0 +1,173 @@
+"""Matrix models `jaxupdate.matrices/1` (`.npz` or `.mat`): K0, M0, Kj, Mj, names, labels.
+
+For models exported from another FE code. `.mat` files may hold sparse
+matrices and cell arrays (scipy.io.loadmat). Constrained DOFs are already
+removed; `M0` may be singular (massless DOFs are condensed).
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+import scipy.sparse as sp
+
+from .._affine import AffineModel, make_affine
+from .._dofs import parse_dof_label
+from .._errors import InputError
+
+SYMMETRY_RTOL = 1e-8
+
+
+def _as_str_list(value, src, field) -> list[str]:
+    arr = np.asarray(value, dtype=object).ravel() if not isinstance(value, str) else np.array([value], dtype=object)
+    if arr.dtype.kind in "US":
+        return [str(s).strip() for s in arr]
+    out = []
+    for k, item in enumerate(arr):
+        if isinstance(item, np.ndarray):
+            item = item.ravel()
+            item = item[0] if item.size == 1 else "".join(map(str, item))
+        if not isinstance(item, (str, np.str_)):
+            raise InputError(f"expected strings, got {type(item).__name__}", source=src, field=f"{field}[{k}]")
+        out.append(str(item).strip())
+    return out
+
+
+def _matrix(value, src, field):
+    if sp.issparse(value):
+        m = sp.csr_matrix(value, dtype=np.float64)
+        data = m.data
+    else:
+        try:
+            m = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError("expected a numeric matrix", source=src, field=field) from None
+        data = m
+    if not np.all(np.isfinite(data)):
+        raise InputError("contains NaN or inf", source=src, field=field)
+    if m.ndim != 2 or m.shape[0] != m.shape[1]:
+        raise InputError(f"expected a square matrix, got shape {m.shape}", source=src, field=field)
+    if sp.issparse(m):
+        d = m - m.T
+        asym_max = abs(d).max() if d.nnz else 0.0
+        scale = abs(m).max() if m.nnz else 0.0
+    else:
+        asym_max = np.abs(m - m.T).max() if m.size else 0.0
+        scale = np.abs(m).max() if m.size else 0.0
+    if asym_max > SYMMETRY_RTOL * max(scale, np.finfo(float).tiny):
+        raise InputError(f"not symmetric (largest asymmetry {asym_max:.3g}, largest entry {scale:.3g})", source=src, field=field)
+    return m
+
+
+def _influence(value, n, src, field) -> list:
+    """A list of n x n matrices from an n x n x p array or a cell array."""
+    if sp.issparse(value):
+        value = [value]
+    arr = value if isinstance(value, list) else np.asarray(value)
+    if isinstance(arr, np.ndarray) and arr.dtype == object:
+        items = list(arr.ravel())
+    elif isinstance(arr, np.ndarray):
+        if arr.ndim == 2 and arr.shape == (n, n):
+            arr = arr[:, :, None]
+        if arr.ndim != 3 or arr.shape[:2] != (n, n):
+            raise InputError(f"expected an {n} x {n} x p array, got shape {arr.shape}", source=src, field=field)
+        items = [arr[:, :, j] for j in range(arr.shape[2])]
+    else:
+        items = list(arr)
+    mats = []
+    for j, item in enumerate(items):
+        m = _matrix(item, src, f"{field}[{j}]")
+        if m.shape != (n, n):
+            raise InputError(f"expected {n} x {n}, got {m.shape}", source=src, field=f"{field}[{j}]")
+        mats.append(m)
+    return mats
+
+
+def _load_raw(path: Path) -> dict:
+    src = str(path)
+    if not path.is_file():
+        raise InputError("no such file", source=src)
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npz":
+            with np.load(path, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        if suffix == ".mat":
+            return {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
+    except (OSError, ValueError, zipfile.BadZipFile, NotImplementedError, TypeError) as exc:
+        raise InputError(f"cannot read matrix model: {' '.join(str(exc).split())}", source=src) from None
+    raise InputError(f"unknown matrix model type {suffix!r} (expected .npz or .mat)", source=src)
+
+
+def read_matrix_model(path) -> AffineModel:
+    """Read and validate a matrix model; returns its `AffineModel` with all its parameters."""
+    path = Path(path)
+    src = str(path)
+    raw = _load_raw(path)
+    for key in ("K0", "M0", "dof_labels"):
+        if key not in raw:
+            raise InputError("missing", source=src, field=key)
+    K0 = _matrix(raw["K0"], src, "K0")
+    n = K0.shape[0]
+    M0 = _matrix(raw["M0"], src, "M0")
+    if M0.shape != (n, n):
+        raise InputError(f"expected {n} x {n} like K0, got {M0.shape}", source=src, field="M0")
+    labels = _as_str_list(raw["dof_labels"], src, "dof_labels")
+    if len(labels) != n:
+        raise InputError(f"{len(labels)} labels for {n} DOFs", source=src, field="dof_labels")
+    for k, lab in enumerate(labels):
+        parse_dof_label(lab, source=src, field=f"dof_labels[{k}]")
+    if len(set(labels)) != n:
+        dup = next(l for l in labels if labels.count(l) > 1)
+        raise InputError(f"duplicate label {dup!r}", source=src, field="dof_labels")
+    names = _as_str_list(raw["param_names"], src, "param_names") if "param_names" in raw else []
+    Kj = _influence(raw["Kj"], n, src, "Kj") if "Kj" in raw else []
+    if len(Kj) != len(names):
+        raise InputError(f"{len(Kj)} influence matrices for {len(names)} parameter names", source=src, field="Kj")
+    Mj = _influence(raw["Mj"], n, src, "Mj") if "Mj" in raw else [None] * len(names)
+    if len(Mj) != len(names):
+        raise InputError(f"{len(Mj)} matrices for {len(names)} parameter names", source=src, field="Mj")
+    if len(set(names)) != len(names) or any(not s for s in names):
+        raise InputError("parameter names must be non-empty and unique", source=src, field="param_names")
+    dense = lambda m: m.toarray() if sp.issparse(m) else m
+    K0d, M0d = dense(K0), dense(M0)
+    if np.any(np.diag(M0d) < 0):
+        raise InputError("negative diagonal entries (not a mass matrix)", source=src, field="M0")
+    entries = []
+    for j in range(len(names)):
+        k = sp.coo_matrix(Kj[j])
+        m = sp.coo_matrix(Mj[j]) if Mj[j] is not None else sp.coo_matrix((n, n))
+        both = sp.coo_matrix((np.ones(k.nnz + m.nnz), (np.r_[k.row, m.row], np.r_[k.col, m.col])), shape=(n, n)).tocsr()
+        both.sum_duplicates()
+        r, c = both.nonzero()
+        entries.append((r, c, np.asarray(sp.csr_matrix(k)[r, c]).ravel(), np.asarray(sp.csr_matrix(m)[r, c]).ravel()))
+    return make_affine(K0d, M0d, entries, names, labels, expected_rigid=None)
+
+
+def write_matrix_model(path, K0, M0, Kj, Mj, param_names, dof_labels, inputs=()) -> None:
+    """Write a `.npz` or `.mat` matrix model (dense `Kj`, `Mj` as n x n x p), atomically."""
+    from ._atomic import atomic_path
+
+    path = Path(path)
+    data = {
+        "K0": np.asarray(K0, float),
+        "M0": np.asarray(M0, float),
+        "Kj": np.asarray(Kj, float),
+        "Mj": np.asarray(Mj, float),
+        "param_names": np.array(list(param_names), dtype=str),
+        "dof_labels": np.array(list(dof_labels), dtype=str),
+    }
+    suffix = path.suffix.lower()
+    if suffix not in (".npz", ".mat"):
+        raise InputError(f"unknown matrix model type {suffix!r}", source=str(path), field="output")
+    with atomic_path(path, inputs) as tmp:
+        if suffix == ".npz":
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **data)
+        else:
+            data["param_names"] = np.array(list(param_names), dtype=object)
+            data["dof_labels"] = np.array(list(dof_labels), dtype=object)
+            scipy.io.savemat(tmp, data)

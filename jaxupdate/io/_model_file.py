@@ -1,0 +1,205 @@
+"""Model files `jaxupdate.model/1` (TOML or JSON, same keys): read, validate, write.
+
+The reader works in plain Python/numpy and returns a validated `FrameSpec`;
+every problem is an `InputError` naming the file and the field. Unknown keys
+are warned about, not ignored silently.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+import warnings
+from pathlib import Path
+
+import tomli_w
+
+from .._dofs import FRAME2D_DOFS
+from .._errors import InputError
+from .._frame import FrameSpec, validate
+from ._atomic import atomic_write_text
+
+FORMAT = "jaxupdate.model/1"
+_KNOWN = {
+    "format", "name", "kind", "mass", "materials", "sections", "nodes", "elements", "supports",
+    "springs", "point_masses", "subdomains", "candidates", "description",
+}
+
+
+def _load(path: Path) -> dict:
+    src = str(path)
+    if not path.is_file():
+        raise InputError("no such file", source=src)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read: {exc}", source=src) from None
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".toml":
+            return tomllib.loads(text)
+        if suffix == ".json":
+            data = json.loads(text)
+            if not isinstance(data, dict):
+                raise InputError("top level must be an object", source=src)
+            return data
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"TOML syntax error: {exc}", source=src) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}", source=src) from None
+    raise InputError(f"unknown model file type {suffix!r} (expected .toml, .json, .npz or .mat)", source=src)
+
+
+def _int_id(value, src, field) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise InputError(f"expected a positive integer id, got {value!r}", source=src, field=field)
+    return int(value)
+
+
+def _number(value, src, field) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+        raise InputError(f"expected a finite number, got {value!r}", source=src, field=field)
+    return float(value)
+
+
+def _str(value, src, field) -> str:
+    if not isinstance(value, str) or not value:
+        raise InputError(f"expected a non-empty string, got {value!r}", source=src, field=field)
+    return value
+
+
+def _rows(data, key, width, src) -> list:
+    rows = data.get(key, [])
+    if not isinstance(rows, list):
+        raise InputError("expected a list", source=src, field=key)
+    for k, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != width:
+            raise InputError(f"expected a list of {width} entries, got {row!r}", source=src, field=f"{key}[{k}]")
+    return rows
+
+
+def _table(data, key, src) -> dict:
+    table = data.get(key, {})
+    if not isinstance(table, dict):
+        raise InputError("expected a table", source=src, field=key)
+    return table
+
+
+def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
+    """Parse and validate the keys of a model file."""
+    src = source
+    fmt = data.get("format")
+    if fmt != FORMAT:
+        raise InputError(f"expected {FORMAT!r}, got {fmt!r}", source=src, field="format")
+    unknown = sorted(set(data) - _KNOWN)
+    if unknown:
+        warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)}", stacklevel=3)
+    kind = data.get("kind", "frame2d")
+    if kind != "frame2d":
+        raise InputError(f"unsupported kind {kind!r} (expected 'frame2d')", source=src, field="kind")
+    materials = {}
+    for name, mat in _table(data, "materials", src).items():
+        if not isinstance(mat, dict):
+            raise InputError("expected a table with E and rho", source=src, field=f"materials.{name}")
+        extra = sorted(set(mat) - {"E", "rho"})
+        if extra:
+            warnings.warn(f"{src}: materials.{name}: unknown keys ignored: {', '.join(extra)}", stacklevel=3)
+        materials[name] = {k: _number(mat[k], src, f"materials.{name}.{k}") for k in ("E", "rho") if k in mat}
+    sections = {}
+    for name, sec in _table(data, "sections", src).items():
+        if not isinstance(sec, dict):
+            raise InputError("expected a table with A and I", source=src, field=f"sections.{name}")
+        extra = sorted(set(sec) - {"A", "I"})
+        if extra:
+            warnings.warn(f"{src}: sections.{name}: unknown keys ignored: {', '.join(extra)}", stacklevel=3)
+        sections[name] = {k: _number(sec[k], src, f"sections.{name}.{k}") for k in ("A", "I") if k in sec}
+    nodes = tuple(
+        (_int_id(i, src, f"nodes[{k}]"), _number(x, src, f"nodes[{k}]"), _number(y, src, f"nodes[{k}]"))
+        for k, (i, x, y) in enumerate(_rows(data, "nodes", 3, src))
+    )
+    elements = tuple(
+        (
+            _int_id(e, src, f"elements[{k}]"),
+            _int_id(a, src, f"elements[{k}]"),
+            _int_id(b, src, f"elements[{k}]"),
+            _str(m, src, f"elements[{k}]"),
+            _str(s, src, f"elements[{k}]"),
+        )
+        for k, (e, a, b, m, s) in enumerate(_rows(data, "elements", 5, src))
+    )
+    supports = []
+    for k, (node, dofs) in enumerate(_rows(data, "supports", 2, src)):
+        names = tuple(_str(dofs, src, f"supports[{k}]").split())
+        supports.append((_int_id(node, src, f"supports[{k}]"), names))
+    springs = tuple(
+        (_int_id(n, src, f"springs[{k}]"), _str(d, src, f"springs[{k}]"), _number(s, src, f"springs[{k}]"))
+        for k, (n, d, s) in enumerate(_rows(data, "springs", 3, src))
+    )
+    point_masses = tuple(
+        (_int_id(n, src, f"point_masses[{k}]"), _number(m, src, f"point_masses[{k}]"))
+        for k, (n, m) in enumerate(_rows(data, "point_masses", 2, src))
+    )
+    subdomains = {}
+    for name, elems in _table(data, "subdomains", src).items():
+        if not isinstance(elems, list):
+            raise InputError("expected a list of element ids", source=src, field=f"subdomains.{name}")
+        subdomains[name] = tuple(_int_id(e, src, f"subdomains.{name}") for e in elems)
+    candidates = data.get("candidates", [])
+    if not isinstance(candidates, list):
+        raise InputError("expected a list of parameter names", source=src, field="candidates")
+    spec = FrameSpec(
+        name=str(data.get("name", "")),
+        mass=data.get("mass", "consistent"),
+        materials=materials,
+        sections=sections,
+        nodes=nodes,
+        elements=elements,
+        supports=tuple(supports),
+        springs=springs,
+        point_masses=point_masses,
+        subdomains=subdomains,
+        candidates=tuple(_str(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
+    )
+    return validate(spec, src)
+
+
+def read_model_file(path) -> FrameSpec:
+    """Read a `jaxupdate.model/1` TOML or JSON file into a validated `FrameSpec`."""
+    path = Path(path)
+    return spec_from_dict(_load(path), str(path))
+
+
+def spec_to_dict(spec: FrameSpec) -> dict:
+    """The keys of a model file for `spec` (TOML- and JSON-ready)."""
+    out: dict = {"format": FORMAT, "name": spec.name, "kind": "frame2d", "mass": spec.mass}
+    out["materials"] = {k: {"E": v["E"], "rho": v["rho"]} for k, v in spec.materials.items()}
+    out["sections"] = {k: {"A": v["A"], "I": v["I"]} for k, v in spec.sections.items()}
+    out["nodes"] = [[i, x, y] for i, x, y in spec.nodes]
+    out["elements"] = [[e, a, b, m, s] for e, a, b, m, s in spec.elements]
+    order = {d: k for k, d in enumerate(FRAME2D_DOFS)}
+    if spec.supports:
+        out["supports"] = [[n, " ".join(sorted(d, key=order.get))] for n, d in spec.supports]
+    if spec.springs:
+        out["springs"] = [[n, d, k] for n, d, k in spec.springs]
+    if spec.point_masses:
+        out["point_masses"] = [[n, m] for n, m in spec.point_masses]
+    if spec.subdomains:
+        out["subdomains"] = {k: list(v) for k, v in spec.subdomains.items()}
+    if spec.candidates:
+        out["candidates"] = list(spec.candidates)
+    return out
+
+
+def write_model_file(spec: FrameSpec, path, inputs=()) -> None:
+    """Write `spec` as TOML or JSON (by extension), atomically, never over an input."""
+    path = Path(path)
+    data = spec_to_dict(spec)
+    suffix = path.suffix.lower()
+    if suffix == ".toml":
+        text = tomli_w.dumps(data)
+    elif suffix == ".json":
+        text = json.dumps(data, indent=1) + "\n"
+    else:
+        raise InputError(f"unknown model file type {suffix!r} (expected .toml or .json)", source=str(path), field="output")
+    atomic_write_text(path, text, inputs)
