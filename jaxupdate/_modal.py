@@ -2,9 +2,14 @@
 
 The jitted core (`eigenpairs`) computes every eigenpair of `K(p), M(p)`;
 `modal_analysis` wraps it with the checks that must happen outside `jit`
-(positive-definite mass, no mechanism) and separates rigid-body modes, detected
-by `lambda < rigid_rtol * lambda_max` (default `1e-10`, i.e. a frequency below
-1e-5 of the highest one), from the elastic modes.
+(positive-definite mass, no mechanism) and separates rigid-body modes from the
+elastic ones. A mode is rigid when `lambda < rigid_rtol * lambda_max` with
+`rigid_rtol = 1e-13`: the eigenvalues of rigid-body modes computed by a
+Cholesky-reduced dense eigensolve are round-off, of the order of
+`eps * lambda_max` (`eps = 2.2e-16`), so the threshold sits a few hundred times
+above that floor. `lambda_max` grows with mesh refinement (`h^-4` for
+condensed bending), which is why a fixed ratio of the order of 1e-10 would call
+the first modes of a finely meshed beam rigid.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from ._config import check_x64
 from ._eigen import condensation_sets, condensed_eigh
 from ._errors import NumericalError
 
-RIGID_RTOL = 1e-10
+RIGID_RTOL = 1e-13
 
 
 @eqx.filter_jit

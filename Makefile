@@ -1,0 +1,30 @@
+# Quick start: `make demo`, `make test`. Needs only Python 3.11+ and make.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+DEMO   := demo_out
+
+.PHONY: demo test bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/jaxupdate example garteur $(DEMO)
+	$(BIN)/jaxupdate correlate $(DEMO)/garteur_model.toml $(DEMO)/garteur_measured.json --json $(DEMO)/correlation.json
+	@echo "report: $(DEMO)/correlation.json (the correlation of the bundled example, machine-readable)"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/sensitivity.py
+
+clean:
+	rm -rf $(DEMO) .pytest_cache

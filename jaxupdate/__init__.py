@@ -1,0 +1,42 @@
+"""jaxupdate: finite-element model updating in structural dynamics, written in JAX.
+
+The library never changes JAX's configuration; enable float64 first:
+`jax.config.update("jax_enable_x64", True)` (the `jaxupdate` command does).
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from ._affine import AffineModel as AffineModel
+from ._affine import make_affine as make_affine
+from ._config import check_x64 as check_x64
+from ._config import enable_x64 as enable_x64
+from ._correlation import auto_mac as auto_mac
+from ._correlation import comac as comac
+from ._correlation import correlation_table as correlation_table
+from ._correlation import frequency_error_pct as frequency_error_pct
+from ._correlation import mac as mac
+from ._correlation import modal_scale_factor as modal_scale_factor
+from ._correlation import pair_modes as pair_modes
+from ._correlation import Pairing as Pairing
+from ._correlation import shape_error_pct as shape_error_pct
+from ._correlation import shape_norm_error_pct as shape_norm_error_pct
+from ._eigen import condensed_eigh as condensed_eigh
+from ._eigen import generalized_eigh as generalized_eigh
+from ._errors import InputError as InputError
+from ._errors import NumericalError as NumericalError
+from ._frame import FrameSpec as FrameSpec
+from ._modal import eigenpairs as eigenpairs
+from ._modal import modal_analysis as modal_analysis
+from ._modal import Modes as Modes
+from ._structure import assemble as assemble
+from ._structure import candidate_names as candidate_names
+from ._structure import Frame2D as Frame2D
+from ._structure import frame_affine_model as frame_affine_model
+from ._structure import frame_from_spec as frame_from_spec
+from ._workflow import correlate as correlate
+from ._workflow import Correlation as Correlation
+
+try:
+    __version__ = version("jaxupdate")
+except PackageNotFoundError:  # pragma: no cover - source tree without install
+    __version__ = "0.0.0"

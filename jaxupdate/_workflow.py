@@ -1,0 +1,77 @@
+"""Library-level steps the commands are made of: modal analysis and correlation of a model with test data."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ._correlation import comac, correlation_table, mac, pair_modes
+from ._modal import Modes, modal_analysis
+from .io._load import LoadedModel, sensor_rows
+from .io._measured import MeasuredModes
+
+DEFAULT_MAC_THRESHOLD = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Correlation:
+    """Test modes against model modes at the sensors.
+
+    `pairs` are the JSON-ready rows of `correlation_table` (1-based mode
+    numbers, model modes counted among the elastic ones), `mac_matrix` is
+    `(test, model)`, `unpaired_test` are 1-based test mode numbers left without
+    a partner, `comac` is per sensor over the pairs.
+    """
+
+    pairs: list[dict]
+    mac_matrix: np.ndarray
+    unpaired_test: list[int]
+    comac: np.ndarray
+    model_frequencies_hz: np.ndarray
+    modes: Modes
+    rows: np.ndarray
+
+    def to_json(self, sensors) -> dict:
+        return {
+            "pairs": self.pairs,
+            "unpaired_test": self.unpaired_test,
+            "mac_matrix": np.round(self.mac_matrix, 6).tolist(),
+            "model_frequencies_hz": self.model_frequencies_hz.tolist(),
+            "comac": [{"sensor": [int(n), d], "comac": float(c)} for (n, d), c in zip(sensors, self.comac)],
+        }
+
+
+def correlate(
+    model: LoadedModel,
+    measured: MeasuredModes,
+    p=None,
+    *,
+    n_model_modes: int | None = None,
+    mac_threshold: float = DEFAULT_MAC_THRESHOLD,
+) -> Correlation:
+    """Pair the model's elastic modes with the measured ones and compute the correlation.
+
+    By default the model gives `n_test + 6` elastic modes to pair from (all when
+    it has fewer), so that swapped and missing modes find their partner.
+    """
+    rows = sensor_rows(model.affine, measured.sensors, measured.source, model.source)
+    count = measured.n_modes + 6 if n_model_modes is None else int(n_model_modes)
+    modes = modal_analysis(model.affine, p, count=count)
+    phi_model = modes.elastic_shapes[rows]
+    f_model = modes.elastic_frequencies_hz
+    pairing = pair_modes(measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold)
+    pairs = correlation_table(measured.shapes, phi_model, measured.frequencies_hz, f_model, pairing)
+    if pairing.n_pairs:
+        c = np.asarray(comac(phi_model[:, pairing.model], measured.shapes[:, pairing.test]))
+    else:
+        c = np.zeros(len(rows))
+    return Correlation(
+        pairs=pairs,
+        mac_matrix=np.asarray(mac(measured.shapes, phi_model)),
+        unpaired_test=[int(t) + 1 for t in pairing.unpaired_test],
+        comac=c,
+        model_frequencies_hz=f_model,
+        modes=modes,
+        rows=rows,
+    )
