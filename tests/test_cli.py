@@ -1,0 +1,139 @@
+"""The `jaxupdate` command end to end: outputs, refusals, exit codes, nothing written on failure."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jaxupdate._cli import main
+from jaxupdate.examples import garteur_measured
+from jaxupdate.io import MeasuredModes, write_matrix_model, write_modes_json
+
+from test_model_file import GOOD, shear_building
+
+
+def run(*args, cwd=None):
+    proc = subprocess.run([sys.executable, "-m", "jaxupdate", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+    assert "Traceback" not in proc.stdout + proc.stderr
+    return proc
+
+
+@pytest.fixture(scope="module")
+def example(tmp_path_factory):
+    d = tmp_path_factory.mktemp("example")
+    proc = run("example", "garteur", d)
+    assert proc.returncode == 0, proc.stderr
+    return d
+
+
+def test_example_and_correlate_end_to_end(example):
+    out = example / "corr.json"
+    proc = run("correlate", example / "garteur_model.toml", example / "garteur_measured.json", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert len(data["pairs"]) >= 6
+    first = data["pairs"][0]
+    assert {"test", "model", "frequency_error_pct", "mac"} <= set(first)
+    # the hidden perturbation lowers the first frequency by tens of percent
+    assert first["test"] == 1 and first["model"] == 1 and first["frequency_error_pct"] > 30
+    assert "MAC" in proc.stdout and "test-model" in proc.stdout
+    # the Universal File gives the same pairs (UFF keeps 6 significant digits)
+    out2 = example / "corr_uff.json"
+    assert main(["correlate", str(example / "garteur_model.toml"), str(example / "garteur_measured.uff"), "--json", str(out2)]) == 0
+    data2 = json.loads(out2.read_text())
+    assert [(p["test"], p["model"]) for p in data2["pairs"]] == [(p["test"], p["model"]) for p in data["pairs"]]
+    np.testing.assert_allclose([p["mac"] for p in data2["pairs"]], [p["mac"] for p in data["pairs"]], atol=1e-4)
+
+
+def test_modes_json(example, capsys):
+    out = example / "modes.json"
+    assert main(["modes", str(example / "garteur_model.toml"), "--count", "3", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    np.testing.assert_allclose([m["frequency_hz"] for m in data["modes"]], [47.92, 76.98, 285.42], atol=0.006)
+    assert data["rigid_body_modes"] == 3 and len(data["modes"][0]["shape"]) == 222
+    assert "3 rigid-body mode" in capsys.readouterr().out
+
+
+def refused(capsys, argv, code=2):
+    assert main([str(a) for a in argv]) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("jaxupdate: error: ")
+    return err[0]
+
+
+def test_broken_model_is_refused_and_nothing_written(tmp_path, example, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(GOOD.replace("A = 6.0e-3", "A = -1.0"))
+    out = tmp_path / "out.json"
+    line = refused(capsys, ["correlate", bad, example / "garteur_measured.json", "--json", out])
+    assert str(bad) in line and "sections.column.A" in line
+    assert not out.exists()
+
+
+def test_broken_measured_files_are_refused(tmp_path, example, capsys):
+    good = json.loads((example / "garteur_measured.json").read_text())
+    cases = {
+        "nan": lambda d: d["modes"][1].__setitem__("frequency_hz", float("nan")),
+        "negative": lambda d: d["modes"][0].__setitem__("frequency_hz", -3.0),
+        "short shape": lambda d: d["modes"][2]["shape"].pop(),
+        "unknown sensor node": lambda d: d["sensors"].__setitem__(3, [999, "ux"]),
+    }
+    for name, corrupt in cases.items():
+        data = json.loads(json.dumps(good))
+        corrupt(data)
+        path = tmp_path / f"{name.replace(' ', '_')}.json"
+        path.write_text(json.dumps(data).replace("NaN", "NaN"))
+        out = tmp_path / "never.json"
+        line = refused(capsys, ["correlate", example / "garteur_model.toml", path, "--json", out])
+        assert str(path) in line, (name, line)
+        assert "modes[" in line or "sensors[" in line, (name, line)
+        assert not out.exists()
+    garbage = tmp_path / "garbage.uff"
+    garbage.write_text("this is not a universal file\n")
+    assert str(garbage) in refused(capsys, ["correlate", example / "garteur_model.toml", garbage])
+
+
+def test_output_never_over_an_input(example, capsys):
+    model = example / "garteur_model.toml"
+    before = model.read_bytes()
+    line = refused(capsys, ["correlate", model, example / "garteur_measured.json", "--json", model])
+    assert "overwrite" in line and model.read_bytes() == before
+
+
+def test_mechanism_exits_3(tmp_path, capsys):
+    path = tmp_path / "mech.toml"
+    path.write_text(GOOD.replace('supports = [[1, "ux uy rz"], [4, "ux uy"]]', 'supports = [[1, "ux uy"]]').replace(
+        'springs = [[4, "rz", 1.0e6]]', ""))
+    line = refused(capsys, ["modes", path], code=3)
+    assert "mechanism" in line
+
+
+def test_matrix_model_and_bad_arguments(tmp_path, capsys):
+    K0, M0, Kj, names, labels = shear_building()
+    path = tmp_path / "sb.npz"
+    write_matrix_model(path, K0, M0, Kj, np.zeros_like(Kj), names, labels)
+    w2, v = np.linalg.eigh(np.linalg.solve(np.sqrt(M0), np.linalg.solve(np.sqrt(M0), K0).T))
+    phi = np.linalg.solve(np.sqrt(M0), v)
+    meas = MeasuredModes(sensors=((1, "ux"), (2, "ux"), (3, "ux"), (4, "ux")), frequencies_hz=np.sqrt(w2) / (2 * np.pi), shapes=-3.0 * phi)
+    mpath = tmp_path / "sb_modes.json"
+    write_modes_json(meas, mpath)
+    out = tmp_path / "c.json"
+    assert main(["correlate", str(path), str(mpath), "--json", str(out)]) == 0
+    pairs = json.loads(out.read_text())["pairs"]
+    assert [p["model"] for p in pairs] == [1, 2, 3, 4]
+    np.testing.assert_allclose([p["mac"] for p in pairs], 1.0, atol=1e-12)
+    np.testing.assert_allclose([p["frequency_error_pct"] for p in pairs], 0.0, atol=1e-9)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as info:
+        main(["modes", str(path), "--count", "0"])
+    assert info.value.code == 2
+
+
+def test_subprocess_refusal_has_no_traceback(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "jaxupdate.model/1", "nodes": [[1, 0, 0]], ')
+    proc = run("modes", bad)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and str(bad) in proc.stderr and "JSON syntax error" in proc.stderr

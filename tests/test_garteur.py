@@ -1,0 +1,40 @@
+"""The bundled reconstruction of the paper's frame meets the counts and frequencies of the reference note."""
+
+import numpy as np
+
+from jaxupdate import modal_analysis
+from jaxupdate.examples import garteur_measured, garteur_nominal, garteur_perturbation, garteur_sensors
+from jaxupdate.examples.garteur import DEFAULT_PERTURBATION, perturbed_subdomains
+
+# shared/reference/garteur-frame.md, "independently computed"
+REFERENCE_HZ = [47.92, 76.98, 285.42, 325.00, 360.33, 363.29, 400.18, 434.45, 451.31]
+
+
+def test_counts_and_frequencies(garteur):
+    spec = garteur_nominal()
+    assert len(spec.nodes) == 74 and len(spec.elements) == 78 and garteur.n_dof == 222
+    assert len(spec.subdomains) == 33 and garteur.n_params == 66
+    modes = modal_analysis(garteur, count=9)
+    assert modes.n_rigid == 3
+    np.testing.assert_allclose(modes.elastic_frequencies_hz, REFERENCE_HZ, atol=0.006)
+
+
+def test_perturbations_have_the_papers_counts():
+    for seed in (None, 0, 1, 2, 3):
+        pert = garteur_perturbation(seed)
+        assert len({(e, part) for e, part, _ in pert}) == 15
+        assert len(perturbed_subdomains(pert)) == 8
+    assert garteur_perturbation(None) == DEFAULT_PERTURBATION
+
+
+def test_measured_data_and_noise():
+    clean = garteur_measured(seed=0, eig_pct=0.0, shape_pct=0.0)
+    noisy = garteur_measured(seed=0)
+    assert clean.n_modes == 9 and clean.n_sensors == len(garteur_sensors()) == 40
+    # the first frequency drops by tens of percent, as in the paper
+    assert clean.frequencies_hz[0] < 0.7 * REFERENCE_HZ[0]
+    lam_ratio = (noisy.frequencies_hz / clean.frequencies_hz) ** 2
+    assert np.all(np.abs(lam_ratio - 1) <= 0.01 + 1e-12) and np.any(np.abs(lam_ratio - 1) > 0.002)
+    dz = np.abs(noisy.shapes - clean.shapes) / np.abs(clean.shapes).max(axis=0)
+    assert np.all(dz <= 0.1 + 1e-12) and dz.max() > 0.05
+    assert noisy.frequency_pct == 0.5 and noisy.shape_pct == 10.0
