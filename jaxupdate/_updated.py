@@ -4,7 +4,7 @@ For a frame, the affine parameters of a subdomain scale its elements' axial
 stiffness by `f_a = 1 + p_EA + p_A`, bending stiffness by `f_b = 1 + p_EI` and
 mass by `f_m = 1 + p_rhoA + p_A`. Each element of a changed subdomain gets a
 material and a section named after the subdomain (`steel@C1`, `column@C1`)
-with `E' = E f_a`, `A' = A`, `I' = I f_b / f_a`, `rho' = rho f_m / f_a`, which
+with `E' = E f_a`, `A' = A`, `I' = I f_b / f_a`, `rho' = rho f_m`, which
 reproduces `EA f_a`, `EI f_b`, `rhoA f_m` exactly; when only the area changed
 (`f_a = f_m`), the section area itself is scaled instead (`A' = A f_a`,
 `I' = I f_b`). `mass.<node>` becomes a point mass (kg), `spring.<node>.<dof>` a
@@ -63,7 +63,7 @@ def updated_spec(spec: FrameSpec, names, values, *, name_suffix: str = " (update
         if np.isclose(f["a"], f["m"], rtol=1e-14, atol=0.0):
             new_mat, new_sec = {"E": E, "rho": rho}, {"A": A * f["a"], "I": I * f["b"]}
         else:
-            new_mat = {"E": E * f["a"], "rho": rho * f["m"] / f["a"]}
+            new_mat = {"E": E * f["a"], "rho": rho * f["m"]}
             new_sec = {"A": A, "I": I * f["b"] / f["a"]}
         mname, sname = f"{mat}@{sd}", f"{sec}@{sd}"
         for table, key, new in ((materials, mname, new_mat), (sections, sname, new_sec)):
