@@ -47,8 +47,10 @@ them linearly with the tangent, so `jvp` along a combination of parameters
 gives the sum of the per-parameter one-sided derivatives (there is no linear
 derivative there). Eigenvector derivatives of a clustered mode are never
 returned as numbers: with `on_cluster="raise"` (default) using them raises an
-`EquinoxRuntimeError` naming the problem (eigenvalue derivatives, computed on
-their own, stay available), with `on_cluster="nan"` they are NaN *by design*
+`EquinoxRuntimeError` naming the problem (the check is attached to the
+eigenvector tangents, so under `jit` a function of the eigenvalues alone never
+triggers it; called eagerly the rule runs it anyway: pass `on_cluster="nan"`
+there), with `on_cluster="nan"` they are NaN *by design*
 and `cluster_flags` tells which; `sensitivity_matrix` uses the latter, reports
 the clusters and warns.
 
@@ -256,11 +258,25 @@ def _all_modes(model: AffineModel, p):
     return K, M, lam_all, phi_all
 
 
-@eqx.filter_custom_jvp
-def _mode_subset(model, p, *, which, cluster_rtol, on_cluster):
+# Jitted cores, so that eager `jax.jacfwd(mode_subset)` runs compiled code.
+@eqx.filter_jit
+def _primal_core(model, p, which):
     _, _, lam_all, phi_all = _all_modes(model, p)
     w = jnp.asarray(which)
     return lam_all[w], phi_all[:, w]
+
+
+@eqx.filter_jit
+def _rule_core(model, p, which, cluster_rtol):
+    K, M, lam_all, phi_all = _all_modes(model, p)
+    dlam, dphi, flags = nelson_jacobian(model, K, M, lam_all, phi_all, which, cluster_rtol)
+    w = jnp.asarray(which)
+    return lam_all[w], phi_all[:, w], dlam, dphi, flags
+
+
+@eqx.filter_custom_jvp
+def _mode_subset(model, p, *, which, cluster_rtol, on_cluster):
+    return _primal_core(model, p, which)
 
 
 @_mode_subset.def_jvp
@@ -276,12 +292,10 @@ def _mode_subset_jvp(primals, tangents, *, which, cluster_rtol, on_cluster):
             "mode_subset differentiates with respect to the parameters p only; "
             "make a changing part of the model a parameter of the AffineModel"
         )
-    K, M, lam_all, phi_all = _all_modes(model, p)
-    w = jnp.asarray(which)
-    out = (lam_all[w], phi_all[:, w])
     if t_p is None:
-        return out, (None, None)
-    dlam, dphi, flags = nelson_jacobian(model, K, M, lam_all, phi_all, which, cluster_rtol)
+        return _primal_core(model, p, which), (None, None)
+    lam, phi, dlam, dphi, flags = _rule_core(model, p, which, cluster_rtol)
+    out = (lam, phi)
     if on_cluster == "raise":
         dphi = eqx.error_if(dphi, jnp.any(flags), _CLUSTER_MESSAGE)
     return out, (dlam @ t_p, dphi @ t_p)

@@ -227,19 +227,14 @@ def _fd_blocks(model, p, which, sensors, cluster_rtol, step=1e-4):
     p = np.asarray(p, dtype=np.float64)
     w = np.asarray(which)
     s = np.asarray(sensors)
-
-    def modes(q):
-        lam, phi = scipy_modes(model, q)
-        return lam, phi
-
-    lam_all, phi_all = modes(p)
+    K, M = (np.asarray(a) for a in model.matrices(jnp.asarray(p)))
+    lam_all, phi_all = _scipy_eigh(K, M, model.massless)
     dlam = np.empty((len(which), model.n_params))
     dphi = np.empty((len(sensors), len(which), model.n_params))
     for j in range(model.n_params):
-        e = np.zeros_like(p)
-        e[j] = step
-        lp, fp = modes(p + e)
-        lm, fm = modes(p - e)
+        Kj, Mj = model.influence_dense(j)
+        lp, fp = _scipy_eigh(K + step * Kj, M + step * Mj, model.massless)
+        lm, fm = _scipy_eigh(K - step * Kj, M - step * Mj, model.massless)
         dlam[:, j] = (lp[w] - lm[w]) / (2 * step)
         dphi[:, :, j] = (fp[np.ix_(s, w)] - fm[np.ix_(s, w)]) / (2 * step)
     flags = np.asarray(cluster_flags(jnp.asarray(lam_all), which, cluster_rtol))
@@ -253,12 +248,17 @@ def scipy_modes(model: AffineModel, p=None, subset: tuple[int, int] | None = Non
     mass-normalized with the largest component positive.
     """
     K, M = (np.asarray(a) for a in model.matrices(None if p is None else jnp.asarray(p)))
-    t, m = condensation_sets(model.n_dof, model.massless)
+    return _scipy_eigh(K, M, model.massless, subset)
+
+
+def _scipy_eigh(K, M, massless, subset=None):
+    n = K.shape[0]
+    t, m = condensation_sets(n, massless)
     if len(m):
         G = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(K[np.ix_(m, m)], lower=True), K[np.ix_(m, t)])
         Kr = K[np.ix_(t, t)] + K[np.ix_(m, t)].T @ G
         lam, pt = scipy.linalg.eigh(0.5 * (Kr + Kr.T), M[np.ix_(t, t)], subset_by_index=subset)
-        phi = np.zeros((model.n_dof, lam.size))
+        phi = np.zeros((n, lam.size))
         phi[t], phi[m] = pt, G @ pt
     else:
         lam, phi = scipy.linalg.eigh(K, M, subset_by_index=subset)
