@@ -12,10 +12,12 @@ from jaxupdate._errors import NumericalError  # noqa: E402
 from jaxupdate._frame import FrameSpec, validate  # noqa: E402
 from jaxupdate._nelson import cluster_flags, mode_derivatives, mode_subset  # noqa: E402
 from jaxupdate._sensitivity import (  # noqa: E402
+    _scipy_eigh,
     residual_vector,
     scipy_modes,
     sensitivity_array,
     sensitivity_matrix,
+    sensor_indices,
 )
 from jaxupdate._structure import frame_affine_model  # noqa: E402
 
@@ -56,6 +58,25 @@ def fd_richardson(model, p, modes, sensors, h=1e-2):
     d = [sensitivity_matrix(model, p, modes, sensors, "fd", fd_step=h / 2**k).S for k in range(3)]
     r1, r2 = (4 * d[1] - d[0]) / 3, (4 * d[2] - d[1]) / 3
     return (16 * r2 - r1) / 15
+
+
+def fd_columns(model, modes, sensors, cols, h=1e-2):
+    """Columns `cols` of S by the sixth-order differences of `fd_richardson`, on scipy subsets."""
+    K, M = (np.asarray(a) for a in model.matrices())
+    w, s = list(modes), list(sensor_indices(model, sensors))
+    out = np.empty((len(w) * (len(s) + 1), len(cols)))
+    for c, j in enumerate(cols):
+        Kj, Mj = model.influence_dense(j)
+        d = []
+        for k in range(3):
+            step = h / 2**k
+            lp, fp = _scipy_eigh(K + step * Kj, M + step * Mj, model.massless, (0, max(w)))
+            lm, fm = _scipy_eigh(K - step * Kj, M - step * Mj, model.massless, (0, max(w)))
+            dz = (fp[np.ix_(s, w)] - fm[np.ix_(s, w)]).T.ravel()
+            d.append(np.concatenate([dz, lp[w] - lm[w]]) / (2 * step))
+        r1, r2 = (4 * d[1] - d[0]) / 3, (4 * d[2] - d[1]) / 3
+        out[:, c] = (16 * r2 - r1) / 15
+    return out
 
 
 def random_model(seed, n=14, n_par=6, mass_params=True):
@@ -309,7 +330,8 @@ def test_repeated_modes_diagnosed(cross):
         fd = (lp[[i, i + 1]] - lam[[i, i + 1]]) / h
         np.testing.assert_allclose(r.eigenvalue_rows[:, j], fd, rtol=1e-5, atol=1e-5 * np.abs(fd).max())
     # the modal method agrees with Nelson's adjacent basis
-    rm = sensitivity_matrix(model, None, modes, sensors, "modal", throw=False)
+    with pytest.warns(RuntimeWarning, match="cluster"):
+        rm = sensitivity_matrix(model, None, modes, sensors, "modal", throw=False)
     np.testing.assert_allclose(rm.eigenvalue_rows, r.eigenvalue_rows, rtol=1e-9)
     # a mode outside the cluster is unaffected in the same call
     r2 = sensitivity_matrix(model, None, (i + 2,), sensors)
@@ -384,7 +406,9 @@ def test_garteur_agree():
     assert ref.shape == (9 * 41, 66)
     for m in ("nelson", "modal"):
         assert blockwise_rel(out[m].S, ref, 9, len(sensors)) < TOL
-    fd = fd_richardson(model, None, modes, sensors)
+    # finite differences on every 6th parameter (all 66 would cost ~800 scipy eigensolves)
+    cols = list(range(0, model.n_params, 6))
+    fd, ref = fd_columns(model, modes, sensors, cols), ref[:, cols]
     assert np.max(np.abs(fd[-9:] - ref[-9:])) / np.max(np.abs(ref[-9:])) < TOL  # eigenvalue rows
     # Shape rows: the first elastic modes sit next to the rigid cluster (lambda = 0), and
     # scipy's eigenvectors of them are accurate to only about eps * lambda_max / lambda_3
