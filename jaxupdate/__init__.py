@@ -28,6 +28,11 @@ from ._frame import FrameSpec as FrameSpec
 from ._modal import eigenpairs as eigenpairs
 from ._modal import modal_analysis as modal_analysis
 from ._modal import Modes as Modes
+from ._nelson import mode_subset as mode_subset
+from ._sensitivity import residual_vector as residual_vector
+from ._sensitivity import sensitivity_array as sensitivity_array
+from ._sensitivity import sensitivity_matrix as sensitivity_matrix
+from ._sensitivity import SensitivityMatrix as SensitivityMatrix
 from ._structure import assemble as assemble
 from ._structure import candidate_names as candidate_names
 from ._structure import Frame2D as Frame2D
