@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping
 
 from ._dofs import FRAME2D_DOFS
@@ -62,10 +63,16 @@ class FrameSpec:
         return dataclasses.replace(self, **changes)
 
 
+#: Largest accepted |coordinate|, m: beyond it a length is a unit slip or garbage.
+MAX_COORDINATE = 1.0e9
+#: Shortest accepted element, relative to the frame's size.
+MIN_RELATIVE_LENGTH = 1.0e-8
+
+
 def _positive(value, source, field) -> float:
     try:
         x = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"expected a number, got {value!r}", source=source, field=field) from None
     if isinstance(value, bool) or not math.isfinite(x):
         raise InputError(f"expected a finite number, got {value!r}", source=source, field=field)
@@ -101,6 +108,15 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
     seen: dict[int, int] = {}
     coords: dict[tuple[float, float], int] = {}
     for k, (nid, x, y) in enumerate(spec.nodes):
+        for c in (x, y):
+            if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(c):
+                raise InputError(f"coordinate {c!r} is not a finite number", source=source, field=f"nodes[{k}]")
+            if abs(c) > MAX_COORDINATE:
+                raise InputError(
+                    f"coordinate {c:g} m is implausibly large (more than {MAX_COORDINATE:g} m; SI units are m)",
+                    source=source,
+                    field=f"nodes[{k}]",
+                )
         if nid in seen:
             raise InputError(f"duplicate node id {nid}", source=source, field=f"nodes[{k}]")
         seen[nid] = k
@@ -124,6 +140,7 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
             raise InputError(f"element {eid} refers to unknown material {mat!r}", source=source, field=field)
         if sec not in spec.sections:
             raise InputError(f"element {eid} refers to unknown section {sec!r}", source=source, field=field)
+    _check_lengths(spec, source)
     nodes_used = {n for _, ni, nj, _, _ in spec.elements for n in (ni, nj)}
     for k, (nid, _, _) in enumerate(spec.nodes):
         if nid not in nodes_used:
@@ -138,6 +155,8 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
             if d not in FRAME2D_DOFS:
                 raise InputError(f"unknown DOF {d!r} (expected ux, uy, rz)", source=source, field=field)
     fixed = spec.fixed
+    if not spec.free_dofs():
+        raise InputError("every DOF is fixed: nothing can move", source=source, field="supports")
     for k, (node, dof, stiff) in enumerate(spec.springs):
         field = f"springs[{k}]"
         if node not in seen:
@@ -166,8 +185,54 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
             if e in owner:
                 raise InputError(f"element {e} is already in subdomain {owner[e]!r}", source=source, field=field)
             owner[e] = name
+    _check_candidates(spec, seen, source)
     _check_connected(spec, source)
     return spec
+
+
+def _check_candidates(spec: FrameSpec, nodes, source: str | None) -> None:
+    # A misspelt candidate would otherwise be dropped without a word when its
+    # kind is not among those asked for.
+    for k, name in enumerate(spec.candidates):
+        field = f"candidates[{k}]"
+        parts = str(name).split(".")
+        if parts[0] == "mass" and len(parts) == 2:
+            node_text = parts[1]
+        elif parts[0] == "spring" and len(parts) == 3:
+            node_text = parts[1]
+            if parts[2] not in FRAME2D_DOFS:
+                raise InputError(f"{name!r}: unknown DOF {parts[2]!r} (expected ux, uy, rz)", source=source, field=field)
+        elif len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in ("EA", "EI", "rhoA", "A"):
+            continue
+        else:
+            raise InputError(
+                f"{name!r} is not a correction parameter (expected mass.<node>, spring.<node>.<dof> "
+                "or <subdomain>.EA|EI|rhoA|A)",
+                source=source,
+                field=field,
+            )
+        if not node_text.isdigit() or int(node_text) not in nodes:
+            raise InputError(f"{name!r}: unknown node {node_text!r}", source=source, field=field)
+
+
+def _check_lengths(spec: FrameSpec, source: str | None) -> None:
+    # Nodes that nearly coincide give an element whose stiffness (~ EI / L^3)
+    # swamps the rest by many orders: the eigensolution is then round-off. The
+    # bound is relative to the frame's size, so any unit of length passes.
+    xy = {nid: (x, y) for nid, x, y in spec.nodes}
+    xs = [x for _, x, _ in spec.nodes]
+    ys = [y for _, _, y in spec.nodes]
+    size = max(max(xs) - min(xs), max(ys) - min(ys))
+    for k, (eid, ni, nj, _, _) in enumerate(spec.elements):
+        (xi, yi), (xj, yj) = xy[ni], xy[nj]
+        length = math.hypot(xj - xi, yj - yi)
+        if length < MIN_RELATIVE_LENGTH * size:
+            raise InputError(
+                f"element {eid} is {length:.3g} m long, less than {MIN_RELATIVE_LENGTH:g} of the frame's size "
+                f"{size:.3g} m (nodes {ni} and {nj} nearly coincide)",
+                source=source,
+                field=f"elements[{k}]",
+            )
 
 
 def _check_connected(spec: FrameSpec, source: str | None) -> None:

@@ -26,6 +26,10 @@ from ._eigen import condensation_sets, condensed_eigh
 from ._errors import NumericalError
 
 RIGID_RTOL = 1e-13
+#: An eigenvalue below `-NEGATIVE_RTOL * lambda_max` is not round-off but a
+#: stiffness that is not positive semidefinite (a sign slip, a negative
+#: parameter); it would otherwise be counted as a rigid-body mode.
+NEGATIVE_RTOL = 1e-10
 
 
 @eqx.filter_jit
@@ -67,6 +71,11 @@ class Modes:
 
 def check_mass(model: AffineModel, M: np.ndarray) -> None:
     t, _ = condensation_sets(model.n_dof, model.massless)
+    if t.size == 0:
+        raise NumericalError(
+            f"no free DOF carries mass (all {model.n_dof} are massless, e.g. the rotations of a lumped-mass "
+            "frame whose translations are all fixed): the model has no natural frequency"
+        )
     Mt = M[np.ix_(t, t)]
     try:
         np.linalg.cholesky(Mt)
@@ -106,12 +115,26 @@ def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigi
     lam, phi = (np.asarray(a) for a in eigenpairs(model, p))
     if not np.all(np.isfinite(lam)):
         raise NumericalError("the eigensolution is not finite (ill-conditioned K or M)")
+    scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
+    if lam[0] < -NEGATIVE_RTOL * scale:
+        worst = model.dof_labels[int(np.argmax(np.abs(phi[:, 0])))]
+        raise NumericalError(
+            f"the stiffness is not positive semidefinite: eigenvalue {lam[0]:.3g} against a largest of "
+            f"{scale:.3g} (the mode moves DOF {worst} most; a negative stiffness or parameter?)"
+        )
     n_rigid = count_rigid(lam, rigid_rtol)
     if model.expected_rigid is not None and n_rigid > model.expected_rigid:
         worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]
+        d = np.abs(np.diag(K))
+        hint = ""
+        if d.size and np.min(d) > 0.0 and np.max(d) > 1e8 * np.median(d):
+            hint = (
+                f"; or the stiffness is badly scaled (diagonal of K from {np.min(d):.3g} to {np.max(d):.3g}: "
+                "a penalty spring or a very short element?)"
+            )
         raise NumericalError(
             f"the model is a mechanism: {n_rigid} zero-energy modes where its supports allow "
-            f"{model.expected_rigid} (the last one moves DOF {worst} most)"
+            f"{model.expected_rigid} (the last one moves DOF {worst} most){hint}"
         )
     stop = lam.size if count is None else min(lam.size, n_rigid + int(count))
     return Modes(eigenvalues=lam[:stop], shapes=phi[:, :stop], n_rigid=n_rigid, dof_labels=model.dof_labels)

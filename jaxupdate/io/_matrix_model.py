@@ -7,7 +7,6 @@ removed; `M0` may be singular (massless DOFs are condensed).
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -36,15 +35,28 @@ def _as_str_list(value, src, field) -> list[str]:
     return out
 
 
+def _real_dtype(dtype, src, field) -> None:
+    # Only real numbers: a complex matrix would lose its imaginary part in the
+    # float conversion, booleans and strings are a type slip.
+    if dtype.kind not in "fiu":
+        what = {"c": "complex", "b": "boolean", "U": "text", "S": "text", "O": "non-numeric"}.get(dtype.kind, str(dtype))
+        raise InputError(f"expected a real numeric matrix, got {what} entries", source=src, field=field)
+
+
 def _matrix(value, src, field):
     if sp.issparse(value):
+        _real_dtype(value.dtype, src, field)
         m = sp.csr_matrix(value, dtype=np.float64)
         data = m.data
     else:
         try:
-            m = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
+            arr = np.asarray(value)
+            if arr.dtype.kind == "O":
+                arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
             raise InputError("expected a numeric matrix", source=src, field=field) from None
+        _real_dtype(arr.dtype, src, field)
+        m = np.asarray(arr, dtype=np.float64)
         data = m
     if not np.all(np.isfinite(data)):
         raise InputError("contains NaN or inf", source=src, field=field)
@@ -60,6 +72,29 @@ def _matrix(value, src, field):
     if asym_max > SYMMETRY_RTOL * max(scale, np.finfo(float).tiny):
         raise InputError(f"not symmetric (largest asymmetry {asym_max:.3g}, largest entry {scale:.3g})", source=src, field=field)
     return m
+
+
+#: An eigenvalue below `-SEMIDEFINITE_RTOL * max |eigenvalue|` is not round-off.
+SEMIDEFINITE_RTOL = 1e-10
+
+
+def _check_semidefinite(A: np.ndarray, src, field, what, labels) -> None:
+    """Refuse a symmetric matrix with a clearly negative eigenvalue.
+
+    Round-off gives eigenvalues of the order of `n * eps * max |lambda|`; a
+    negative one above `SEMIDEFINITE_RTOL` times that scale is a sign error or
+    a matrix of another kind, and would otherwise be taken for a rigid-body mode.
+    """
+    w, v = np.linalg.eigh(A)
+    scale = max(float(np.max(np.abs(w))), np.finfo(float).tiny)
+    if w[0] < -SEMIDEFINITE_RTOL * scale:
+        worst = labels[int(np.argmax(np.abs(v[:, 0])))]
+        raise InputError(
+            f"not positive semidefinite (eigenvalue {w[0]:.3g} against a largest of {scale:.3g}, "
+            f"mostly at DOF {worst}): not a {what} matrix",
+            source=src,
+            field=field,
+        )
 
 
 def _influence(value, n, src, field) -> list:
@@ -93,12 +128,19 @@ def _load_raw(path: Path) -> dict:
     suffix = path.suffix.lower()
     try:
         if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                return {k: z[k] for k in z.files}
+            # np.load on a file object leaves closing it to us, also when it fails.
+            with open(path, "rb") as fh:
+                z = np.load(fh, allow_pickle=False)
+                if not isinstance(z, np.lib.npyio.NpzFile):
+                    raise ValueError("not an .npz archive (a single .npy array?)")
+                with z:
+                    return {k: z[k] for k in z.files}
         if suffix == ".mat":
             return {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
-    except (OSError, ValueError, zipfile.BadZipFile, NotImplementedError, TypeError) as exc:
-        raise InputError(f"cannot read matrix model: {' '.join(str(exc).split())}", source=src) from None
+    except MemoryError:
+        raise InputError("cannot read matrix model: it claims more memory than there is", source=src) from None
+    except Exception as exc:  # noqa: BLE001 - numpy, zipfile, zlib and scipy.io raise many types on hostile bytes
+        raise InputError(f"cannot read matrix model: {' '.join(str(exc).split()) or type(exc).__name__}", source=src) from None
     raise InputError(f"unknown matrix model type {suffix!r} (expected .npz or .mat)", source=src)
 
 
@@ -112,6 +154,8 @@ def read_matrix_model(path) -> AffineModel:
             raise InputError("missing", source=src, field=key)
     K0 = _matrix(raw["K0"], src, "K0")
     n = K0.shape[0]
+    if n == 0:
+        raise InputError("empty matrix (no DOF)", source=src, field="K0")
     M0 = _matrix(raw["M0"], src, "M0")
     if M0.shape != (n, n):
         raise InputError(f"expected {n} x {n} like K0, got {M0.shape}", source=src, field="M0")
@@ -136,6 +180,10 @@ def read_matrix_model(path) -> AffineModel:
     K0d, M0d = dense(K0), dense(M0)
     if np.any(np.diag(M0d) < 0):
         raise InputError("negative diagonal entries (not a mass matrix)", source=src, field="M0")
+    if not np.any(M0d):
+        raise InputError("zero at every entry (no DOF carries mass)", source=src, field="M0")
+    _check_semidefinite(K0d, src, "K0", "stiffness", labels)
+    _check_semidefinite(M0d, src, "M0", "mass", labels)
     entries = []
     for j in range(len(names)):
         k = sp.coo_matrix(Kj[j])

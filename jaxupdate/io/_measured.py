@@ -63,7 +63,13 @@ def _is_int(x) -> bool:
 
 
 def _is_number(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        return False
+    try:
+        float(x)
+    except OverflowError:  # an integer literal beyond the float range
+        return False
+    return True
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -531,6 +537,42 @@ def _pyuff():
     return pyuff
 
 
+def _uff_tags(data: bytes) -> list[int]:
+    """Offsets of the `    -1` lines that open and close datasets, found as `pyuff` finds them."""
+    tags, ind = [], -1
+    while True:
+        ind = data.find(b"    -1", ind + 1)
+        if ind == -1:
+            return tags
+        end = ind + 6
+        if end == len(data) or data[end] in (10, 13) or data[end : ind + 80] == b" " * 74:
+            tags.append(ind)
+
+
+def _check_uff_blocks(src: str, fail: Callable) -> None:
+    """Refuse a file `pyuff` would read in part: a dataset left open, data outside the datasets.
+
+    `pyuff` pairs the `-1` lines and silently drops whatever is not between a
+    pair, so a truncated file would lose its last modes without a word.
+    """
+    try:
+        data = Path(src).read_bytes()
+    except OSError as exc:
+        fail(f"cannot read the file: {exc.strerror or exc}")
+    tags = _uff_tags(data)
+    if len(tags) < 2:
+        return  # no dataset at all: pyuff's reading says so
+    line = lambda offset: data.count(b"\n", 0, offset) + 1
+    if len(tags) % 2:
+        fail(f"truncated: the dataset that opens at line {line(tags[-1])} is never closed by a -1 line")
+    edges = [0] + [t + 6 for t in tags[1::2]]
+    starts = tags[0::2] + [len(data)]
+    for a, b in zip(edges, starts):
+        if data[a:b].strip():
+            fail(f"data outside any dataset at line {line(a + len(data[a:b]) - len(data[a:b].lstrip()))} "
+                 "(a -1 line missing? the file may be damaged)")
+
+
 def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> MeasuredModes:
     """Read normal modes from a Universal File, dataset 55 (as written by `pyuff`).
 
@@ -563,6 +605,7 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
     def fail(message, field=None):
         raise InputError(message, source=src, field=field)
 
+    _check_uff_blocks(src, fail)
     pyuff = _pyuff()
     try:
         with warnings.catch_warnings():
@@ -591,7 +634,7 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
             data_type = int(d.get("data_type", 2))
             node_nums = [int(n) for n in np.atleast_1d(d["node_nums"])]
             freq = float(d["freq"]) if analysis == 2 else None
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             fail(f"incomplete dataset 55 ({exc})", here)
         if analysis != 2:
             fail(f"dataset 55 of analysis type {analysis}; only normal modes (analysis type 2) are read", here)
@@ -618,7 +661,10 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
             values = d.get(f"r{c + 1}")
             if values is None:
                 continue
-            values = np.atleast_1d(np.asarray(values, dtype=np.float64))
+            try:
+                values = np.atleast_1d(np.asarray(values, dtype=np.float64))
+            except (TypeError, ValueError, OverflowError):
+                fail(f"r{c + 1} is not a list of real numbers", f"{here}.r{c + 1}")
             if values.size != len(node_nums):
                 fail(f"r{c + 1} has {values.size} values for {len(node_nums)} nodes", f"{here}.r{c + 1}")
             comp[:, c] = values[rows]
@@ -634,6 +680,8 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
                 except ValueError:
                     fail(f"cannot read the uncertainty in ID line 2: {match.group(0)!r}", f"{here}.id2")
 
+    if nodes is None or not columns:
+        fail("no mode shape could be read from the datasets 55")
     all_sensors = [(n, dof) for n in nodes for dof in UFF_DOFS]
     shapes = np.stack(columns, axis=1)
     if sensors is None:

@@ -48,6 +48,8 @@ def _load(path: Path) -> dict:
         raise InputError(f"TOML syntax error: {exc}", source=src) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}", source=src) from None
+    except RecursionError:
+        raise InputError("nested too deeply", source=src) from None
     raise InputError(f"unknown model file type {suffix!r} (expected .toml, .json, .npz or .mat)", source=src)
 
 
@@ -58,8 +60,13 @@ def _int_id(value, src, field) -> int:
 
 
 def _number(value, src, field) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise InputError(f"expected a finite number, got {value!r}", source=src, field=field)
+    try:
+        ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(float(value))
+    except OverflowError:  # an integer literal beyond the float range
+        ok = False
+    if not ok:
+        text = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise InputError(f"expected a finite number, got {text}", source=src, field=field)
     return float(value)
 
 
@@ -148,8 +155,11 @@ def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
     candidates = data.get("candidates", [])
     if not isinstance(candidates, list):
         raise InputError("expected a list of parameter names", source=src, field="candidates")
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise InputError(f"expected a string, got {type(name).__name__}", source=src, field="name")
     spec = FrameSpec(
-        name=str(data.get("name", "")),
+        name=name,
         mass=data.get("mass", "consistent"),
         materials=materials,
         sections=sections,
