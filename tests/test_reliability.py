@@ -158,6 +158,8 @@ def test_named_bad_model_files_are_refused_at_their_field(tmp_path, case, old, n
         ("JSON nested too deeply", ".json", b"[" * 100000 + b"]" * 100000, "nested too deeply"),
         ("JSON truncated", ".json", b'{"format": "jaxupdate.model/1", "nodes": [[1, 0', "JSON syntax error"),
         ("unknown extension", ".yaml", b"format: x", "unknown model type"),
+        ("JSON key twice", ".json", b'{"format": "jaxupdate.model/1", "nodes": [[1, 0, 0]], "nodes": []}', "nodes: key"),
+        ("TOML key twice", ".toml", b"name = 'again'\n" + GOOD.encode(), "TOML syntax error"),
         ("a folder", ".toml", None, "no such file"),
     ],
 )
@@ -347,6 +349,7 @@ def test_named_bad_modes_files_are_refused_at_their_field(tmp_path, shear_files,
         ("nested too deeply", b'{"sensors": ' + b"[" * 100000 + b"]" * 100000 + b"}", "nested too deeply"),
         ("not UTF-8", b'{"format": "\xff"}', "UTF-8"),
         ("empty", b"", "JSON syntax error"),
+        ("key twice", b'{"format": "jaxupdate.modes/1", "modes": [], "modes": [{"frequency_hz": 1}]}', "modes: key"),
     ],
 )
 def test_unreadable_modes_files_are_refused(tmp_path, case, content, message):
@@ -688,3 +691,22 @@ def test_looks_like_rad_per_s():
     assert not looks_like_rad_per_s(1.15 * f_cant, f_cant)  # a model 15 % off is not a unit slip
     assert not looks_like_rad_per_s([], f_cant) and not looks_like_rad_per_s(f_cant, [np.nan])
     assert "rad/s" in rad_per_s_message("m.json") and rad_per_s_message("m.json").startswith("m.json: ")
+
+
+def test_output_that_is_a_folder_is_refused_before_any_work(tmp_path, shear_files, capsys):
+    model, good, _ = shear_files
+    folder = tmp_path / "out"
+    folder.mkdir()
+    code, _, err = cli(capsys, "correlate", model, good, "--json", folder)
+    assert code == 2 and err.count("\n") == 1 and "is a folder" in err and str(folder) in err
+    assert list(folder.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    TALLY["CLI in-process (named)"]["refused"] += 1
+
+
+def test_unknown_matrix_model_keys_are_warned_about(tmp_path):
+    data = _shear()
+    data["k0"] = data["K0"]  # a typo beside the real key
+    path = tmp_path / "extra.npz"
+    np.savez(path, **data)
+    with pytest.warns(UserWarning, match=r"extra.npz: unknown keys ignored: k0"):
+        read_matrix_model(path)

@@ -24,6 +24,8 @@ def check_not_input(path, inputs: Iterable) -> None:
     for src in inputs:
         if src is not None and _same_file(out, Path(src)):
             raise InputError("refusing to overwrite an input file", source=str(path), field="output")
+    if out.is_dir():
+        raise InputError("is a folder, not a file", source=str(path), field="output")
 
 
 @contextlib.contextmanager
@@ -37,14 +39,19 @@ def atomic_path(path, inputs: Iterable = ()):
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise InputError("folder does not exist", source=str(path), field="output")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise InputError(f"cannot write here: {exc.strerror or exc}", source=str(path), field="output") from None
     os.close(fd)
     try:
         yield Path(tmp)
         os.replace(tmp, out)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError):  # a full disk, a lost folder: the target is untouched
+            raise InputError(f"cannot write: {exc.strerror or exc}", source=str(path), field="output") from None
         raise
 
 

@@ -7,6 +7,7 @@ removed; `M0` may be singular (massless DOFs are condensed).
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from .._dofs import parse_dof_label
 from .._errors import InputError
 
 SYMMETRY_RTOL = 1e-8
+_KEYS = ("K0", "M0", "Kj", "Mj", "param_names", "dof_labels")
 
 
 def _as_str_list(value, src, field) -> list[str]:
@@ -149,6 +151,9 @@ def read_matrix_model(path) -> AffineModel:
     path = Path(path)
     src = str(path)
     raw = _load_raw(path)
+    unknown = sorted(set(raw) - set(_KEYS))
+    if unknown:
+        warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)} (known: {', '.join(_KEYS)})", stacklevel=2)
     for key in ("K0", "M0", "dof_labels"):
         if key not in raw:
             raise InputError("missing", source=src, field=key)

@@ -357,6 +357,16 @@ def _warn_unknown(obj: dict, known: Sequence[str], source: str, where: str) -> N
         )
 
 
+def _no_duplicate_keys(pairs, src: str) -> dict:
+    # JSON keeps the last of a repeated key; the first would be lost without a word.
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise InputError(f"key {key!r} appears twice in one object", source=src, field=key)
+        out[key] = value
+    return out
+
+
 def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> MeasuredModes:
     """Read a `jaxupdate.modes/1` JSON file.
 
@@ -387,7 +397,7 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
     except OSError as exc:
         raise InputError(f"cannot read the file: {exc.strerror or exc}", source=src) from None
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, object_pairs_hook=lambda pairs: _no_duplicate_keys(pairs, src))
     except json.JSONDecodeError as exc:
         raise InputError(
             f"JSON syntax error: {exc.msg} (line {exc.lineno}, column {exc.colno})",

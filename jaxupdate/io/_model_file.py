@@ -40,7 +40,7 @@ def _load(path: Path) -> dict:
         if suffix == ".toml":
             return tomllib.loads(text)
         if suffix == ".json":
-            data = json.loads(text)
+            data = json.loads(text, object_pairs_hook=lambda pairs: _no_duplicates(pairs, src))
             if not isinstance(data, dict):
                 raise InputError("top level must be an object", source=src)
             return data
@@ -51,6 +51,17 @@ def _load(path: Path) -> dict:
     except RecursionError:
         raise InputError("nested too deeply", source=src) from None
     raise InputError(f"unknown model file type {suffix!r} (expected .toml, .json, .npz or .mat)", source=src)
+
+
+def _no_duplicates(pairs, src) -> dict:
+    # JSON lets a key appear twice and keeps the last: the first would be lost
+    # without a word (TOML refuses it itself).
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise InputError(f"key {key!r} appears twice in one object", source=src, field=key)
+        out[key] = value
+    return out
 
 
 def _int_id(value, src, field) -> int:
