@@ -1,0 +1,376 @@
+r"""The distance between a model and measured modes: pairing, the paper's `b`, whitened residuals.
+
+The reference paper's distance vector (its eq. 6) stacks, for the paired modes,
+the shape differences `z^(s) - z^(m)` at the sensors and the eigenvalue
+differences `lambda^(s) - lambda^(m)`. Measured shapes have an arbitrary scale
+and sign and a mass-normalized model shape has units of `kg^-1/2`, so the raw
+difference is meaningless; the paper solves "after the introduction of
+dimensionless quantities". Here every row is made dimensionless:
+
+- shape rows: `(MSF * z^(s) - z^(m)) / max|z^(m)|`, the test shape scaled to
+  the model shape by the modal scale factor (Allemang & Brown 1982) and the
+  difference taken relative to the model shape's largest sensor component;
+- eigenvalue rows: `(lambda^(s) - lambda^(m)) / lambda^(s)`, relative.
+
+**Weighting between eigenvalue and shape rows** (`weighting=`):
+
+- `"unit"`: the dimensionless rows as they are (weight 1 each). With the paper's
+  data a shape row then carries errors of about 10 % and an eigenvalue row
+  about 1 %, so the `m c` shape rows dominate `||b||`.
+- `"uncertainty"`: each row divided by the standard deviation the uncertainty
+  block states, i.e. *whitened*: eigenvalue rows by
+  `sigma_lambda = (2 frequency_pct / 100) / sqrt(3)` and shape rows by
+  `sigma_z = (shape_pct / 100) / sqrt(3)`. The stated imprecision is read as
+  the half-width of a uniform error, as in the paper's noise model (its eqs.
+  11-12: `r` uniform in `[-1, 1]`), whose standard deviation is the half-width
+  over `sqrt(3)`; the eigenvalue imprecision is twice the frequency one. Then
+  `||b||^2` is a chi-square statistic when the model is right.
+
+Pairing: the test modes used are those that pair at the nominal model by MAC
+(optimal assignment, `pair_modes`) above `mac_threshold`; as the model
+changes they are re-paired (same assignment, no threshold) among a window of
+the lowest `n_test + n_extra` elastic model modes, so a mode swap is followed.
+The residual keeps one fixed length, and the jitted functions compile once
+per model size.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._affine import AffineModel
+from ._config import check_x64
+from ._correlation import modal_scale_factor, pair_modes
+from ._errors import InputError
+from ._modal import modal_analysis
+from ._nelson import mode_subset
+from .io._load import sensor_rows
+from .io._measured import MeasuredModes
+
+WEIGHTINGS = ("unit", "uncertainty")
+#: Standard deviation of a uniform error per unit half-width.
+UNIFORM_STD = 1.0 / np.sqrt(3.0)
+#: Transform codes of the correction parameters (see `_correction`).
+PLAIN, RELATIVE, POSITIVE = 0, 1, 2
+SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A")
+
+
+def param_kind(name: str) -> str:
+    """`"mass"`, `"spring"`, a subdomain kind (`EA`, `EI`, `rhoA`, `A`) or `"other"` (matrix models)."""
+    head, _, tail = name.partition(".")
+    if head in ("mass", "spring") and tail:
+        return head
+    kind = name.rsplit(".", 1)[-1]
+    return kind if "." in name and kind in SUBDOMAIN_KINDS else "other"
+
+
+def parameter_references(model: AffineModel) -> np.ndarray:
+    """A natural unit of every parameter, for scaling and for log-scale starting points.
+
+    1 for relative changes (subdomain and matrix-model parameters); for
+    `mass.<node>` the mean diagonal of `M0` at the node's DOFs (kg) and for
+    `spring.<node>.<dof>` the diagonal of `K0` at the DOF (N/m or N m/rad), so
+    that a value of 1 in these units is as large as what the node already has.
+    """
+    K0 = np.asarray(model.K0)
+    M0 = np.asarray(model.M0)
+    rows = np.asarray(model.rows)
+    cols = np.asarray(model.cols)
+    kv, mv = np.asarray(model.k_vals), np.asarray(model.m_vals)
+    refs = np.ones(model.n_params)
+    for j, name in enumerate(model.param_names):
+        kind = param_kind(name)
+        if kind not in ("mass", "spring"):
+            continue
+        diag = rows[j] == cols[j]
+        vals = mv[j] if kind == "mass" else kv[j]
+        d = rows[j][diag & (vals != 0.0)]
+        base = np.diag(M0 if kind == "mass" else K0)[d] if d.size else np.zeros(0)
+        ref = float(np.mean(np.abs(base))) if base.size else 0.0
+        if not ref > 0.0:
+            allm = np.abs(np.diag(M0 if kind == "mass" else K0))
+            ref = float(np.mean(allm[allm > 0])) if np.any(allm > 0) else 1.0
+        refs[j] = ref
+    return refs
+
+
+def row_weights(measured: MeasuredModes, weighting: str) -> tuple[float, float]:
+    """`(w_lambda, w_shape)`: the factors applied to the dimensionless rows (module notes)."""
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
+    if weighting == "unit":
+        return 1.0, 1.0
+    s_lam = 2.0 * measured.frequency_pct / 100.0 * UNIFORM_STD
+    s_z = measured.shape_pct / 100.0 * UNIFORM_STD
+    if not (s_lam > 0.0 and s_z > 0.0):
+        raise InputError(
+            "weighting by the uncertainty needs frequency_pct > 0 and shape_pct > 0",
+            source=measured.source,
+            field="uncertainty",
+        )
+    return 1.0 / s_lam, 1.0 / s_z
+
+
+# ---------------------------------------------------------------------------
+# Jitted residuals (module level, the model an argument: one compilation per shape)
+# ---------------------------------------------------------------------------
+
+
+def _paired(p, model, which, rows, pm):
+    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan")
+    return lam_w[pm], phi_w[rows][:, pm]
+
+
+def _tracked(p, model, which, rows, phi_ref):
+    # Mode tracking: each pair takes the window mode most like its reference
+    # shape in the mass inner product, |phi_ref^T M(p) phi|, so a pair follows
+    # its mode through an eigenvalue crossing instead of its index (the index
+    # jumps to the other mode there and the residual with it).
+    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan")
+    corr = jnp.abs(phi_ref.T @ (model.mass(p) @ jax.lax.stop_gradient(phi_w)))
+    pm = jnp.argmax(corr, axis=1)
+    return lam_w[pm], phi_w[rows][:, pm]
+
+
+def whitened_distance(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use):
+    """The weighted dimensionless distance `b(p)` (measured minus model), shape rows first.
+
+    `phi_ref` `(dof, pair)` are the reference model shapes that the pairs track
+    (see `ModalProblem.jax_args`); `use` `(pair,)` is 1 for a used test mode
+    and 0 for one left out (its rows are zero, so that the shapes stay fixed).
+    """
+    lam, z = _tracked(p, model, which, rows, phi_ref)
+    zs = z_t * modal_scale_factor(z, z_t)[None, :]
+    scale = jnp.max(jnp.abs(z), axis=0)
+    rz = (zs - z) / scale[None, :] * (w_z * use)[None, :]
+    rl = (lam_t - lam) / lam_t * (w_lam * use)
+    return jnp.concatenate([rz.T.ravel(), rl])
+
+
+@eqx.filter_jit
+def _distance_and_jacobian(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use):
+    args = (model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use)
+    b = whitened_distance(p, *args)
+    J = jax.jacfwd(whitened_distance)(p, *args)
+    return b, J
+
+
+@eqx.filter_jit
+def _distance(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use):
+    return whitened_distance(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use)
+
+
+@eqx.filter_jit
+def _raw_and_jacobian(p, model, which, rows, pm):
+    vals = _paired(p, model, which, rows, pm)
+    jac = jax.jacfwd(_paired)(p, model, which, rows, pm)
+    return vals, jac
+
+
+@eqx.filter_jit
+def _window_modes(p, model, which):
+    return mode_subset(model, p, which, on_cluster="nan")
+
+
+# ---------------------------------------------------------------------------
+# The problem: model, data, pairing
+# ---------------------------------------------------------------------------
+
+
+class ModalProblem:
+    """A model and measured modes, paired, with the weighting of the rows.
+
+    **Arguments:**
+
+    - `model`: the `AffineModel` whose parameters are the candidates.
+    - `measured`: the `MeasuredModes` (frequencies, shapes, uncertainty).
+    - `weighting`: `"uncertainty"` (whitened rows, default) or `"unit"`.
+    - `mac_threshold`: smallest MAC for a test mode to be used (at `p0`).
+    - `n_extra`: model modes beyond the number of test modes in the pairing window.
+    - `p0`: the parameters at which the used test modes are chosen (nominal).
+
+    **Attributes:** `test` (used test modes, 0-based), `window` (model mode
+    indices, rigid modes counted), `rows` (sensor DOFs), `n_rows`, `names`,
+    `kinds`, `refs` (see `parameter_references`).
+    """
+
+    def __init__(
+        self,
+        model: AffineModel,
+        measured: MeasuredModes,
+        *,
+        weighting: str = "uncertainty",
+        mac_threshold: float = 0.5,
+        n_extra: int = 6,
+        p0=None,
+        model_source: str | None = None,
+    ):
+        check_x64("ModalProblem")
+        self.model = model
+        self.measured = measured
+        self.weighting = weighting
+        self.w_lam, self.w_z = row_weights(measured, weighting)
+        self.rows = sensor_rows(model, measured.sensors, measured.source, model_source)
+        p0 = np.zeros(model.n_params) if p0 is None else np.asarray(p0, dtype=np.float64)
+        modes = modal_analysis(model, p0, count=measured.n_modes + int(n_extra))
+        self.n_rigid = modes.n_rigid
+        n_el = modes.elastic_eigenvalues.size
+        self.window = tuple(range(self.n_rigid, self.n_rigid + n_el))
+        pairing = pair_modes(
+            measured.shapes,
+            modes.elastic_shapes[self.rows],
+            measured.frequencies_hz,
+            modes.elastic_frequencies_hz,
+            mac_threshold=mac_threshold,
+        )
+        if pairing.n_pairs == 0:
+            raise InputError(
+                f"no measured mode pairs with a model mode at MAC >= {mac_threshold:g}",
+                source=measured.source,
+                field="modes",
+            )
+        self.nominal_pairing = pairing
+        self.test = np.asarray(pairing.test)
+        # All test modes stay in the arrays (unused ones masked), so the jitted
+        # residuals keep one shape per model and data size.
+        n_t = measured.n_modes
+        self._use = np.zeros(n_t)
+        self._use[self.test] = 1.0
+        self.lam_test = (2.0 * np.pi * np.asarray(measured.frequencies_hz)) ** 2
+        self.z_test = np.asarray(measured.shapes)
+        self.names = tuple(model.param_names)
+        self.kinds = tuple(param_kind(n) for n in self.names)
+        self.refs = parameter_references(model)
+        self.n_pairs = int(self.test.size)
+        self.n_slots = n_t
+        self.n_sensors = int(self.rows.size)
+        self.n_rows = self.n_pairs * (self.n_sensors + 1)
+        self._j = dict(
+            rows=jnp.asarray(self.rows),
+            lam_t=jnp.asarray(self.lam_test),
+            z_t=jnp.asarray(self.z_test),
+            use=jnp.asarray(self._use),
+        )
+        self._pairs0 = np.zeros(n_t, dtype=np.int64)
+        self._pairs0[self.test] = np.asarray(pairing.model)
+
+    # -- pairing -----------------------------------------------------------
+    def pair(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """Re-pair the used test modes at `p`: window indices and MACs (optimal assignment).
+
+        Indexed by test mode; unused test modes get window index 0 and MAC 0.
+        """
+        lam_w, phi_w = (np.asarray(a) for a in _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window))
+        z_w = phi_w[self.rows]
+        if not np.all(np.isfinite(z_w)):
+            return self._pairs0.copy(), np.zeros(self.n_slots)
+        pr = pair_modes(self.z_test[:, self.test], z_w, None, None, mac_threshold=0.0)
+        out = np.zeros(self.n_slots, dtype=np.int64)
+        macs = np.zeros(self.n_slots)
+        out[self.test[pr.test]] = pr.model
+        macs[self.test[pr.test]] = pr.mac
+        return out, macs
+
+    @property
+    def nominal_pairs(self) -> np.ndarray:
+        return self._pairs0.copy()
+
+    # -- residuals ---------------------------------------------------------
+    def jax_args(self, pairs, p_ref):
+        """The arguments after `p` of `whitened_distance`, for a residual used in `optimistix`.
+
+        The pairs track the model modes `pairs` (window indices) of the model
+        at `p_ref` (see `_tracked`).
+        """
+        j = self._j
+        _, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
+        phi_ref = phi_w[:, jnp.asarray(pairs)]
+        return (self.model, self.window, j["rows"], phi_ref, j["lam_t"], j["z_t"], self.w_lam, self.w_z, j["use"])
+
+    def distance(self, p, pairs) -> np.ndarray:
+        """The weighted distance `b(p)` (measured minus model) with the model modes `pairs` at `p`."""
+        return np.asarray(_distance(jnp.asarray(p, dtype=jnp.float64), *self.jax_args(pairs, p)))
+
+    def distance_and_sensitivity(self, p, pairs) -> tuple[np.ndarray, np.ndarray]:
+        """`b(p)` and `S = -db/dp` (exact, the MSF's dependence on the model included).
+
+        Rows of unused test modes are zero (they keep the shapes fixed).
+        """
+        b, J = _distance_and_jacobian(jnp.asarray(p, dtype=jnp.float64), *self.jax_args(pairs, p))
+        return np.asarray(b), -np.asarray(J)
+
+    def chi2(self, p, pairs) -> float:
+        b = self.distance(p, pairs)
+        return float(b @ b)
+
+    def paper_system(self, p, pairs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The paper's linear system `S dp = b` (eqs. 5-8) in dimensionless, weighted rows.
+
+        `S` holds the plain derivatives of the model's shapes and eigenvalues
+        (the paper's eq. 8), scaled like the rows of `b` (module notes);
+        `b` uses the MSF-scaled test shapes.
+
+        **Returns:** `(S, b, lam_model, z_model)`.
+        """
+        t = self.test
+        (lam, z), (dlam, dz) = _raw_and_jacobian(
+            jnp.asarray(p, dtype=jnp.float64), self.model, self.window, self._j["rows"], jnp.asarray(np.asarray(pairs)[t])
+        )
+        lam, z, dlam, dz = (np.asarray(a) for a in (lam, z, dlam, dz))
+        z_t, lam_t = self.z_test[:, t], self.lam_test[t]
+        zs = z_t * np.asarray(modal_scale_factor(z, z_t))[None, :]
+        scale = np.max(np.abs(z), axis=0)
+        bz = ((zs - z) / scale[None, :]).T.ravel() * self.w_z
+        bl = (lam_t - lam) / lam_t * self.w_lam
+        Sz = (dz / scale[None, :, None]).transpose(1, 0, 2).reshape(-1, self.model.n_params) * self.w_z
+        Sl = dlam / lam_t[:, None] * self.w_lam
+        return np.concatenate([Sz, Sl]), np.concatenate([bz, bl]), lam, z
+
+    def row_half_widths(self) -> np.ndarray:
+        """Half-widths of the rows of `b` that the uncertainty block states, in the rows' units.
+
+        Shape rows: `shape_pct / 100` (relative to the largest component);
+        eigenvalue rows: `2 frequency_pct / 100`; both times the row weights.
+        """
+        hz = self.measured.shape_pct / 100.0 * self.w_z
+        hl = 2.0 * self.measured.frequency_pct / 100.0 * self.w_lam
+        return np.concatenate([np.full(self.n_pairs * self.n_sensors, hz), np.full(self.n_pairs, hl)])
+
+    def dof(self, k: int) -> int:
+        """Degrees of freedom of the chi-square with `k` fitted parameters (one MSF per mode fitted too)."""
+        return self.n_rows - self.n_pairs - int(k)
+
+    def transform_codes(self, bounds: bool = True) -> np.ndarray:
+        """Per parameter: `PLAIN`, `RELATIVE` (p > -1) or `POSITIVE` (log scale); all `PLAIN` without bounds."""
+        if not bounds:
+            return np.zeros(len(self.names), dtype=np.int64)
+        return np.array(
+            [POSITIVE if k in ("mass", "spring") else RELATIVE if k in SUBDOMAIN_KINDS else PLAIN for k in self.kinds],
+            dtype=np.int64,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class PairInfo:
+    """Which model mode (1-based among the elastic ones) each used test mode is paired with, and the MAC."""
+
+    test: tuple[int, ...]
+    model: tuple[int, ...]
+    mac: tuple[float, ...]
+
+    def to_json(self) -> list[dict]:
+        return [{"test": t, "model": m, "mac": c} for t, m, c in zip(self.test, self.model, self.mac)]
+
+
+def pair_info(problem: ModalProblem, pairs, macs) -> PairInfo:
+    t = problem.test
+    return PairInfo(
+        test=tuple(int(k) + 1 for k in t),
+        model=tuple(int(problem.window[int(i)]) - problem.n_rigid + 1 for i in np.asarray(pairs)[t]),
+        mac=tuple(float(c) for c in np.asarray(macs)[t]),
+    )
