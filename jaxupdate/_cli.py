@@ -1,4 +1,4 @@
-"""The `jaxupdate` command: `modes`, `correlate`, `example`.
+"""The `jaxupdate` command: `modes`, `correlate`, `localize`, `update`, `example`.
 
 Runs outside `jit`, enables float64, and turns every refusal into one line on
 stderr (`jaxupdate: error: file: field: what is wrong`) with exit code 2 (3 for
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import InputError, NumericalError
+from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
 from ._tables import table
 
 
@@ -130,6 +131,139 @@ def cmd_correlate(args) -> int:
     return 0
 
 
+def _kinds(text):
+    return None if text is None else [k.strip() for k in text.split(",") if k.strip()]
+
+
+def _hold_out(text):
+    if text is None:
+        return None
+    if text.strip().lower() == "none":
+        return []
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a comma list of test mode numbers or 'none', got {text!r}") from None
+
+
+def _progress(msg: str) -> None:
+    print(f"jaxupdate: {msg} ...", file=sys.stderr, flush=True)
+
+
+def cmd_localize(args) -> int:
+    from ._localization import localize
+    from .io._load import load_model
+    from .io._measured import read_modes
+
+    inputs = [args.model, args.measured]
+    _check_output(args.json, inputs)
+    model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
+    measured = read_modes(args.measured)
+    _progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
+    result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold)
+    print(result.format_table())
+    if args.json:
+        _write_json(args.json, result.to_json(), inputs)
+    return 0
+
+
+def _check_updated_path(path, model_path, inputs) -> None:
+    _check_output(path, inputs)
+    frame = Path(model_path).suffix.lower() in (".toml", ".json")
+    ok = (".toml", ".json") if frame else (".npz", ".mat")
+    if Path(path).suffix.lower() not in ok:
+        raise InputError(
+            f"the updated {'model file' if frame else 'matrix model'} must end in {' or '.join(ok)}",
+            source=str(path),
+            field="--out",
+        )
+
+
+def _write_updated(result, path, inputs) -> None:
+    from ._updated import updated_matrices, updated_spec
+    from .io._matrix_model import write_matrix_model
+    from .io._model_file import write_model_file
+
+    c = result.correction
+    if result.model.spec is not None:
+        write_model_file(updated_spec(result.model.spec, c.names, c.values), path, inputs)
+        return
+    affine = result.model.affine
+    K, M = updated_matrices(affine, result.p)
+    Kj, Mj = zip(*(affine.influence_dense(j) for j in range(affine.n_params))) if affine.n_params else ((), ())
+    stack = lambda mats: np.stack(mats, axis=2) if mats else np.zeros((affine.n_dof, affine.n_dof, 0))
+    write_matrix_model(path, K, M, stack(Kj), stack(Mj), affine.param_names, affine.dof_labels, inputs)
+
+
+def cmd_update(args) -> int:
+    from ._report import write_report
+    from ._update import report_data, update
+    from .io._load import load_model
+    from .io._measured import read_modes
+
+    inputs = [args.model, args.measured]
+    _check_updated_path(args.out, args.model, inputs)
+    _check_output(args.json, inputs + [args.out])
+    model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
+    measured = read_modes(args.measured)
+    result = update(
+        model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
+        max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress,
+    )
+    _print_update(result, measured)
+    written = []
+    try:
+        if args.report:
+            _progress("writing the report")
+            index = write_report(args.report, report_data(result, measured), inputs)
+            written.append(index)
+        _write_updated(result, args.out, inputs)
+        written.append(Path(args.out))
+        if args.json:
+            _write_json(args.json, result.to_json(measured.sensors), inputs)
+    except BaseException:
+        for w in written:
+            Path(w).unlink(missing_ok=True)
+        raise
+    print(f"updated model: {args.out}")
+    if args.report:
+        print(f"report: {index}")
+    return 0
+
+
+def _print_update(result, measured) -> None:
+    loc = result.localization
+    if loc is not None:
+        print(loc.format_table())
+        print()
+    rows = [[r["name"], f"{r['value']:.6g}", f"{r['std']:.3g}", r["unit"]] for r in result.selected()]
+    c = result.correction
+    print(table(["parameter", "value", "std", "unit"], rows,
+                title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))
+    print()
+    before = {r["test"]: r for r in result.before.pairs}
+    trows = []
+    for r in result.after.pairs:
+        b = before.get(r["test"])
+        trows.append([
+            f"{r['test']}-{r['model']}", "held out" if r["test"] in result.held_out else "used",
+            f"{r['f_test_hz']:.2f}",
+            f"{b['frequency_error_pct']:+.2f}" if b else "-", f"{r['frequency_error_pct']:+.3f}",
+            f"{b['mac']:.4f}" if b else "-", f"{r['mac']:.4f}",
+        ])
+    print(table(["test-model", "use", "f test Hz", "err before %", "err after %", "MAC before", "MAC after"], trows,
+                title="correlation before and after updating"))
+    for t in result.after.unpaired_test:
+        print(f"test mode {t}: no model partner with MAC >= threshold after updating")
+    g = result.gain()
+    for group in ("used", "held_out"):
+        a = g[f"after_{group}"]
+        if a["n_pairs"]:
+            print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
+                  f"{g['before_' + group]['max_abs_frequency_error_pct']:.2f} % -> {a['max_abs_frequency_error_pct']:.3f} %, "
+                  f"smallest MAC {g['before_' + group]['min_mac']:.4f} -> {a['min_mac']:.4f}")
+
+
 def cmd_example(args) -> int:
     from .examples.garteur import garteur_measured, garteur_nominal
     from .io._measured import write_modes_json, write_modes_uff
@@ -173,6 +307,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model-modes", type=_positive_int, default=None, help="model modes to pair from (default: test modes + 6)")
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=cmd_correlate)
+
+    def common(p):
+        p.add_argument("model")
+        p.add_argument("measured")
+        p.add_argument("--method", choices=["stepwise", "subspace", "fuzzy"], default="stepwise",
+                       help="stepwise (default: nonlinear refits, chi-square stop), subspace (the paper's traditional), fuzzy (the paper's)")
+        p.add_argument("--params", metavar="KINDS", help="candidate kinds: comma list of EA, EI, rhoA, A, mass, spring (default EA,EI,rhoA,mass,spring)")
+        p.add_argument("--tol", type=float, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
+        p.add_argument("--max-params", type=_positive_int, default=None)
+        p.add_argument("--mac-threshold", type=_fraction, default=0.5)
+        p.add_argument("--json", metavar="FILE")
+
+    p = sub.add_parser("localize", help="rank correction parameters")
+    common(p)
+    p.set_defaults(func=cmd_localize)
+
+    p = sub.add_parser("update", help="localize, correct, write the updated model and report the gain")
+    common(p)
+    p.add_argument("--out", required=True, metavar="UPDATED", help="the updated model file (never an input)")
+    p.add_argument("--select", choices=["auto", "all"], default="auto", help="all: correct every candidate without localizing")
+    p.add_argument("--hold-out", type=_hold_out, default=None, metavar="MODES",
+                   help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the paired modes)")
+    p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
+    p.set_defaults(func=cmd_update)
 
     p = sub.add_parser("example", help="write a bundled example's model and measured files")
     p.add_argument("name", choices=["garteur"])

@@ -1,0 +1,261 @@
+"""The main job: localize, correct, measure the gain, on used and held-out modes.
+
+`update` chains the steps of the engine:
+
+1. correlate the nominal model with every measured mode;
+2. hold back some paired test modes from the fit (default: the highest
+   quarter of the paired modes, at least one when five or more pair), so that
+   the gain can be judged on data the fit never saw;
+3. localize on the used modes (`localize`, default method `stepwise`), or take
+   every candidate (`select="all"`);
+4. correct the selected parameters by nonlinear least squares (`correct`;
+   the stepwise localization already ends with that fit);
+5. correlate the updated model with every measured mode again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ._correction import CorrectionResult, correct
+from ._errors import InputError
+from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
+from ._workflow import Correlation, correlate
+from .io._load import LoadedModel
+from .io._measured import MeasuredModes
+
+
+@dataclasses.dataclass(frozen=True)
+class UpdateResult:
+    """Everything an update run found, JSON-ready through `to_json`.
+
+    `model` is the candidate model the parameters belong to, `p` its full
+    parameter vector after correction; `used` and `held_out` are 1-based test
+    mode numbers.
+    """
+
+    model: LoadedModel
+    p: np.ndarray
+    localization: LocalizationResult | None
+    correction: CorrectionResult
+    before: Correlation
+    after: Correlation
+    used: list[int]
+    held_out: list[int]
+    method: str
+    time_s: float
+
+    def selected(self) -> list[dict]:
+        c = self.correction
+        return [
+            {"name": n, "value": float(v), "std": float(s), "unit": unit_of(n)}
+            for n, v, s in zip(c.names, c.values, c.std)
+        ]
+
+    def gain(self) -> dict:
+        """Largest |frequency error| and smallest MAC, before and after, on used and held-out modes."""
+        out = {}
+        for when, corr in (("before", self.before), ("after", self.after)):
+            for group, modes in (("used", self.used), ("held_out", self.held_out)):
+                rows = [r for r in corr.pairs if r["test"] in modes]
+                out[f"{when}_{group}"] = {
+                    "n_pairs": len(rows),
+                    "max_abs_frequency_error_pct": max((abs(r["frequency_error_pct"]) for r in rows), default=None),
+                    "min_mac": min((r["mac"] for r in rows), default=None),
+                }
+        return out
+
+    def to_json(self, sensors) -> dict:
+        out = {
+            "selected": self.selected(),
+            "before": self.before.to_json(sensors),
+            "after": self.after.to_json(sensors),
+            "method": self.method,
+            "used_test_modes": self.used,
+            "held_out_test_modes": self.held_out,
+            "gain": self.gain(),
+            "correction": {
+                k: v for k, v in self.correction.to_json().items() if k != "selected"
+            },
+            "time_s": self.time_s,
+        }
+        if self.localization is not None:
+            out["localization"] = self.localization.to_json()
+        return out
+
+
+def unit_of(name: str) -> str:
+    kind = name.split(".", 1)[0]
+    if kind == "mass":
+        return "kg"
+    if kind == "spring":
+        return "N m/rad" if name.endswith(".rz") else "N/m"
+    return "relative change"
+
+
+def default_hold_out(paired_tests: list[int]) -> list[int]:
+    """The highest quarter of the paired test modes (1-based), at least one when five or more pair."""
+    n = len(paired_tests)
+    if n < 5:
+        return []
+    k = max(1, n // 4)
+    return sorted(paired_tests)[-k:]
+
+
+def _resolve_hold_out(hold_out, before: Correlation, n_test: int) -> list[int]:
+    paired = [r["test"] for r in before.pairs]
+    if hold_out is None:
+        return default_hold_out(paired)
+    out = sorted(set(int(h) for h in hold_out))
+    for h in out:
+        if not 1 <= h <= n_test:
+            raise InputError(f"test mode {h} does not exist (1..{n_test})", source="argument", field="--hold-out")
+    if len(set(paired) - set(out)) == 0:
+        raise InputError("no paired test mode is left for the fit", source="argument", field="--hold-out")
+    return out
+
+
+def update(
+    model: LoadedModel,
+    measured: MeasuredModes,
+    *,
+    method: str = DEFAULT_METHOD,
+    kinds=None,
+    select: str = "auto",
+    hold_out=None,
+    tol: float | None = None,
+    max_params: int | None = None,
+    mac_threshold: float = 0.5,
+    progress=None,
+) -> UpdateResult:
+    """Localize and correct `model` against `measured`; correlate before and after.
+
+    **Arguments:**
+
+    - `method`: localization method (`stepwise`, `subspace`, `fuzzy`).
+    - `kinds`: candidate kinds (as `--params`); `None` keeps the parameters
+      the model was loaded with (`load_model`'s default kinds for a frame,
+      every named parameter of a matrix model).
+    - `select`: `"auto"` (localize, then correct what it selected) or `"all"`
+      (correct every candidate, no localization).
+    - `hold_out`: 1-based test modes kept out of the fit; `None` for the
+      default rule (`default_hold_out`), `[]` for none.
+    - `progress`: optional callable taking a one-line message per stage.
+    """
+    t0 = time.perf_counter()
+    say = progress or (lambda msg: None)
+    if select not in ("auto", "all"):
+        raise InputError(f"expected 'auto' or 'all', got {select!r}", source="argument", field="--select")
+    affine, _ = candidate_model(model, kinds)
+    cand = LoadedModel(affine, model.spec, model.source)
+    say("correlating the initial model")
+    before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold)
+    held = _resolve_hold_out(hold_out, before, measured.n_modes)
+    used0 = [k for k in range(measured.n_modes) if k + 1 not in held]
+    data = measured.select(used0)
+    loc = None
+    if select == "all":
+        say(f"correcting all {affine.n_params} candidates")
+        fit = correct(cand, data, "all", mac_threshold=mac_threshold)
+    else:
+        say(f"localizing ({method}) among {affine.n_params} candidates on {len(used0)} test modes")
+        loc = localize(cand, data, method, tol=tol, max_params=max_params, mac_threshold=mac_threshold)
+        if loc.correction is not None:
+            fit = loc.correction
+        else:
+            say(f"correcting the {len(loc.selected)} selected parameters")
+            fit = correct(cand, data, list(loc.selected), mac_threshold=mac_threshold)
+    p = np.asarray(fit.p, dtype=np.float64)
+    say("correlating the updated model")
+    after = correlate(cand, measured, p, mac_threshold=mac_threshold)
+    used = [k + 1 for k in used0]
+    return UpdateResult(
+        model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
+        used=used, held_out=held, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
+    )
+
+
+def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: int = 0, true_names=()):
+    """The `ReportData` of an update run (figures and tables of `write_report`)."""
+    from ._frf import frequency_grid, receptance, scaled_test_shapes
+    from ._report import ReportData
+
+    loc = result.localization
+    path_names = path_values = None
+    label = "criterion"
+    fuzzy_cuts = alphas = None
+    if loc is not None and len(loc.selected):
+        off = 0 if loc.criterion == "average_surface" else 1
+        path_names = list(loc.selected)
+        path_values = np.asarray(loc.path)[off : off + len(loc.selected)]
+        label = {"chi2": "chi-square of the fit", "residual_error": "residual error eps_d", "average_surface": "average surface"}[loc.criterion]
+        if loc.fuzzy:
+            alphas = np.asarray(loc.fuzzy["alphas"])
+            fuzzy_cuts = {
+                n: np.stack([np.asarray(c["lower"]), np.asarray(c["upper"])], axis=1) for n, c in loc.fuzzy["cuts"].items()
+            }
+    # FRF at one sensor, driving point: test (identified modes scaled to the
+    # updated model's paired shapes), initial and updated model.
+    rows = result.after.rows
+    k = int(frf_sensor)
+    f_grid = frequency_grid(1.15 * float(np.max(measured.frequencies_hz)))
+    curves = {}
+    pairs = result.after.pairs
+    if pairs:
+        t = [r["test"] - 1 for r in pairs]
+        m = [r["model"] - 1 for r in pairs]
+        z = scaled_test_shapes(measured.shapes[:, t], result.after.modes.elastic_shapes[rows][:, m])
+        curves["test (identified modes)"] = np.asarray(receptance(measured.frequencies_hz[t], z[k : k + 1], z[k : k + 1], f_grid))[:, 0, 0]
+    for name, corr in (("initial model", result.before), ("updated model", result.after)):
+        phi = corr.modes.elastic_shapes[rows][k : k + 1]
+        curves[name] = np.asarray(receptance(corr.modes.elastic_frequencies_hz, phi, phi, f_grid))[:, 0, 0]
+    node, dof = measured.sensors[k]
+    highlight, nodes = {}, {}
+    for r in result.selected():
+        parts = r["name"].split(".")
+        if parts[0] in ("mass", "spring"):
+            nodes[int(parts[1])] = r["name"]
+        else:
+            highlight[parts[0]] = ", ".join(filter(None, [highlight.get(parts[0]), r["name"]]))
+    g = result.gain()
+    summary = [
+        f"Model {result.model.source}, measured modes {measured.source}: {len(result.used)} test modes used in the fit "
+        f"({', '.join(map(str, result.used))}), {len(result.held_out)} held out ({', '.join(map(str, result.held_out)) or 'none'}).",
+        f"Method: {result.method}; {len(result.correction.names)} parameters corrected; "
+        f"{result.correction.iterations} Levenberg-Marquardt steps; {result.time_s:.1f} s.",
+    ]
+    if loc is not None:
+        summary.append(f"Selection stopped: {loc.stop_reason}.")
+        summary += [f"Warning: {w}" for w in loc.warnings]
+    for group in ("used", "held_out"):
+        b, a = g[f"before_{group}"], g[f"after_{group}"]
+        if b["n_pairs"] and a["n_pairs"]:
+            summary.append(
+                f"{group.replace('_', ' ')} modes: largest frequency error {b['max_abs_frequency_error_pct']:.2f} % -> "
+                f"{a['max_abs_frequency_error_pct']:.2f} %, smallest MAC {b['min_mac']:.4f} -> {a['min_mac']:.4f}."
+            )
+    return ReportData(
+        title=f"jaxupdate: {result.model.source}",
+        summary=summary,
+        selected=result.selected(),
+        before_pairs=result.before.pairs,
+        after_pairs=result.after.pairs,
+        mac_before=result.before.mac_matrix,
+        mac_after=result.after.mac_matrix,
+        held_out=result.held_out,
+        path_names=path_names,
+        path_values=path_values,
+        path_label=label,
+        true_names=set(true_names),
+        fuzzy_cuts=fuzzy_cuts,
+        alphas=alphas,
+        frf_hz=f_grid,
+        frf_curves=curves,
+        frf_title=f"driving-point receptance at sensor {node}:{dof}",
+        spec=result.model.spec,
+        highlight=highlight,
+        highlight_nodes=nodes,
+    )
