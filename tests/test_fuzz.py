@@ -16,13 +16,12 @@ import contextlib
 import copy
 import io
 import json
-import math
 import os
 import signal
 import subprocess
 import sys
+import tomllib
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -310,7 +309,6 @@ def _dump(doc, suffix) -> bytes | None:
 
 # ---------------------------------------------------------------- model files
 
-import tomllib  # noqa: E402
 
 MODEL_BASES = {
     "good": tomllib.loads(GOOD),
