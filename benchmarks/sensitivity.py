@@ -10,18 +10,28 @@ In one process, on the same model (the GARTEUR frame: 222 DOF, free-free,
   matrices);
 - `jacfwd_eigh_s`: S by `jax.jacfwd` through `jnp.linalg.eigh` (jitted);
 - `ours_s`: S by Nelson's method, from parameters to S, the modal solve
-  included (`sensitivity_array`, jitted);
+  included (`sensitivity_array`, jitted, default `solver="auto"`: on CPU the
+  LAPACK subset eigensolve and banded LU on the host through
+  `jax.pure_callback`, the sensor-row (adjoint) form);
+- `ours_jax_s` (extra): the same with `solver="jax"` (pure JAX: full `eigh`,
+  batched dense LU), the accelerator path;
 
-after JIT warm-up, median of repeats. Prints each time and its ratio to one
-eigensolve; `--json FILE` writes them.
+after JIT warm-up, median of repeats. The fast timings (eigensolve, ours,
+ours with the JAX solver) are *interleaved*, one of each per round, so that
+the load of other processes falls on all of them alike. Prints each time and
+its ratio to one eigensolve; `--json FILE` writes them.
 
-    python benchmarks/sensitivity.py [--repeats 30] [--json out.json]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/sensitivity.py [--repeats 100] [--json out.json]
+
+(On a loaded 2-core machine, one BLAS thread makes every timing faster and
+steadier, the baseline's included.)
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -38,6 +48,19 @@ from jaxupdate._sensitivity import sensitivity_array, sensor_indices  # noqa: E4
 from jaxupdate.examples.garteur import garteur_model, garteur_sensors  # noqa: E402
 
 
+def interleaved(fns: dict, repeats: int) -> dict:
+    """Median time of each function, one call of each per round (after a warm-up call)."""
+    for fn in fns.values():
+        fn()
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
 def median_time(fn, repeats: int) -> float:
     fn()  # warm-up (JIT compilation, caches)
     times = []
@@ -51,7 +74,7 @@ def median_time(fn, repeats: int) -> float:
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--modes", type=int, default=9, help="elastic modes (default 9)")
-    ap.add_argument("--repeats", type=int, default=30, help="repeats of the fast timings (default 30)")
+    ap.add_argument("--repeats", type=int, default=100, help="rounds of the fast timings (default 100)")
     ap.add_argument("--fd-repeats", type=int, default=3, help="repeats of the finite differences (default 3)")
     ap.add_argument("--json", metavar="FILE", help="write the timings as JSON")
     args = ap.parse_args(argv)
@@ -66,9 +89,20 @@ def main(argv=None) -> dict:
     if model.massless:
         raise SystemExit("this benchmark expects a model without massless DOFs")
 
-    # one eigensolve: the faster of all modes and the subset 0..top
-    t_all = median_time(lambda: scipy.linalg.eigh(K, M), args.repeats)
-    t_sub = median_time(lambda: scipy.linalg.eigh(K, M, subset_by_index=[0, top]), args.repeats)
+    run = lambda method, solver="auto": jax.block_until_ready(
+        sensitivity_array(model, p, modes, sensors, method, solver=solver)
+    )
+    # one eigensolve (the faster of all modes and the subset 0..top), ours, ours on the JAX solver
+    fast = interleaved(
+        {
+            "all": lambda: scipy.linalg.eigh(K, M),
+            "subset": lambda: scipy.linalg.eigh(K, M, subset_by_index=[0, top]),
+            "ours": lambda: run("nelson"),
+            "ours_jax": lambda: run("nelson", "jax"),
+        },
+        args.repeats,
+    )
+    t_all, t_sub, t_ours, t_ours_jax = fast["all"], fast["subset"], fast["ours"], fast["ours_jax"]
     subset = [0, top] if t_sub <= t_all else None
     eigensolve = min(t_all, t_sub)
 
@@ -93,9 +127,7 @@ def main(argv=None) -> dict:
 
     t_fd = median_time(fd, args.fd_repeats)
 
-    run = lambda method: jax.block_until_ready(sensitivity_array(model, p, modes, sensors, method))
-    t_jac = median_time(lambda: run("jacfwd"), args.repeats)
-    t_ours = median_time(lambda: run("nelson"), args.repeats)
+    t_jac = median_time(lambda: run("jacfwd"), max(5, args.repeats // 10))
 
     S_ours, S_jac, S_fd = np.asarray(run("nelson")), np.asarray(run("jacfwd")), fd()
     agree = float(np.max(np.abs(S_ours - S_jac)) / np.max(np.abs(S_jac)))
@@ -107,6 +139,8 @@ def main(argv=None) -> dict:
         "jacfwd_eigh_s": t_jac,
         "ours_s": t_ours,
         "ours_over_eigensolve": t_ours / eigensolve,
+        "ours_jax_s": t_ours_jax,
+        "ours_jax_over_eigensolve": t_ours_jax / eigensolve,
         "eigensolve_variant": "subset" if subset else "all",
         "eigensolve_all_s": t_all,
         "eigensolve_subset_s": t_sub,
@@ -116,6 +150,8 @@ def main(argv=None) -> dict:
         "n_sensors": len(sensors),
         "max_rel_diff_ours_jacfwd": agree,
         "max_rel_diff_ours_fd": agree_fd,
+        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "load_average": os.getloadavg()[0],
         "machine": f"{platform.machine()} {platform.processor() or ''} ({jax.devices()[0].platform})".strip(),
     }
     print(
@@ -127,6 +163,7 @@ def main(argv=None) -> dict:
         ("fd_s", "S by central FD on scipy"),
         ("jacfwd_eigh_s", "S by jacfwd through eigh"),
         ("ours_s", "S by Nelson (ours)"),
+        ("ours_jax_s", "S by Nelson, solver='jax'"),
     ):
         print(f"{name:35s} {out[key] * 1e3:9.3f} ms   {out[key] / eigensolve:7.1f} x eigensolve")
     print(f"max |S_ours - S_jacfwd| / max |S|: {agree:.2e};  vs FD: {agree_fd:.2e}")

@@ -59,6 +59,26 @@ cluster (so their eigenvector derivatives are refused), and the pinned
 `K - 0 M` is singular when there is more than one. Ask for elastic modes
 (indices counted with the rigid modes included, as in `eigenpairs`).
 
+Solvers (`solver=`, static): `"host"` computes the modes by LAPACK's subset
+eigensolver and solves the pinned systems by a banded (reverse Cuthill-McKee)
+or sparse LU on the host, through `jax.pure_callback` (`_host.py`; JAX on CPU
+has neither a subset `eigh` nor a banded LU); `"jax"` is pure JAX (full
+Cholesky-reduced `eigh`, batched dense LU), for accelerators; `"auto"`
+(default) takes `"host"` on a CPU backend and for sparse models, `"jax"`
+otherwise. The host path knows the modes `0 .. max(which) + CLUSTER_HALF_WIDTH`
+only, and takes the size of the spectrum for the cluster floor from
+`_host.rayleigh_scale` (a lower bound of `lambda_max`); under `vmap` over
+parameters its callbacks run sequentially.
+
+Sensor rows only (`nelson_sensor_rows`, what `S` needs): with `P` the
+pinning projector and `A` the pinned matrix (symmetric, commuting with `P`),
+the sensor components of `v_j = A^-1 P f_j` are `E_s^T v_j = W^T f_j` with
+`W = A^-1 P E_s`, and `phi^T M v_j = u^T f_j` with `u = A^-1 P M phi`: one
+solve with `s + 1` right sides per mode instead of one per parameter, then
+`W^T f_j = -(W^T K_j phi - lambda W^T M_j phi) + dlambda_j W^T M phi`, sparse
+forms in `O(nnz_j (s + 1))` (the adjoint method; e.g. Lee, Kim & Jung, "Adjoint
+method for eigenvector derivatives", or Mottershead, Link & Friswell 2011).
+
 References: Nelson, "Simplified calculation of eigenvector derivatives",
 AIAA J. 14(9), 1976; Fox & Kapoor, "Rates of change of eigenvalues and
 eigenvectors", AIAA J. 6(12), 1968; Mills-Curran, AIAA J. 26(7), 1988; Dailey,
@@ -68,11 +88,15 @@ their associated eigenvectors", J. Vib. Acoust. 118, 1996.
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from . import _host
 from ._affine import AffineModel
 from ._eigen import condensed_eigh
 
@@ -82,6 +106,7 @@ CLUSTER_RTOL = 1e-6
 RIGID_RTOL = 1e-10
 #: Half-width of the window of neighbouring modes searched for a cluster.
 CLUSTER_HALF_WIDTH = 3
+SOLVERS = ("auto", "host", "jax")
 
 _CLUSTER_MESSAGE = (
     "eigenvector derivative of a wanted mode inside a cluster of close or repeated "
@@ -96,17 +121,23 @@ _CLUSTER_MESSAGE = (
 # ---------------------------------------------------------------------------
 
 
-def close_matrix(lam_a, lam_b, lam_all, cluster_rtol: float = CLUSTER_RTOL) -> Bool[Array, "a b"]:
-    """`close[i, j]`: eigenvalue `lam_a[i]` and `lam_b[j]` belong to one cluster."""
-    floor = RIGID_RTOL * jnp.max(jnp.abs(lam_all))
+def close_matrix(lam_a, lam_b, lam_all, cluster_rtol: float = CLUSTER_RTOL, *, scale=None) -> Bool[Array, "a b"]:
+    """`close[i, j]`: eigenvalue `lam_a[i]` and `lam_b[j]` belong to one cluster.
+
+    `scale` is the size of the spectrum (default `max |lam_all|`).
+    """
+    scale = jnp.max(jnp.abs(lam_all)) if scale is None else scale
+    floor = RIGID_RTOL * scale
     a, b = lam_a[:, None], lam_b[None, :]
     return jnp.abs(a - b) <= cluster_rtol * jnp.maximum(jnp.abs(a), jnp.abs(b)) + floor
 
 
-def cluster_flags(lam_all, which: tuple[int, ...], cluster_rtol: float = CLUSTER_RTOL) -> Bool[Array, " mode"]:
+def cluster_flags(
+    lam_all, which: tuple[int, ...], cluster_rtol: float = CLUSTER_RTOL, *, scale=None
+) -> Bool[Array, " mode"]:
     """For each wanted mode, whether another mode is close to it (see the module notes)."""
     w = jnp.asarray(which)
-    close = close_matrix(lam_all[w], lam_all, lam_all, cluster_rtol)
+    close = close_matrix(lam_all[w], lam_all, lam_all, cluster_rtol, scale=scale)
     close = close.at[jnp.arange(len(which)), w].set(False)
     return jnp.any(close, axis=1)
 
@@ -116,7 +147,7 @@ def cluster_flags(lam_all, which: tuple[int, ...], cluster_rtol: float = CLUSTER
 # ---------------------------------------------------------------------------
 
 
-def influence_products(model: AffineModel, phi: Float[Array, "dof mode"]):
+def influence_products(model, phi: Float[Array, "dof mode"]):
     """`K_j phi`, `M_j phi` as `(param, dof, mode)` by segment sums over the COO entries."""
     n_par, n = model.n_params, model.n_dof
     seg = (jnp.arange(n_par)[:, None] * n + model.rows).ravel()
@@ -126,7 +157,7 @@ def influence_products(model: AffineModel, phi: Float[Array, "dof mode"]):
     return kphi.reshape(n_par, n, -1), mphi.reshape(n_par, n, -1)
 
 
-def influence_forms(model: AffineModel, phi_a, phi_b):
+def influence_forms(model, phi_a, phi_b):
     """`phi_a^T K_j phi_b`, `phi_a^T M_j phi_b` as `(param, a, b)`, `O(nnz_j)` each."""
     pa = phi_a[model.rows]  # (param, nnz, a)
     pb = phi_b[model.cols]  # (param, nnz, b)
@@ -135,7 +166,7 @@ def influence_forms(model: AffineModel, phi_a, phi_b):
     return qk, qm
 
 
-def influence_quadratic(model: AffineModel, phi):
+def influence_quadratic(model, phi):
     """`phi^T K_j phi`, `phi^T M_j phi` per mode, `(param, mode)`."""
     pr, pc = phi[model.rows], phi[model.cols]
     qk = jnp.einsum("pe,pem,pem->pm", model.k_vals, pr, pc)
@@ -144,11 +175,109 @@ def influence_quadratic(model: AffineModel, phi):
 
 
 # ---------------------------------------------------------------------------
+# Solver back-ends: the modes, M x, and the pinned solves
+# ---------------------------------------------------------------------------
+
+
+def is_sparse_model(model) -> bool:
+    return getattr(model, "is_sparse", False)
+
+
+def resolve_solver(model, solver: str) -> str:
+    """`"host"` or `"jax"` for `solver` in `SOLVERS` (see the module notes)."""
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    if is_sparse_model(model):
+        if solver == "jax":
+            raise ValueError("solver='jax' needs dense matrices; a sparse model is solved on the host")
+        return "host"
+    if solver == "auto":
+        return "host" if jax.default_backend() == "cpu" else "jax"
+    return solver
+
+
+def _host_parts(model, p):
+    """Arrays that the host needs, and the host-side builder of the problem from them."""
+    if is_sparse_model(model):
+        return model.host_arrays(p), model.host_problem
+    K, M = model.matrices(p)
+    return (K, M), functools.partial(_host.DenseProblem, massless=model.massless)
+
+
+def _sds(shape, like):
+    return jax.ShapeDtypeStruct(shape, like.dtype)
+
+
+def _n_modes(model) -> int:
+    return model.n_dof - len(model.massless)
+
+
+def known_count(model, which) -> int:
+    """How many of the lowest modes the host path computes for `which` (window included)."""
+    return min(max(which) + 1 + CLUSTER_HALF_WIDTH, _n_modes(model))
+
+
+def host_eigs(model, p, count: int):
+    """The lowest `count` eigenpairs on the host: `(lam, phi, scale)`."""
+    args, build = _host_parts(model, p)
+
+    def cb(*a):
+        lam, phi, scale = build(*a).eigs(count)
+        return lam, phi, np.float64(scale)
+
+    shapes = (_sds((count,), p), _sds((model.n_dof, count), p), _sds((), p))
+    return jax.pure_callback(cb, shapes, *args, vmap_method="sequential")
+
+
+def mass_times(model, p, x):
+    """`M(p) x`."""
+    if is_sparse_model(model):
+        return model.mass_times(p, x)
+    return model.mass(p) @ x
+
+
+def _pinned_jax(K, M, lam, pins):
+    n = K.shape[0]
+
+    def pinned(lam_i, k):
+        A = K - lam_i * M
+        e = jnp.arange(n) == k
+        A = jnp.where(e[:, None] | e[None, :], 0.0, A)
+        return A + jnp.diag(e.astype(A.dtype))
+
+    return jax.vmap(pinned)(lam, pins)  # (mode, dof, dof)
+
+
+def pinned_solve(model, p, lam, pins, rhs, solver: str):
+    """`A_i^-1 P_i rhs_i` per mode (pinned `K - lam_i M`; `rhs` `(mode, dof, r)`)."""
+    n = model.n_dof
+    rhs = jnp.where((jnp.arange(n)[None, :] == pins[:, None])[:, :, None], 0.0, rhs)
+    if solver == "jax":
+        K, M = model.matrices(p)
+        return jnp.linalg.solve(_pinned_jax(K, M, lam, pins), rhs)
+    args, build = _host_parts(model, p)
+
+    def cb(lam_, pins_, rhs_, *a):
+        return build(*a).solve_pinned(np.asarray(lam_), np.asarray(pins_), np.asarray(rhs_))
+
+    return jax.pure_callback(cb, _sds(rhs.shape, rhs), lam, pins, rhs, *args, vmap_method="sequential")
+
+
+def known_modes(model, p, which, solver: str):
+    """Modes known to the solver: `(lam_known, phi_known, scale)` (all modes for `"jax"`)."""
+    if solver == "jax":
+        K, M = model.matrices(p)
+        lam_all, phi_all = condensed_eigh(K, M, model.massless)
+        return lam_all, phi_all, jnp.max(jnp.abs(lam_all))
+    return host_eigs(model, p, known_count(model, which))
+
+
+# ---------------------------------------------------------------------------
 # Eigenvalue derivatives (simple and clustered)
 # ---------------------------------------------------------------------------
 
 
-def _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol):
+def _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale=None):
     """Adjacent-basis eigenvalue derivatives `(param, mode)` of every wanted mode.
 
     For wanted mode `i` a window of `2h + 1` neighbouring modes is taken; the
@@ -165,7 +294,8 @@ def _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol
     valid = (win >= 0) & (win < n_modes)
     win_c = jnp.clip(win, 0, n_modes - 1)
     lam_w = lam_all[w]
-    member = valid & close_matrix(lam_w, lam_all, lam_all, cluster_rtol)[jnp.arange(len(which))[:, None], win_c]
+    close = close_matrix(lam_w, lam_all, lam_all, cluster_rtol, scale=scale)
+    member = valid & close[jnp.arange(len(which))[:, None], win_c]
 
     def one_mode(win_i, member_i, lam_i):
         phi_w = phi_all[:, win_i]
@@ -181,28 +311,51 @@ def _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol
     return jax.vmap(one_mode, out_axes=1)(win_c, member, lam_w)
 
 
+def eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale=None):
+    """`(dlam, dlam_simple, flags)`: `(param, mode)` adjacent-basis and Fox-Kapoor derivatives."""
+    w = jnp.asarray(which)
+    lam, phi = lam_all[w], phi_all[:, w]
+    flags = cluster_flags(lam_all, which, cluster_rtol, scale=scale)
+    qk, qm = influence_quadratic(model, phi)  # (param, mode)
+    dlam_simple = qk - lam[None, :] * qm
+    dlam = jax.lax.cond(
+        jnp.any(flags),
+        lambda: jnp.where(
+            flags[None, :],
+            _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale),
+            dlam_simple,
+        ),
+        lambda: dlam_simple,
+    )
+    return dlam, dlam_simple, qm, flags
+
+
 # ---------------------------------------------------------------------------
 # Nelson's method
 # ---------------------------------------------------------------------------
 
 
 def nelson_jacobian(
-    model: AffineModel,
-    K: Float[Array, "dof dof"],
-    M: Float[Array, "dof dof"],
+    model,
+    p,
     lam_all: Float[Array, " all"],
     phi_all: Float[Array, "dof all"],
     which: tuple[int, ...],
     cluster_rtol: float = CLUSTER_RTOL,
+    *,
+    scale=None,
+    solver: str = "jax",
 ):
     """Derivatives of the wanted modes with respect to every parameter.
 
     **Arguments:**
 
-    - `model`: the affine model (its COO influence matrices are used).
-    - `K`, `M`: `K(p)`, `M(p)`; `lam_all`, `phi_all`: all eigenpairs at `p`.
+    - `model`: the affine model (its COO influence matrices are used); `p`: the parameters.
+    - `lam_all`, `phi_all`: the known eigenpairs at `p` (all, or the lowest ones).
     - `which`: static tuple of wanted mode indices (rigid modes counted).
-    - `cluster_rtol`: relative tolerance of the cluster test.
+    - `cluster_rtol`: relative tolerance of the cluster test; `scale`: the
+      size of the spectrum (default `max |lam_all|`).
+    - `solver`: `"host"` or `"jax"` (see the module notes).
 
     **Returns:** `(dlam, dphi, flags)`: `(mode, param)`, `(dof, mode, param)`
     and the `(mode,)` cluster flags. Eigenvector derivatives of flagged modes
@@ -210,41 +363,108 @@ def nelson_jacobian(
     """
     w = jnp.asarray(which)
     lam, phi = lam_all[w], phi_all[:, w]
-    n = K.shape[0]
-    flags = cluster_flags(lam_all, which, cluster_rtol)
-
+    dlam, dlam_simple, qm, flags = eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale)
     kphi, mphi = influence_products(model, phi)  # (param, dof, mode)
-    qk, qm = influence_quadratic(model, phi)  # (param, mode)
-    dlam_simple = qk - lam[None, :] * qm
-    dlam = jax.lax.cond(
-        jnp.any(flags),
-        lambda: jnp.where(
-            flags[None, :],
-            _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol),
-            dlam_simple,
-        ),
-        lambda: dlam_simple,
-    )
-
-    Mphi = M @ phi  # (dof, mode)
+    Mphi = mass_times(model, p, phi)  # (dof, mode)
     # f_j = -(K_j - lam M_j - dlam_j M) phi, per mode: (mode, dof, param)
     f = -(kphi - lam[None, None, :] * mphi - dlam_simple[:, None, :] * Mphi[None])
     f = jnp.transpose(f, (2, 1, 0))
-    pin = jnp.argmax(jnp.abs(phi), axis=0)  # (mode,)
-
-    def pinned(lam_i, k):
-        A = K - lam_i * M
-        e = jnp.arange(n) == k
-        A = jnp.where(e[:, None] | e[None, :], 0.0, A)
-        return A + jnp.diag(e.astype(A.dtype))
-
-    A = jax.vmap(pinned)(lam, pin)  # (mode, dof, dof)
-    f = jnp.where((jnp.arange(n)[None, :] == pin[:, None])[:, :, None], 0.0, f)
-    v = jnp.linalg.solve(A, f)  # (mode, dof, param)
+    pins = jnp.argmax(jnp.abs(phi), axis=0)  # (mode,)
+    v = pinned_solve(model, p, lam, pins, f, solver)  # (mode, dof, param)
     c = -jnp.einsum("nm,mnp->mp", Mphi, v) - 0.5 * qm.T  # (mode, param)
     dphi = v + c[:, None, :] * phi.T[:, :, None]
     dphi = jnp.where(flags[:, None, None], jnp.nan, dphi)
     return dlam.T, jnp.transpose(dphi, (1, 0, 2)), flags
+
+
+def nelson_sensor_rows(model, p, which: tuple[int, ...], sensors: tuple[int, ...], cluster_rtol=CLUSTER_RTOL,
+                       solver: str = "host"):
+    """Nelson's derivatives at the sensor DOFs only, by the adjoint form (module notes).
+
+    **Returns:** `(lam, phi_s, dlam, dphi_s, flags, lam_known, scale)`:
+    `(mode,)`, `(sensor, mode)`, `(mode, param)`, `(sensor, mode, param)`,
+    `(mode,)`, the known eigenvalues and the size of the spectrum.
+    """
+    w = jnp.asarray(which)
+    s = jnp.asarray(sensors)
+    ns, n = len(sensors), model.n_dof
+    if solver == "jax":
+        lam_k, phi_k, scale = known_modes(model, p, which, "jax")
+        phi = phi_k[:, w]
+        pins = jnp.argmax(jnp.abs(phi), axis=0)
+        Mphi = mass_times(model, p, phi)
+        E = jnp.zeros((n, ns), p.dtype).at[s, jnp.arange(ns)].set(1.0)
+        rhs = jnp.concatenate([jnp.broadcast_to(E, (len(which), n, ns)), Mphi.T[:, :, None]], axis=2)
+        W = pinned_solve(model, p, lam_k[w], pins, rhs, "jax")
+    else:
+        args, build = _host_parts(model, p)
+        count = known_count(model, which)
+        wh, sh = np.asarray(which), np.asarray(sensors)
+
+        def cb(*a):
+            return _host.modes_and_adjoint(build(*a), count, wh, sh)
+
+        shapes = (_sds((count,), p), _sds((n, count), p), _sds((), p), _sds((len(which), n, ns + 1), p))
+        lam_k, phi_k, scale, W = jax.pure_callback(cb, shapes, *args, vmap_method="sequential")
+    return sensor_rows_from(model, p, which, sensors, cluster_rtol, lam_k, phi_k, scale, W)
+
+
+def host_sensor_parts(model, p, which: tuple[int, ...], sensors: tuple[int, ...]):
+    """The host part of `nelson_sensor_rows` called directly, for concrete `model` and `p`.
+
+    Outside `jit` this skips the callback's round trip between threads (on a
+    loaded machine, each hand-over costs a scheduling delay).
+    """
+    if is_sparse_model(model):
+        problem = model.host_problem(*(np.asarray(a) for a in model.host_arrays(jnp.asarray(p))))
+    else:
+        pn = np.asarray(p, dtype=np.float64)
+        n = model.n_dof
+        idx = (np.asarray(model.rows) * n + np.asarray(model.cols)).ravel()
+        K = np.array(model.K0, dtype=np.float64)
+        M = np.array(model.M0, dtype=np.float64)
+        K.ravel()[:] += np.bincount(idx, (pn[:, None] * np.asarray(model.k_vals)).ravel(), minlength=n * n)
+        M.ravel()[:] += np.bincount(idx, (pn[:, None] * np.asarray(model.m_vals)).ravel(), minlength=n * n)
+        problem = _host.DenseProblem(K, M, model.massless)
+    return _host.modes_and_adjoint(problem, known_count(model, which), np.asarray(which), np.asarray(sensors))
+
+
+def sensor_rows_from(model, p, which, sensors, cluster_rtol, lam_k, phi_k, scale, W):
+    """The JAX part of `nelson_sensor_rows`, from the known modes and the adjoint solutions `W`."""
+    w = jnp.asarray(which)
+    s = jnp.asarray(sensors)
+    ns = len(sensors)
+    phi = phi_k[:, w]
+    Mphi = mass_times(model, p, phi)
+    lam = lam_k[w]
+    dlam, dlam_simple, qm, flags = eigenvalue_derivatives(model, lam_k, phi_k, which, cluster_rtol, scale)
+    phi_s = phi[s]
+
+    n_par, n = model.n_params, model.n_dof
+    # dense (param, dof) scatter + matmul while it is small, else a gather over the COO entries
+    dense_forms = n_par * n <= 2**20
+    pidx = jnp.broadcast_to(jnp.arange(n_par)[:, None], model.rows.shape)
+
+    def one_mode(args):
+        W_i, phi_i, Mphi_i, lam_i, dl_i, qm_i, phis_i = args
+        # W^T (K_j - lam M_j) phi: (param, s + 1)
+        g = (model.k_vals - lam_i * model.m_vals) * phi_i[model.cols]
+        if dense_forms:
+            G = jnp.zeros((n_par, n), g.dtype).at[pidx, model.rows].add(g)
+            wkp = G @ W_i
+        else:
+            Wg = jnp.take(W_i, model.rows.ravel(), axis=0).reshape(*model.rows.shape, ns + 1)
+            wkp = jnp.einsum("pe,per->pr", g, Wg)
+        wf = -wkp + dl_i[:, None] * (W_i.T @ Mphi_i)[None, :]  # W^T f_j
+        c = -wf[:, ns] - 0.5 * qm_i  # (param,)
+        return wf[:, :ns] + c[:, None] * phis_i[None, :]  # (param, sensor)
+
+    xs = (W, phi.T, Mphi.T, lam, dlam_simple.T, qm.T, phi_s.T)
+    work = (n_par * n if dense_forms else model.rows.size) * (ns + 1)
+    batch = len(which) if work * len(which) <= 2**24 else max(1, 2**24 // max(work, 1))
+    dphi_s = jax.lax.map(one_mode, xs, batch_size=min(batch, len(which)))  # (mode, param, sensor)
+    dphi_s = jnp.where(flags[:, None, None], jnp.nan, dphi_s)
+    return lam, phi_s, dlam.T, jnp.transpose(dphi_s, (2, 0, 1)), flags, lam_k, scale
 
 
 # ---------------------------------------------------------------------------
@@ -252,39 +472,37 @@ def nelson_jacobian(
 # ---------------------------------------------------------------------------
 
 
-def _all_modes(model: AffineModel, p):
-    K, M = model.matrices(p)
-    lam_all, phi_all = condensed_eigh(K, M, model.massless)
-    return K, M, lam_all, phi_all
-
-
 # Jitted cores, so that eager `jax.jacfwd(mode_subset)` runs compiled code.
 @eqx.filter_jit
-def _primal_core(model, p, which):
-    _, _, lam_all, phi_all = _all_modes(model, p)
+def _primal_core(model, p, which, solver):
     w = jnp.asarray(which)
+    if solver == "jax":
+        lam_all, phi_all, _ = known_modes(model, p, which, "jax")
+    else:
+        lam_all, phi_all, _ = host_eigs(model, p, max(which) + 1)
     return lam_all[w], phi_all[:, w]
 
 
 @eqx.filter_jit
-def _rule_core(model, p, which, cluster_rtol):
-    K, M, lam_all, phi_all = _all_modes(model, p)
-    dlam, dphi, flags = nelson_jacobian(model, K, M, lam_all, phi_all, which, cluster_rtol)
+def _rule_core(model, p, which, cluster_rtol, solver):
+    lam_all, phi_all, scale = known_modes(model, p, which, solver)
+    dlam, dphi, flags = nelson_jacobian(model, p, lam_all, phi_all, which, cluster_rtol, scale=scale, solver=solver)
     w = jnp.asarray(which)
-    return lam_all[w], phi_all[:, w], dlam, dphi, flags
+    return lam_all[w], phi_all[:, w], dlam, dphi, flags, lam_all, scale
 
 
 @eqx.filter_custom_jvp
-def _mode_subset(model, p, *, which, cluster_rtol, on_cluster):
-    return _primal_core(model, p, which)
+def _mode_subset(model, p, *, which, cluster_rtol, on_cluster, solver):
+    return _primal_core(model, p, which, solver)
 
 
 @_mode_subset.def_jvp
-def _mode_subset_jvp(primals, tangents, *, which, cluster_rtol, on_cluster):
+def _mode_subset_jvp(primals, tangents, *, which, cluster_rtol, on_cluster, solver):
     # Nelson's method (see the module docstring for the derivation). The
     # derivatives with respect to all parameters are formed from the primal
     # factorizations only, then contracted with the tangent: under `jacfwd`
-    # (a vmap over basis tangents) they are computed once, not per column.
+    # (a vmap over basis tangents) they are computed once, not per column,
+    # and the rule stays linear in the tangent, so reverse mode works too.
     model, p = primals
     t_model, t_p = tangents
     if jax.tree_util.tree_leaves(t_model):
@@ -293,8 +511,8 @@ def _mode_subset_jvp(primals, tangents, *, which, cluster_rtol, on_cluster):
             "make a changing part of the model a parameter of the AffineModel"
         )
     if t_p is None:
-        return _primal_core(model, p, which), (None, None)
-    lam, phi, dlam, dphi, flags = _rule_core(model, p, which, cluster_rtol)
+        return _primal_core(model, p, which, solver), (None, None)
+    lam, phi, dlam, dphi, flags, _, _ = _rule_core(model, p, which, cluster_rtol, solver)
     out = (lam, phi)
     if on_cluster == "raise":
         dphi = eqx.error_if(dphi, jnp.any(flags), _CLUSTER_MESSAGE)
@@ -308,18 +526,21 @@ def mode_subset(
     *,
     cluster_rtol: float = CLUSTER_RTOL,
     on_cluster: str = "raise",
+    solver: str = "auto",
 ) -> tuple[Float[Array, " mode"], Float[Array, "dof mode"]]:
     r"""Eigenpairs `which` of $K(p)\phi = \lambda M(p)\phi$, differentiated by Nelson's method.
 
     **Arguments:**
 
-    - `model`: an `AffineModel` (not differentiated).
+    - `model`: an `AffineModel` or a `SparseAffineModel` (not differentiated).
     - `p`: `(param,)` parameters (differentiated).
     - `which`: mode indices, counted with the rigid-body modes included as in
       `eigenpairs`; elastic modes only (see the module notes).
     - `cluster_rtol`: relative gap under which eigenvalues count as a cluster.
     - `on_cluster`: `"raise"` (eigenvector derivatives of clustered modes raise
       at run time when used) or `"nan"` (they are NaN; see `cluster_flags`).
+    - `solver`: `"auto"`, `"host"` (scipy subset eigensolve and banded/sparse
+      LU through `jax.pure_callback`) or `"jax"` (pure JAX, for accelerators).
 
     **Returns:** `(lam, phi)`, `(mode,)` and mass-normalized `(dof, mode)`
     (largest component positive). `jax.jacfwd` of any function of them uses
@@ -329,14 +550,15 @@ def mode_subset(
     which = _check_which(model, which)
     if on_cluster not in ("raise", "nan"):
         raise ValueError(f"on_cluster must be 'raise' or 'nan', got {on_cluster!r}")
-    return _mode_subset(model, p, which=which, cluster_rtol=float(cluster_rtol), on_cluster=on_cluster)
+    solver = resolve_solver(model, solver)
+    return _mode_subset(model, p, which=which, cluster_rtol=float(cluster_rtol), on_cluster=on_cluster, solver=solver)
 
 
-def _check_which(model: AffineModel, which) -> tuple[int, ...]:
+def _check_which(model, which) -> tuple[int, ...]:
     if isinstance(which, int):
         which = (which,)
     which = tuple(int(i) for i in which)
-    n_modes = model.n_dof - len(model.massless)
+    n_modes = _n_modes(model)
     if not which:
         raise ValueError("which: at least one mode is needed")
     if any(i < 0 or i >= n_modes for i in which):
@@ -346,16 +568,15 @@ def _check_which(model: AffineModel, which) -> tuple[int, ...]:
     return which
 
 
-@eqx.filter_jit
-def mode_derivatives(model: AffineModel, p, which: tuple[int, ...], cluster_rtol: float = CLUSTER_RTOL):
+def mode_derivatives(
+    model, p, which: tuple[int, ...], cluster_rtol: float = CLUSTER_RTOL, solver: str = "auto"
+):
     """All of Nelson's derivatives at `p` in one jitted call.
 
-    **Returns:** `(lam, phi, dlam, dphi, flags, lam_all)`: the wanted
+    **Returns:** `(lam, phi, dlam, dphi, flags, lam_known)`: the wanted
     eigenpairs, their derivatives `(mode, param)` and `(dof, mode, param)`
-    (NaN eigenvector derivatives in clusters), the cluster flags and all
-    eigenvalues (for reports).
+    (NaN eigenvector derivatives in clusters), the cluster flags and the
+    eigenvalues the solver knows (all for `"jax"`, the lowest ones for `"host"`).
     """
-    K, M, lam_all, phi_all = _all_modes(model, p)
-    dlam, dphi, flags = nelson_jacobian(model, K, M, lam_all, phi_all, which, cluster_rtol)
-    w = jnp.asarray(which)
-    return lam_all[w], phi_all[:, w], dlam, dphi, flags, lam_all
+    solver = resolve_solver(model, solver)
+    return _rule_core(model, p, tuple(which), float(cluster_rtol), solver)[:6]

@@ -73,7 +73,10 @@ from ._nelson import (
     cluster_flags,
     influence_products,
     influence_quadratic,
-    mode_derivatives,
+    host_sensor_parts,
+    nelson_sensor_rows,
+    resolve_solver,
+    sensor_rows_from,
 )
 
 METHODS = ("nelson", "jacfwd", "modal", "fd")
@@ -163,11 +166,23 @@ def residual_vector(eigenvalues, shapes, measured_eigenvalues, measured_shapes, 
 # ---------------------------------------------------------------------------
 
 
+def _nelson_blocks(model, p, which, sensors, cluster_rtol, solver="host"):
+    if solver == "host" and _concrete(model, p):
+        parts = host_sensor_parts(model, p, which, sensors)
+        return _sensor_rows_jit(model, p, which, sensors, cluster_rtol, *parts)
+    return _nelson_blocks_jit(model, p, which, sensors, cluster_rtol, solver)
+
+
+def _concrete(*trees) -> bool:
+    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
+
+
+_sensor_rows_jit = eqx.filter_jit(sensor_rows_from)
+
+
 @eqx.filter_jit
-def _nelson_blocks(model, p, which, sensors, cluster_rtol):
-    lam, phi, dlam, dphi, flags, lam_all = mode_derivatives(model, p, which, cluster_rtol)
-    s = jnp.asarray(sensors)
-    return lam, phi[s], dlam, dphi[s], flags, lam_all
+def _nelson_blocks_jit(model, p, which, sensors, cluster_rtol, solver):
+    return nelson_sensor_rows(model, p, which, sensors, cluster_rtol, solver)
 
 
 def _plain_modes(model, p, which):
@@ -188,7 +203,7 @@ def _jacfwd_blocks(model, p, which, sensors, cluster_rtol):
     dlam, dphi_s = jax.jacfwd(at_sensors)(p)
     lam_all = condensed_eigh(*model.matrices(p), model.massless)[0]
     flags = cluster_flags(lam_all, which, cluster_rtol)
-    return lam, phi_s, dlam, dphi_s, flags, lam_all
+    return lam, phi_s, dlam, dphi_s, flags, lam_all, jnp.max(jnp.abs(lam_all))
 
 
 @eqx.filter_jit
@@ -219,7 +234,7 @@ def _modal_blocks(model, p, which, sensors, cluster_rtol):
         dphi = dphi.at[mi].add(-corr)
     dphi = jnp.where(flags[None, :, None], jnp.nan, dphi)
     s = jnp.asarray(sensors)
-    return lam, phi[s], dlam.T, dphi[s], flags, lam_all
+    return lam, phi[s], dlam.T, dphi[s], flags, lam_all, jnp.max(jnp.abs(lam_all))
 
 
 def _fd_blocks(model, p, which, sensors, cluster_rtol, step=1e-4):
@@ -239,7 +254,7 @@ def _fd_blocks(model, p, which, sensors, cluster_rtol, step=1e-4):
         dlam[:, j] = (lp[w] - lm[w]) / (2 * step)
         dphi[:, :, j] = (fp[np.ix_(s, w)] - fm[np.ix_(s, w)]) / (2 * step)
     flags = np.asarray(cluster_flags(jnp.asarray(lam_all), which, cluster_rtol))
-    return lam_all[w], phi_all[np.ix_(s, w)], dlam, dphi, flags, lam_all
+    return lam_all[w], phi_all[np.ix_(s, w)], dlam, dphi, flags, lam_all, np.max(np.abs(lam_all))
 
 
 def scipy_modes(model: AffineModel, p=None, subset: tuple[int, int] | None = None):
@@ -278,18 +293,46 @@ def stack_rows(dlam, dphi_s):
 
 
 @eqx.filter_jit
-def sensitivity_array(model: AffineModel, p, modes: tuple[int, ...], sensors: tuple[int, ...], method: str = "nelson"):
+def _sensor_S_jit(model, p, modes, sensors, cluster_rtol, *parts):
+    _, _, dlam, dphi_s, _, _, _ = sensor_rows_from(model, p, modes, sensors, cluster_rtol, *parts)
+    return stack_rows(dlam, dphi_s)
+
+
+def sensitivity_array(
+    model: AffineModel,
+    p,
+    modes: tuple[int, ...],
+    sensors: tuple[int, ...],
+    method: str = "nelson",
+    *,
+    solver: str = "auto",
+):
     """`S` alone, jitted from `p` (the hot path of localization and correction).
 
     **Arguments:** as `sensitivity_matrix`, but `modes` and `sensors` are static
-    tuples of indices and `method` is `"nelson"`, `"jacfwd"` or `"modal"`.
-    No cluster checks: clustered shape rows are NaN (see `sensitivity_matrix`).
+    tuples of indices and `method` is `"nelson"`, `"jacfwd"` or `"modal"`;
+    `solver` as in `mode_subset` (`"nelson"` only). No cluster checks:
+    clustered shape rows are NaN (see `sensitivity_matrix`). Works under
+    `jax.vmap` over `p` (see `batched_sensitivity`).
 
     **Returns:** `(mode * (sensor + 1), param)`, rows as in the module notes.
     """
     if method not in ("nelson", "jacfwd", "modal"):
         raise ValueError(f"method must be 'nelson', 'jacfwd' or 'modal' inside jit, got {method!r}")
-    _, _, dlam, dphi_s, _, _ = _BLOCKS[method](model, p, modes, sensors, CLUSTER_RTOL)
+    solver = resolve_solver(model, solver)
+    if getattr(model, "is_sparse", False) and method != "nelson":
+        raise ValueError(f"method {method!r} needs dense matrices; a sparse model supports 'nelson' only")
+    modes, sensors = tuple(modes), tuple(sensors)
+    if method == "nelson" and solver == "host" and _concrete(model, p):
+        parts = host_sensor_parts(model, p, modes, sensors)
+        return _sensor_S_jit(model, p, modes, sensors, CLUSTER_RTOL, *parts)
+    return _sensitivity_array(model, p, modes, sensors, method, solver)
+
+
+@eqx.filter_jit
+def _sensitivity_array(model, p, modes, sensors, method, solver):
+    extra = {"solver": solver} if method == "nelson" else {}
+    _, _, dlam, dphi_s, _, _, _ = _BLOCKS[method](model, p, modes, sensors, CLUSTER_RTOL, **extra)
     return stack_rows(dlam, dphi_s)
 
 
@@ -328,6 +371,7 @@ def sensitivity_matrix(
     cluster_rtol: float = CLUSTER_RTOL,
     throw: bool = True,
     fd_step: float = 1e-4,
+    solver: str = "auto",
 ) -> SensitivityMatrix:
     r"""The sensitivity matrix `S` of the paper's eq. 8 at parameters `p`.
 
@@ -341,6 +385,8 @@ def sensitivity_matrix(
     - `throw`: raise `NumericalError` when a wanted mode is in a cluster;
       otherwise warn and return `result="cluster"` with NaN shape rows there.
     - `fd_step`: the step of `method="fd"` (central differences in `p`).
+    - `solver`: for `"nelson"`, as in `mode_subset` (`"auto"`: LAPACK subset
+      eigensolve and banded/sparse LU on the host on a CPU backend).
 
     **Returns:** a `SensitivityMatrix`: `S` of shape
     `(len(modes) * (len(sensors) + 1), n_params)`, shape rows first.
@@ -353,16 +399,22 @@ def sensitivity_matrix(
     p = jnp.zeros(model.n_params) if p is None else jnp.asarray(p, dtype=jnp.float64)
     if p.shape != (model.n_params,):
         raise ValueError(f"p: expected shape ({model.n_params},), got {p.shape}")
+    if getattr(model, "is_sparse", False) and method != "nelson":
+        raise ValueError(f"method {method!r} needs dense matrices; a sparse model supports 'nelson' only")
     extra = {"step": float(fd_step)} if method == "fd" else {}
-    lam, phi_s, dlam, dphi_s, flags, lam_all = (
+    if method == "nelson":
+        extra = {"solver": resolve_solver(model, solver)}
+    lam, phi_s, dlam, dphi_s, flags, lam_all, scale = (
         np.asarray(a) for a in _BLOCKS[method](model, p, which, sens, float(cluster_rtol), **extra)
     )
-    scale = max(float(np.max(np.abs(lam_all))), np.finfo(float).tiny)
+    scale = max(float(scale), np.finfo(float).tiny)
     n_rigid = int(np.sum(lam_all < RIGID_RTOL * scale))
     rigid = [i for i in which if i < n_rigid]
     if rigid:
         raise ValueError(f"modes: {rigid} are rigid-body modes (the model has {n_rigid}); ask for elastic modes")
-    close = np.asarray(close_matrix(jnp.asarray(lam), jnp.asarray(lam_all), jnp.asarray(lam_all), cluster_rtol))
+    close = np.asarray(
+        close_matrix(jnp.asarray(lam), jnp.asarray(lam_all), jnp.asarray(lam_all), cluster_rtol, scale=scale)
+    )
     clusters = tuple(sorted({tuple(int(j) for j in np.nonzero(close[a])[0]) for a in range(len(which)) if flags[a]}))
     others = np.abs(lam[:, None] - lam_all[None, :])
     others[np.arange(len(which)), list(which)] = np.inf

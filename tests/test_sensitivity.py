@@ -332,7 +332,8 @@ def test_repeated_modes_diagnosed(cross):
     # the modal method agrees with Nelson's adjacent basis
     with pytest.warns(RuntimeWarning, match="cluster"):
         rm = sensitivity_matrix(model, None, modes, sensors, "modal", throw=False)
-    np.testing.assert_allclose(rm.eigenvalue_rows, r.eigenvalue_rows, rtol=1e-9)
+    scale = np.abs(r.eigenvalue_rows).max()
+    np.testing.assert_allclose(rm.eigenvalue_rows, r.eigenvalue_rows, rtol=1e-9, atol=1e-13 * scale)
     # a mode outside the cluster is unaffected in the same call
     r2 = sensitivity_matrix(model, None, (i + 2,), sensors)
     assert r2.result == "ok" and np.all(np.isfinite(r2.S))
