@@ -85,8 +85,12 @@ def multibay_frame(bays: int = 2, storeys: int = 2, n_per: int = 3, *, pinned: b
     )
 
 
-def simulate(spec, truth: dict, seed: int, *, n_modes: int = 8, eig_pct: float = 1.0, shape_pct: float = 10.0):
-    """Measured modes of the frame with the hidden `truth` parameters, the paper's noise, a matching uncertainty block."""
+def simulate(spec, truth: dict, seed: int, *, n_modes: int = 8, eig_pct: float = 1.0, shape_pct: float = 10.0,
+             stated: tuple[float, float] | None = None):
+    """Measured modes of the frame with the hidden `truth` parameters, the paper's noise, a matching uncertainty block.
+
+    `stated` overrides the uncertainty block `(frequency_pct, shape_pct)` (e.g. for noise-free data).
+    """
     names = list(truth)
     model = frame_affine_model(spec, params=names)
     modes = modal_analysis(model, np.array([truth[n] for n in names]), count=n_modes)
@@ -94,9 +98,8 @@ def simulate(spec, truth: dict, seed: int, *, n_modes: int = 8, eig_pct: float =
     rows = [model.dof_index(f"{n}:{d}") for n, d in sensors]
     rng = np.random.default_rng(seed)
     f, z = add_noise(modes.elastic_frequencies_hz, modes.elastic_shapes[rows], eig_pct, shape_pct, rng)
-    return MeasuredModes(
-        sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=eig_pct / 2.0, shape_pct=shape_pct
-    )
+    fp, sp = (eig_pct / 2.0, shape_pct) if stated is None else stated
+    return MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=fp, shape_pct=sp)
 
 
 @pytest.fixture(scope="module")
@@ -202,8 +205,12 @@ def test_best_subspace_is_column_scale_invariant_and_finds_planted_columns():
     assert len(order3) == 5 and stop3 == 2 and order3[:2] == order
 
 
-def _fd_localizer(affine, measured, max_params=4, h=1e-6):
-    """An independent best-subspace localizer: scipy eigh, central differences, numpy OLS."""
+def _fd_localizer(affine, measured, max_params=4):
+    """An independent best-subspace localizer: scipy eigh, central differences, numpy OLS.
+
+    Steps: 1e-4 for relative changes, 1e-2 kg for a point mass (a step far
+    below the node's mass drowns the difference in the eigensolver's round-off).
+    """
     sens = [affine.dof_index(f"{n}:{d}") for n, d in measured.sensors]
     K0, M0 = (np.asarray(a) for a in affine.matrices())
     infl = [affine.influence_dense(j) for j in range(affine.n_params)]
@@ -220,7 +227,8 @@ def _fd_localizer(affine, measured, max_params=4, h=1e-6):
     pairs = [int(np.argmax(macs[t])) for t in range(zt.shape[1])]
     keep = [t for t in range(zt.shape[1]) if macs[t, pairs[t]] >= 0.5]
     cols = []
-    for Kj, Mj in infl:
+    for name, (Kj, Mj) in zip(affine.param_names, infl):
+        h = 1e-2 if name.startswith("mass.") else 1e-4
         lp, pp = modes(K0 + h * Kj, M0 + h * Mj)
         lm, pm = modes(K0 - h * Kj, M0 - h * Mj)
         dz, dl = [], []
@@ -249,8 +257,8 @@ def _fd_localizer(affine, measured, max_params=4, h=1e-6):
         q = Sp[:, j] / n[j]
         r = r - q * (q @ r)
         Q = np.column_stack([Q, q])
-        chosen.append(affine.param_names[j])
-    return chosen
+        chosen.append(j)
+    return [affine.param_names[j] for j in chosen]
 
 
 @pytest.mark.parametrize("truth", [{"C10.EI": -0.2}, {"mass.20": 20.0, "C01.EA": -0.4}])

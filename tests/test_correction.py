@@ -1,0 +1,122 @@
+"""Correction by Levenberg-Marquardt (optimistix): recovery, bounds, re-pairing, uncertainty."""
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from test_localization import multibay_frame, simulate
+
+from jaxupdate._correction import (
+    _fit_jacobian,
+    correct,
+    fit_parameters,
+    screening_fit,
+    to_parameters,
+    to_theta,
+)
+from jaxupdate._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem
+from jaxupdate._structure import frame_affine_model
+from jaxupdate.io._load import LoadedModel
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return multibay_frame()
+
+
+@pytest.fixture(scope="module")
+def model(spec):
+    return LoadedModel(frame_affine_model(spec), spec, None)
+
+
+def test_transforms_respect_bounds_and_invert():
+    codes = np.array([PLAIN, RELATIVE, POSITIVE])
+    refs = np.array([1.0, 1.0, 50.0])
+    p = np.array([-3.0, -0.4, 7.0])
+    th = to_theta(p, codes, refs)
+    np.testing.assert_allclose(np.asarray(to_parameters(jnp.asarray(th), codes, refs)), p, rtol=1e-12)
+    big = np.asarray(to_parameters(jnp.array([-1e3, -1e3, -1e3]), codes, refs))
+    assert big[1] > -1.0 and big[2] > 0.0
+    # Values outside the bounds are moved inside.
+    assert np.all(np.isfinite(to_theta(np.array([0.0, -2.0, -1.0]), codes, refs)))
+
+
+def test_noise_free_recovery_of_two_effects(spec, model):
+    truth = {"C00.EI": -0.3, "mass.25": 30.0}
+    measured = simulate(spec, truth, 0, eig_pct=0.0, shape_pct=0.0, stated=(0.5, 10.0))
+    res = correct(model, measured, list(truth))
+    assert res.converged, res.result
+    np.testing.assert_allclose(res.values, list(truth.values()), rtol=1e-5)
+    assert res.chi2 < 1e-6 * res.chi2_start
+    assert res.iterations > 0 and res.dof == ModalProblem(model.affine, measured).dof(2)
+    doc = res.to_json()
+    json.dumps(doc, allow_nan=False)
+    assert [s["name"] for s in doc["selected"]] == list(truth)
+
+
+@pytest.mark.parametrize("truth", [{"C10.EI": -0.6}, {"spring.1.rz": 2.0e6}, {"F1.rhoA": 0.8}])
+def test_large_change_and_spring_on_log_scale(spec, model, truth):
+    # A 60 % stiffness loss reorders modes (re-pairing); a spring starts from the
+    # nominal pin (zero stiffness), which the log scale reaches from below.
+    measured = simulate(spec, truth, 0, eig_pct=0.0, shape_pct=0.0, stated=(0.5, 10.0))
+    res = correct(model, measured, list(truth))
+    np.testing.assert_allclose(res.values, list(truth.values()), rtol=1e-4)
+    assert res.converged
+
+
+def test_jacobian_matches_finite_differences(spec, model):
+    measured = simulate(spec, {"C10.EI": -0.2}, 1)
+    prob = ModalProblem(model.affine, measured)
+    names = ["C10.EI", "mass.20", "spring.2.rz"]
+    idx = np.array([prob.names.index(n) for n in names])
+    codes, refs = prob.transform_codes()[idx], prob.refs[idx]
+    pad = 8 - len(names)
+    args = (
+        jnp.asarray(np.concatenate([idx, np.full(pad, len(prob.names))])),
+        jnp.asarray(np.concatenate([codes, np.zeros(pad, dtype=codes.dtype)])),
+        jnp.asarray(np.concatenate([refs, np.ones(pad)])),
+        jnp.zeros(len(prob.names)),
+        prob.jax_args(prob.nominal_pairs, np.zeros(len(prob.names))),
+    )
+    th = np.concatenate([to_theta(np.array([-0.1, 5.0, 1e5]), codes, refs), np.zeros(pad)])
+    r, J = (np.asarray(a) for a in _fit_jacobian(jnp.asarray(th), args))
+    for k in range(len(names)):
+        e = np.zeros_like(th)
+        # A step of 1e-4: the small eigenvalues of a frame with stiff axial modes
+        # carry about 1e-10 relative round-off, which a smaller step magnifies.
+        e[k] = 1e-4
+        rp, _ = _fit_jacobian(jnp.asarray(th + e), args)
+        rm, _ = _fit_jacobian(jnp.asarray(th - e), args)
+        fd = (np.asarray(rp) - np.asarray(rm)) / 2e-4
+        np.testing.assert_allclose(J[:, k], fd, atol=1e-4 * np.abs(fd).max())
+    assert np.all(J[:, len(names):] == 0.0)
+
+
+def test_covariance_matches_the_scatter_over_noise_seeds(spec, model):
+    truth = {"C10.EI": -0.3}
+    values, stds = [], []
+    for seed in range(8):
+        res = correct(model, simulate(spec, truth, seed), list(truth))
+        values.append(res.values[0])
+        stds.append(res.std[0])
+    spread = np.std(values, ddof=1)
+    assert 0.4 < spread / np.mean(stds) < 2.5
+    assert abs(np.mean(values) - truth["C10.EI"]) < 4 * np.mean(stds)
+
+
+def test_screening_fit_agrees_with_the_full_fit(spec, model):
+    measured = simulate(spec, {"mass.20": 30.0}, 2)
+    prob = ModalProblem(model.affine, measured)
+    p0 = np.zeros(len(prob.names))
+    chi_s, p_s = screening_fit(prob, ["mass.20"], start=np.array([20.0]), p_base=p0, pairs=prob.nominal_pairs)
+    full = fit_parameters(prob, ["mass.20"], start=np.array([20.0]))
+    assert chi_s == pytest.approx(full.chi2, rel=1e-3)
+    assert p_s[prob.names.index("mass.20")] == pytest.approx(full.values[0], rel=1e-2)
+
+
+def test_all_parameters_and_unknown_names(spec, model):
+    measured = simulate(spec, {"C10.EI": -0.2}, 3)
+    with pytest.raises(KeyError, match="no parameter"):
+        correct(model, measured, ["C99.EI"])
