@@ -65,6 +65,7 @@ def _scatter(n, dofs, blocks):
     return jnp.zeros((n, n), blocks.dtype).at[r, c].add(blocks, mode="drop")
 
 
+@eqx.filter_jit
 def assemble(frame: Frame2D) -> tuple[Float[Array, "dof dof"], Float[Array, "dof dof"]]:
     """Stiffness and mass on the free DOFs, springs and point masses included."""
     ka, kb, m = frame.element_matrices()
@@ -100,10 +101,7 @@ def frame_from_spec(spec: FrameSpec) -> tuple[Frame2D, FrameIndex]:
     idx = FrameIndex(spec)
     n = len(idx.free)
     conn = np.array([[idx.node[ni], idx.node[nj]] for _, ni, nj, _, _ in spec.elements], dtype=np.int32)
-    el_nodes = [(ni, nj) for _, ni, nj, _, _ in spec.elements]
-    element_dofs = np.array(
-        [[idx.dof_of(nd, d) for nd in pair for d in FRAME2D_DOFS] for pair in el_nodes], dtype=np.int32
-    )
+    element_dofs = idx_dofs(spec, idx).astype(np.int32)
     mat = lambda key: np.array([float(spec.materials[m][key]) for _, _, _, m, _ in spec.elements])
     sec = lambda key: np.array([float(spec.sections[s][key]) for _, _, _, _, s in spec.elements])
     frame = Frame2D(

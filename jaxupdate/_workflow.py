@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
+from ._checks import looks_like_rad_per_s, rad_per_s_message
 from ._correlation import comac, correlation_table, mac, pair_modes
 from ._modal import Modes, modal_analysis
 from .io._load import LoadedModel, sensor_rows
@@ -60,6 +62,8 @@ def correlate(
     modes = modal_analysis(model.affine, p, count=count)
     phi_model = modes.elastic_shapes[rows]
     f_model = modes.elastic_frequencies_hz
+    if looks_like_rad_per_s(measured.frequencies_hz, f_model):
+        warnings.warn(rad_per_s_message(measured.source), UserWarning, stacklevel=2)
     pairing = pair_modes(measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold)
     pairs = correlation_table(measured.shapes, phi_model, measured.frequencies_hz, f_model, pairing)
     if pairing.n_pairs:

@@ -11,6 +11,8 @@ matrices.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -73,6 +75,7 @@ def _one_element(xy_i, xy_j, EA, EI, rhoA, lumped: bool):
     return k_axial, k_bending, m
 
 
+@functools.partial(jax.jit, static_argnames="lumped")
 def frame2d_element_matrices(
     xy_i: Float[Array, "elem 2"],
     xy_j: Float[Array, "elem 2"],
