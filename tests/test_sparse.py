@@ -1,0 +1,144 @@
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import scipy.linalg  # noqa: E402
+
+from jaxupdate._batch import batched_fit, batched_sensitivity  # noqa: E402
+from jaxupdate._host import DenseProblem, band_plan  # noqa: E402
+from jaxupdate._nelson import mode_subset  # noqa: E402
+from jaxupdate._sensitivity import scipy_modes, sensitivity_array, sensitivity_matrix, sensor_indices  # noqa: E402
+from jaxupdate._sparse import (  # noqa: E402
+    SparseAffineModel,
+    select_model,
+    sparse_frame_affine_model,
+    sparse_from_dense,
+)
+from jaxupdate._structure import frame_affine_model  # noqa: E402
+
+from _frames import beam, portal  # noqa: E402
+
+TOL = 1e-8
+
+
+def rel(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+@pytest.fixture(scope="module")
+def portal_pair():
+    spec = portal(4)
+    return frame_affine_model(spec, kinds=("EA", "EI", "rhoA", "mass")), sparse_frame_affine_model(
+        spec, kinds=("EA", "EI", "rhoA", "mass")
+    )
+
+
+def test_sparse_assembly_matches_dense(portal_pair):
+    dense, sparse = portal_pair
+    assert isinstance(sparse, SparseAffineModel) and sparse.n_dof == dense.n_dof
+    K, M = sparse.matrices_sparse()
+    np.testing.assert_allclose(K.toarray(), np.asarray(dense.K0), rtol=0, atol=1e-12 * np.abs(dense.K0).max())
+    np.testing.assert_allclose(M.toarray(), np.asarray(dense.M0), rtol=0, atol=1e-12 * np.abs(dense.M0).max())
+    assert sparse.param_names == dense.param_names and sparse.expected_rigid == dense.expected_rigid
+    p = np.random.default_rng(0).uniform(-0.2, 0.2, dense.n_params)
+    Kp, Mp = sparse.matrices_sparse(p)
+    Kd, Md = (np.asarray(a) for a in dense.matrices(jnp.asarray(p)))
+    np.testing.assert_allclose(Kp.toarray(), Kd, atol=1e-12 * np.abs(Kd).max())
+    np.testing.assert_allclose(Mp.toarray(), Md, atol=1e-12 * np.abs(Md).max())
+    x = jnp.asarray(np.random.default_rng(1).standard_normal((dense.n_dof, 3)))
+    np.testing.assert_allclose(sparse.mass_times(jnp.asarray(p), x), Md @ np.asarray(x), rtol=1e-12, atol=1e-12)
+
+
+def test_dense_and_sparse_agree(portal_pair):
+    dense, sparse = portal_pair
+    p = jnp.asarray(np.random.default_rng(2).uniform(-0.1, 0.1, dense.n_params))
+    modes, sensors = (0, 1, 2, 3, 4), tuple(range(0, dense.n_dof, 5))
+    S_d = sensitivity_matrix(dense, p, modes, sensors, "jacfwd")
+    S_s = sensitivity_matrix(sparse, p, modes, sensors)
+    assert S_s.result == "ok" and S_s.stats["n_rigid"] == 0
+    np.testing.assert_allclose(S_s.eigenvalues, S_d.eigenvalues, rtol=1e-10)
+    assert rel(S_s.S, S_d.S) < TOL
+    assert rel(sensitivity_array(sparse, p, modes, sensors), S_d.S) < TOL
+    with pytest.raises(ValueError, match="sparse"):
+        sensitivity_matrix(sparse, p, modes, sensors, "modal")
+
+
+def test_free_free_and_massless_sparse(garteur):
+    # the bundled frame is free-free (negative shift); a lumped beam has massless rotations
+    sm = sparse_from_dense(garteur)
+    modes, sensors = tuple(range(3, 9)), tuple(range(0, garteur.n_dof, 7))
+    a = sensitivity_matrix(sm, None, modes, sensors)
+    b = sensitivity_matrix(garteur, None, modes, sensors, solver="jax")
+    assert a.stats["n_rigid"] == 3 and rel(a.S, b.S) < TOL
+    lumped = frame_affine_model(beam(12, supports=((1, ("ux", "uy", "rz")),), mass="lumped"), kinds=("EI", "rhoA"))
+    assert lumped.massless
+    sl = sparse_from_dense(lumped)
+    assert sl.massless == lumped.massless
+    modes, sensors = (0, 1, 2, 3), tuple(range(0, lumped.n_dof, 2))
+    assert rel(sensitivity_matrix(sl, None, modes, sensors).S, sensitivity_matrix(lumped, None, modes, sensors).S) < TOL
+
+
+def test_mode_subset_rule_on_sparse(portal_pair):
+    dense, sparse = portal_pair
+    # random p: the symmetric portal has antisymmetric modes whose largest components tie in size
+    p = jnp.asarray(np.random.default_rng(5).uniform(-0.1, 0.1, dense.n_params))
+    f = lambda m: lambda q: mode_subset(m, q, (1, 3))
+    (ld, pd), (ls, ps) = f(dense)(p), f(sparse)(p)
+    np.testing.assert_allclose(ls, ld, rtol=1e-10)
+    np.testing.assert_allclose(ps, pd, atol=1e-9 * np.abs(pd).max())
+    Jd, Js = jax.jacfwd(f(dense))(p), jax.jit(jax.jacfwd(f(sparse)))(p)
+    assert rel(Js[0], Jd[0]) < TOL and rel(Js[1], Jd[1]) < TOL
+
+
+def test_host_and_jax_solvers_agree(garteur):
+    from jaxupdate.examples.garteur import garteur_sensors
+
+    sensors, modes = sensor_indices(garteur, garteur_sensors()), tuple(range(3, 12))
+    p = jnp.asarray(np.random.default_rng(3).uniform(-0.1, 0.1, garteur.n_params))
+    host = sensitivity_array(garteur, p, modes, sensors, solver="host")
+    jit_host = jax.jit(lambda q: sensitivity_array(garteur, q, modes, sensors, solver="host"))(p)
+    ref = sensitivity_array(garteur, p, modes, sensors, solver="jax")
+    assert rel(host, ref) < TOL and rel(jit_host, ref) < TOL
+    # the banded plan: RCM gives a narrow band on the frame
+    K, M = (np.asarray(a) for a in garteur.matrices())
+    plan = band_plan(K, M)
+    assert plan.banded and plan.b < 30
+    lam, phi, scale = DenseProblem(K, M).eigs(12)
+    np.testing.assert_allclose(lam[3:], scipy.linalg.eigh(K, M, subset_by_index=[3, 11])[0], rtol=1e-10)
+    assert scale <= 1.0001 * scipy.linalg.eigh(K, M, eigvals_only=True)[-1]  # a lower bound of lambda_max
+
+
+def test_batched_sensitivity_and_fit(portal_pair):
+    dense, sparse = portal_pair
+    rng = np.random.default_rng(4)
+    P = jnp.asarray(rng.uniform(-0.1, 0.1, (3, dense.n_params)))
+    modes, sensors = (0, 1, 2, 3), tuple(range(0, dense.n_dof, 3))
+    Sb = batched_sensitivity(sparse, P, modes, sensors)
+    for k in range(3):
+        assert rel(Sb[k], sensitivity_array(dense, P[k], modes, sensors)) < TOL
+    # fits of noisy realizations around a true parameter vector: a few parameters, many data
+    model = frame_affine_model(portal(4), params=["C1.EI", "C2.EI", "B1.EI"])
+    truth = np.array([0.1, -0.15, 0.05])
+    lam, phi = scipy_modes(model, truth)
+    modes = (0, 1, 2, 3, 4)
+    sensors = tuple(range(0, model.n_dof, 2))
+    R = 4
+    noise = 1e-4
+    lam_m = lam[list(modes)][None] * (1 + noise * rng.uniform(-1, 1, (R, len(modes))))
+    z = phi[np.ix_(sensors, modes)]
+    z_m = z[None] + noise * np.abs(z).max() * rng.uniform(-1, 1, (R,) + z.shape)
+    fitted = np.asarray(batched_fit(model, lam_m, z_m, modes, sensors, steps=10))
+    assert fitted.shape == (R, model.n_params)
+    np.testing.assert_allclose(fitted, np.broadcast_to(truth, fitted.shape), atol=2e-2 * np.abs(truth).max())
+    exact = np.asarray(batched_fit(model, lam[list(modes)][None], z[None], modes, sensors, steps=12))
+    np.testing.assert_allclose(exact[0], truth, atol=1e-7)
+
+
+def test_select_model_threshold():
+    spec = portal(4)
+    assert not getattr(select_model(spec, kinds=("EI",)), "is_sparse", False)
+    assert select_model(spec, kinds=("EI",), threshold=10).is_sparse
