@@ -18,7 +18,9 @@ $(STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/jaxupdate example garteur $(DEMO)
 	$(BIN)/jaxupdate correlate $(DEMO)/garteur_model.toml $(DEMO)/garteur_measured.json --json $(DEMO)/correlation.json
-	@echo "report: $(DEMO)/correlation.json (the correlation of the bundled example, machine-readable)"
+	$(BIN)/jaxupdate update $(DEMO)/garteur_model.toml $(DEMO)/garteur_measured.json --params A,EI \
+		--out $(DEMO)/garteur_updated.toml --report $(DEMO)/report --json $(DEMO)/update.json
+	@echo "report: $(DEMO)/report/index.html (updated model: $(DEMO)/garteur_updated.toml)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
