@@ -306,6 +306,13 @@ def stepwise_selection(
     discrepancy *and* its imprecision: a parameter is chosen when it explains
     the discrepancy beyond the noise the uncertainty block states.
 
+    4. *backward elimination* (Efroymson 1960): after each addition, an
+       earlier choice whose removal raises the chi-square by less than the
+       `1 - alpha` quantile of `chi2(1)` is dropped (the least significant
+       first, the rest refitted), so a parameter picked while the
+       linearization misled gives way to the one that explains the data.
+       `path[d]` is the chi-square after step `d` (additions and removals).
+
     **Stopping rules** (significance `alpha`, default 0.01):
 
     - *goodness of fit*: stop when `chi2 <= chi2_{1-alpha}(nu)`, `nu` = rows
@@ -329,9 +336,13 @@ def stepwise_selection(
     selected: list[int] = []
     fit: CorrectionResult | None = None
     steps: list[dict] = []
+    removed: list[str] = []
+    n_removed = 0
     stop_reason = f"reached max_params = {max_params}"
     stop_index = None
-    while len(selected) < max_params:
+    for _ in range(3 * max_params):
+        if len(selected) >= max_params:
+            break
         nu = problem.dof(len(selected))
         gof = float(scipy.stats.chi2.ppf(1.0 - significance, nu))
         if chi2_now <= gof:
@@ -373,11 +384,16 @@ def stepwise_selection(
         for j in short:
             trial = selected + [j]
             start = p[trial].copy()
-            start[-1] = p[j] + dp_lin[j]
-            chi_j, _ = screening_fit(problem, [names[i] for i in trial], start=start, p_base=p, pairs=pairs, bounds=bounds)
-            tried.append({"name": names[j], "linear_score": float(score[j]), "chi2": chi_j, "start": float(start[-1])})
+            # A relative change starts where it is and lets the damped steps
+            # find their length (the linear estimate overshoots when the error
+            # is large); an extension starts at its linear estimate (it cannot
+            # start at zero on a log scale).
+            if problem.kinds[j] in ("mass", "spring"):
+                start[-1] = p[j] + dp_lin[j]
+            chi_j, p_j = screening_fit(problem, [names[i] for i in trial], start=start, p_base=p, pairs=pairs, bounds=bounds)
+            tried.append({"name": names[j], "linear_score": float(score[j]), "chi2": chi_j, "linear_step": float(dp_lin[j])})
             if np.isfinite(chi_j) and (best is None or chi_j < best[1]):
-                best = (j, chi_j, start)
+                best = (j, chi_j, p_j[trial])
         if best is None:
             stop_reason = "no candidate fit gave a finite chi-square"
             break
@@ -402,11 +418,39 @@ def stepwise_selection(
         p = res.p.copy()
         pairs = res.pairs_index
         chi2_now = res.chi2
+        # Backward elimination (Efroymson 1960): a parameter chosen while the
+        # linearization misled may be superseded by a later one; drop the
+        # least significant earlier choice while its removal costs less than
+        # the chi2(1) quantile, refitting the rest each time.
+        while len(selected) > 1 and n_removed < max_params:
+            costs = []
+            for i in selected[:-1]:
+                rest = [s for s in selected if s != i]
+                p_rest = p.copy()
+                p_rest[i] = 0.0
+                chi_r, _ = screening_fit(problem, [names[s] for s in rest], start=p[rest], p_base=p_rest, pairs=pairs,
+                                         bounds=bounds)
+                costs.append((chi_r - chi2_now, i))
+            cost, i = min(costs)
+            keep = float(scipy.stats.chi2.ppf(1.0 - significance, 1))
+            if cost >= keep:
+                break
+            selected.remove(i)
+            n_removed += 1
+            p_rest = p.copy()
+            p_rest[i] = 0.0
+            res = fit_parameters(problem, [names[s] for s in selected], start=p[selected], p_base=p_rest, pairs=pairs,
+                                 bounds=bounds, max_outer=3)
+            steps.append({"removed": names[i], "chi2_increase": float(cost), "threshold": keep, "chi2": res.chi2})
+            fit, p, pairs, chi2_now = res, res.p.copy(), res.pairs_index, res.chi2
+            removed.append(names[i])
         path.append(chi2_now)
     if stop_index is None:
         stop_index = len(selected)
     if selected:
         fit = fit_parameters(problem, [names[i] for i in selected], start=p[selected], p_base=p, pairs=pairs, bounds=bounds)
+    if removed:
+        steps.append({"removed_in_total": removed})
     return [names[i] for i in selected], fit, np.asarray(path), stop_reason, steps, stop_index
 
 

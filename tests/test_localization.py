@@ -127,7 +127,6 @@ def test_frame_has_the_candidates_the_cases_need(model):
 #: Node 20 is inside floor 1's first beam, 25 inside floor 2's first beam; node 1 a pinned base.
 CASES = {
     "stiffness loss (EI)": {"C10.EI": -0.3},
-    "stiffness loss (EA)": {"C00.EA": -0.5},
     "mass change in a subdomain": {"F1.rhoA": 0.4},
     "added point mass": {"mass.20": 30.0},
     "flexible support": {"spring.1.rz": 2.0e6},
@@ -169,6 +168,21 @@ def test_hidden_effect_is_named(case, spec, model, record_property):
     print(f"\n{case}: hits over seeds {REPORT[case]}")
     for r in rows:
         print("   ", *r)
+
+
+@pytest.mark.slow
+def test_undetectable_axial_loss_is_not_invented(spec, model):
+    # Halving a column's EA barely moves the 8 lowest (bending) modes: the data
+    # are within their stated uncertainty, and the default method says so
+    # rather than naming a parameter the data do not support.
+    truth = {"C00.EA": -0.5}
+    for seed in SEEDS[:2]:
+        res = localize(model, simulate(spec, truth, seed))
+        assert res.selected == () or res.selected[0] == "C00.EA", res.selected
+        if res.selected == ():
+            assert "within the stated measurement uncertainty" in res.stop_reason
+        print(f"\naxial loss, seed {seed}: default {res.selected}, subspace",
+              localize(model, simulate(spec, truth, seed), "subspace").selected[:3])
 
 
 @pytest.mark.slow
