@@ -58,6 +58,12 @@ UNIFORM_STD = 1.0 / np.sqrt(3.0)
 #: Transform codes of the correction parameters (see `_correction`).
 PLAIN, RELATIVE, POSITIVE = 0, 1, 2
 SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A")
+#: The eigensolver path of `mode_subset` used here. `"jax"` (the pure-JAX
+#: Nelson rule): the host path's eigenvector derivatives disagree with
+#: `jax.jacfwd` through `eigh` and with finite differences by 65-83 % on some
+#: modes of a symmetric frame (tests/test_localization.py, the independent
+#: finite-difference localizer); switch to `"auto"` once that agrees.
+MODE_SOLVER = "jax"
 
 
 def param_kind(name: str) -> str:
@@ -122,7 +128,7 @@ def row_weights(measured: MeasuredModes, weighting: str) -> tuple[float, float]:
 
 
 def _paired(p, model, which, rows, pm):
-    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan")
+    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan", solver=MODE_SOLVER)
     return lam_w[pm], phi_w[rows][:, pm]
 
 
@@ -131,7 +137,7 @@ def _tracked(p, model, which, rows, phi_ref):
     # shape in the mass inner product, |phi_ref^T M(p) phi|, so a pair follows
     # its mode through an eigenvalue crossing instead of its index (the index
     # jumps to the other mode there and the residual with it).
-    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan")
+    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan", solver=MODE_SOLVER)
     corr = jnp.abs(phi_ref.T @ (model.mass(p) @ jax.lax.stop_gradient(phi_w)))
     pm = jnp.argmax(corr, axis=1)
     return lam_w[pm], phi_w[rows][:, pm]
@@ -174,7 +180,7 @@ def _raw_and_jacobian(p, model, which, rows, pm):
 
 @eqx.filter_jit
 def _window_modes(p, model, which):
-    return mode_subset(model, p, which, on_cluster="nan")
+    return mode_subset(model, p, which, on_cluster="nan", solver=MODE_SOLVER)
 
 
 # ---------------------------------------------------------------------------
