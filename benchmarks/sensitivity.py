@@ -44,6 +44,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
 
+from jaxupdate._host import sign_normalize  # noqa: E402
 from jaxupdate._sensitivity import sensitivity_array, sensor_indices  # noqa: E402
 from jaxupdate.examples.garteur import garteur_model, garteur_sensors  # noqa: E402
 
@@ -118,9 +119,7 @@ def main(argv=None) -> dict:
         for j, (Kj, Mj) in enumerate(dense):
             lp, fp = scipy.linalg.eigh(K + h * Kj, M + h * Mj, subset_by_index=subset)
             lm, fm = scipy.linalg.eigh(K - h * Kj, M - h * Mj, subset_by_index=subset)
-            for f in (fp, fm):  # the package's sign convention
-                k = np.argmax(np.abs(f), axis=0)
-                f *= np.sign(f[k, np.arange(f.shape[1])])
+            fp, fm = sign_normalize(fp), sign_normalize(fm)  # the package's sign convention
             rows_l[:, j] = (lp[w] - lm[w]) / (2 * h)
             rows_z[:, :, j] = (fp[np.ix_(s, w)] - fm[np.ix_(s, w)]) / (2 * h)
         return np.concatenate([rows_z.transpose(1, 0, 2).reshape(-1, model.n_params), rows_l])

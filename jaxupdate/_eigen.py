@@ -7,7 +7,8 @@ mass-normalized (`phi^T M phi = I`) by construction (Golub & Van Loan,
 rotations of a lumped-mass frame) are condensed out first; for massless DOFs
 static (Guyan) condensation is exact: `phi_m = -K_mm^-1 K_mt phi_t`.
 
-Sign convention: in each mode the component of largest magnitude is positive.
+Sign convention: in each mode the component of largest magnitude is positive
+(among near-equal largest components, within `SIGN_TIE_RTOL`, the first).
 """
 
 from __future__ import annotations
@@ -18,9 +19,18 @@ import numpy as np
 from jaxtyping import Array, Float
 
 
+#: Components within this relative distance of a mode's largest magnitude tie
+#: for the sign convention (the antisymmetric modes of a symmetric structure
+#: have two equal and opposite largest components, told apart by round-off
+#: only); the first of them is made positive, so that every eigensolver
+#: (LAPACK, `jnp.linalg.eigh`, Lanczos) gives the same sign.
+SIGN_TIE_RTOL = 1e-6
+
+
 def normalize_sign(phi: Float[Array, "dof mode"]) -> Float[Array, "dof mode"]:
-    """Flip each column so that its largest-magnitude component is positive."""
-    k = jnp.argmax(jnp.abs(phi), axis=0)
+    """Flip each column so that its largest-magnitude component is positive (ties: the first one)."""
+    a = jnp.abs(phi)
+    k = jnp.argmax(a >= (1.0 - SIGN_TIE_RTOL) * jnp.max(a, axis=0), axis=0)
     s = jnp.sign(phi[k, jnp.arange(phi.shape[1])])
     return phi * jnp.where(s == 0, 1.0, s)
 

@@ -34,6 +34,8 @@ import scipy.sparse
 from scipy.linalg.lapack import dgbsv
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from ._eigen import SIGN_TIE_RTOL
+
 #: Use the banded LU when `(2 b + 1) * BAND_RATIO <= n` (half-bandwidth `b`).
 BAND_RATIO = 4
 _PLANS: dict = {}
@@ -41,8 +43,9 @@ _MAX_PLANS = 32
 
 
 def sign_normalize(phi: np.ndarray) -> np.ndarray:
-    """Flip each column so that its largest-magnitude component is positive."""
-    k = np.argmax(np.abs(phi), axis=0)
+    """`_eigen.normalize_sign` in numpy: the largest-magnitude component positive (ties: the first one)."""
+    a = np.abs(phi)
+    k = np.argmax(a >= (1.0 - SIGN_TIE_RTOL) * a.max(axis=0), axis=0)
     s = np.sign(phi[k, np.arange(phi.shape[1])])
     return phi * np.where(s == 0, 1.0, s)
 

@@ -64,6 +64,7 @@ from ._config import check_x64
 from ._correlation import modal_scale_factor
 from ._eigen import condensation_sets, condensed_eigh
 from ._errors import NumericalError
+from ._host import sign_normalize
 from ._nelson import (
     CLUSTER_RTOL,
     RIGID_RTOL,
@@ -278,9 +279,7 @@ def _scipy_eigh(K, M, massless, subset=None):
         phi[t], phi[m] = pt, G @ pt
     else:
         lam, phi = scipy.linalg.eigh(K, M, subset_by_index=subset)
-    k = np.argmax(np.abs(phi), axis=0)
-    sign = np.sign(phi[k, np.arange(phi.shape[1])])
-    return lam, phi * np.where(sign == 0, 1.0, sign)
+    return lam, sign_normalize(phi)
 
 
 _BLOCKS = {"nelson": _nelson_blocks, "jacfwd": _jacfwd_blocks, "modal": _modal_blocks, "fd": _fd_blocks}

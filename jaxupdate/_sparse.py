@@ -343,3 +343,16 @@ def select_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "mass", "sprin
     if n >= threshold:
         return sparse_frame_affine_model(spec, params, kinds=kinds, source=source)
     return frame_affine_model(spec, params, kinds=kinds, source=source)
+
+
+def sparse_eigenpairs(model: SparseAffineModel, p=None, count: int = 10):
+    """The lowest `count` eigenpairs `(lam, phi)` of a sparse model at `p` (numpy, outside `jit`).
+
+    The hook for `modal_analysis` on a `SparseAffineModel` (rigid-body modes
+    included in `count`, as `eigenpairs` counts them).
+    """
+    p = np.zeros(model.n_params) if p is None else np.asarray(p, dtype=np.float64)
+    K, M = model.matrices_sparse(p)
+    count = min(int(count), model.n_dof - len(model.massless) - 1)
+    lam, phi, _ = SparseProblem(K, M, model.pattern, model.massless, model.expected_rigid).eigs(count)
+    return lam, phi

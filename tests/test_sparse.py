@@ -142,3 +142,17 @@ def test_select_model_threshold():
     spec = portal(4)
     assert not getattr(select_model(spec, kinds=("EI",)), "is_sparse", False)
     assert select_model(spec, kinds=("EI",), threshold=10).is_sparse
+
+
+def test_sign_convention_ties_agree_across_solvers(portal_pair):
+    # the symmetric portal's antisymmetric modes have two equal and opposite largest components:
+    # every eigensolver must give the same sign (else S from one path and modes from another disagree)
+    dense, sparse = portal_pair
+    p = jnp.zeros(dense.n_params)
+    modes, sensors = tuple(range(8)), tuple(range(dense.n_dof))
+    ref = sensitivity_matrix(dense, p, modes, sensors, "jacfwd", throw=False)
+    for model, solver in ((dense, "host"), (dense, "jax"), (sparse, "auto")):
+        r = sensitivity_matrix(model, p, modes, sensors, solver=solver, throw=False)
+        np.testing.assert_allclose(r.shapes, ref.shapes, atol=1e-9 * np.abs(ref.shapes).max())
+        ok = ~np.isnan(r.S).any(axis=1)
+        assert rel(r.S[ok], ref.S[ok]) < TOL
