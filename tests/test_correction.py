@@ -43,6 +43,7 @@ def test_transforms_respect_bounds_and_invert():
     assert np.all(np.isfinite(to_theta(np.array([0.0, -2.0, -1.0]), codes, refs)))
 
 
+@pytest.mark.slow
 def test_noise_free_recovery_of_two_effects(spec, model):
     truth = {"C00.EI": -0.3, "mass.25": 30.0}
     measured = simulate(spec, truth, 0, eig_pct=0.0, shape_pct=0.0, stated=(0.5, 10.0))
@@ -94,6 +95,7 @@ def test_jacobian_matches_finite_differences(spec, model):
     assert np.all(J[:, len(names):] == 0.0)
 
 
+@pytest.mark.slow
 def test_covariance_matches_the_scatter_over_noise_seeds(spec, model):
     truth = {"C10.EI": -0.3}
     values, stds = [], []
