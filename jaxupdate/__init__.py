@@ -10,6 +10,8 @@ from ._affine import AffineModel as AffineModel
 from ._affine import make_affine as make_affine
 from ._config import check_x64 as check_x64
 from ._config import enable_x64 as enable_x64
+from ._correction import correct as correct
+from ._correction import CorrectionResult as CorrectionResult
 from ._correlation import auto_mac as auto_mac
 from ._correlation import comac as comac
 from ._correlation import correlation_table as correlation_table
@@ -25,6 +27,8 @@ from ._eigen import generalized_eigh as generalized_eigh
 from ._errors import InputError as InputError
 from ._errors import NumericalError as NumericalError
 from ._frame import FrameSpec as FrameSpec
+from ._localization import localize as localize
+from ._localization import LocalizationResult as LocalizationResult
 from ._modal import eigenpairs as eigenpairs
 from ._modal import modal_analysis as modal_analysis
 from ._modal import Modes as Modes
@@ -38,6 +42,8 @@ from ._structure import candidate_names as candidate_names
 from ._structure import Frame2D as Frame2D
 from ._structure import frame_affine_model as frame_affine_model
 from ._structure import frame_from_spec as frame_from_spec
+from ._update import update as update
+from ._update import UpdateResult as UpdateResult
 from ._workflow import correlate as correlate
 from ._workflow import Correlation as Correlation
 
