@@ -83,3 +83,17 @@ def test_update_refuses_bad_out_before_working(tmp_path, capsys):
         assert main(["update", str(model_path), str(meas_path), "--out", str(out)]) == 2
         assert capsys.readouterr().err.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.toml", "t.json"]
+
+
+@pytest.mark.parametrize("method", ["subspace", "fuzzy"])
+def test_localize_command_writes_selected(tmp_path, method, capsys):
+    spec = portal(3, pinned=True)
+    model_path, meas_path = tmp_path / "m.toml", tmp_path / "t.json"
+    write_model_file(spec, model_path)
+    write_modes_json(simulated_test(spec, ["B1.EI"], [-0.3], 3, n_modes=6), meas_path)
+    out = tmp_path / "loc.json"
+    assert main(["localize", str(model_path), str(meas_path), "--method", method, "--params", "EI,mass", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["selected"] and {"name", "value"} <= set(data["selected"][0])
+    assert all(r["name"].endswith(".EI") or r["name"].startswith("mass.") for r in data["selected"])
+    assert data["method"] == method and "stopped" in capsys.readouterr().out
