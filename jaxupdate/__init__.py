@@ -8,6 +8,8 @@ from importlib.metadata import PackageNotFoundError, version
 
 from ._affine import AffineModel as AffineModel
 from ._affine import make_affine as make_affine
+from ._batch import batched_fit as batched_fit
+from ._batch import batched_sensitivity as batched_sensitivity
 from ._config import check_x64 as check_x64
 from ._config import enable_x64 as enable_x64
 from ._correction import correct as correct
@@ -37,6 +39,12 @@ from ._sensitivity import residual_vector as residual_vector
 from ._sensitivity import sensitivity_array as sensitivity_array
 from ._sensitivity import sensitivity_matrix as sensitivity_matrix
 from ._sensitivity import SensitivityMatrix as SensitivityMatrix
+from ._sparse import make_sparse_affine as make_sparse_affine
+from ._sparse import select_model as select_model
+from ._sparse import sparse_eigenpairs as sparse_eigenpairs
+from ._sparse import sparse_frame_affine_model as sparse_frame_affine_model
+from ._sparse import sparse_from_dense as sparse_from_dense
+from ._sparse import SparseAffineModel as SparseAffineModel
 from ._structure import assemble as assemble
 from ._structure import candidate_names as candidate_names
 from ._structure import Frame2D as Frame2D

@@ -58,12 +58,11 @@ UNIFORM_STD = 1.0 / np.sqrt(3.0)
 #: Transform codes of the correction parameters (see `_correction`).
 PLAIN, RELATIVE, POSITIVE = 0, 1, 2
 SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A")
-#: The eigensolver path of `mode_subset` used here. `"jax"` (the pure-JAX
-#: Nelson rule): the host path's eigenvector derivatives disagree with
-#: `jax.jacfwd` through `eigh` and with finite differences by 65-83 % on some
-#: modes of a symmetric frame (tests/test_localization.py, the independent
-#: finite-difference localizer); switch to `"auto"` once that agrees.
-MODE_SOLVER = "jax"
+#: The eigensolver path of `mode_subset` used here: `"auto"` (host LAPACK
+#: subset solve and banded Nelson on CPU, pure JAX elsewhere). The host path once
+#: disagreed on a symmetric frame through a sign-convention tie; `normalize_sign`
+#: now breaks ties the same way in every eigensolver (tests/test_sparse.py).
+MODE_SOLVER = "auto"
 
 
 def param_kind(name: str) -> str:

@@ -100,6 +100,8 @@ def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigi
     supports leave: `model.expected_rigid`).
     """
     check_x64("modal_analysis")
+    if getattr(model, "is_sparse", False):
+        return _sparse_modal_analysis(model, p, count)
     p = jnp.zeros(model.n_params) if p is None else jnp.asarray(p, dtype=jnp.float64)
     K, M = (np.asarray(a) for a in model.matrices(p))
     check_mass(model, M)
@@ -135,6 +137,34 @@ def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigi
         raise NumericalError(
             f"the model is a mechanism: {n_rigid} zero-energy modes where its supports allow "
             f"{model.expected_rigid} (the last one moves DOF {worst} most){hint}"
+        )
+    stop = lam.size if count is None else min(lam.size, n_rigid + int(count))
+    return Modes(eigenvalues=lam[:stop], shapes=phi[:, :stop], n_rigid=n_rigid, dof_labels=model.dof_labels)
+
+
+#: Sparse path: only the lowest modes are known, so rigid-body modes are those
+#: below `SPARSE_RIGID_RTOL` times the highest computed eigenvalue (shift-invert
+#: Lanczos resolves eigenvalues near the shift to round-off of the factorization).
+SPARSE_RIGID_RTOL = 1e-8
+SPARSE_DEFAULT_COUNT = 20
+
+
+def _sparse_modal_analysis(model, p, count) -> Modes:
+    """`modal_analysis` of a `SparseAffineModel`: the lowest modes by shift-invert `eigsh`."""
+    from ._sparse import sparse_eigenpairs
+
+    n_exp = model.expected_rigid or 0
+    want = n_exp + (SPARSE_DEFAULT_COUNT if count is None else int(count)) + 1
+    lam, phi = (np.asarray(a) for a in sparse_eigenpairs(model, p, count=want))
+    if not np.all(np.isfinite(lam)):
+        raise NumericalError("the eigensolution is not finite (ill-conditioned K or M)")
+    scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
+    n_rigid = int(np.sum(lam < SPARSE_RIGID_RTOL * scale))
+    if model.expected_rigid is not None and n_rigid > model.expected_rigid:
+        worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]
+        raise NumericalError(
+            f"the model is a mechanism: {n_rigid} zero-energy modes where its supports allow "
+            f"{model.expected_rigid} (the last one moves DOF {worst} most)"
         )
     stop = lam.size if count is None else min(lam.size, n_rigid + int(count))
     return Modes(eigenvalues=lam[:stop], shapes=phi[:, :stop], n_rigid=n_rigid, dof_labels=model.dof_labels)

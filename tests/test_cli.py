@@ -137,3 +137,52 @@ def test_subprocess_refusal_has_no_traceback(tmp_path):
     proc = run("modes", bad)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and str(bad) in proc.stderr and "JSON syntax error" in proc.stderr
+
+
+def grid_frame(n_col=9, n_lev=21, n_per=3):
+    """A multi-storey, multi-bay frame with clamped bases, members meshed in `n_per` elements."""
+    from jaxupdate._frame import FrameSpec, validate
+
+    joint = lambda c, l: 1 + c + n_col * l
+    nodes = [(joint(c, l), 1.0 * c, 1.0 * l) for l in range(n_lev) for c in range(n_col)]
+    members = [(joint(c, l), joint(c, l + 1)) for c in range(n_col) for l in range(n_lev - 1)]
+    members += [(joint(c, l), joint(c + 1, l)) for c in range(n_col - 1) for l in range(1, n_lev)]
+    xy = {n: (x, y) for n, x, y in nodes}
+    elements, nid, eid = [], len(nodes) + 1, 1
+    for a, b in members:
+        chain = [a]
+        for k in range(1, n_per):
+            t = k / n_per
+            nodes.append((nid, xy[a][0] + t * (xy[b][0] - xy[a][0]), xy[a][1] + t * (xy[b][1] - xy[a][1])))
+            chain.append(nid)
+            nid += 1
+        chain.append(b)
+        for i, j in zip(chain[:-1], chain[1:]):
+            elements.append((eid, i, j, "steel", "s"))
+            eid += 1
+    return validate(FrameSpec(
+        name="grid", mass="consistent", materials={"steel": {"E": 2.1e11, "rho": 7850.0}},
+        sections={"s": {"A": 6e-3, "I": 7.56e-6}}, nodes=tuple(nodes), elements=tuple(elements),
+        supports=tuple((joint(c, 0), ("ux", "uy", "rz")) for c in range(n_col)),
+    ))
+
+
+def test_large_frame_takes_the_sparse_path(tmp_path, capsys):
+    # About 2600 free DOFs: above the threshold, `load_model` builds a
+    # SparseAffineModel and modal analysis runs shift-invert eigsh; a dense
+    # LAPACK subset solve of the same matrices checks it.
+    import scipy.linalg
+
+    from jaxupdate import frame_affine_model
+    from jaxupdate.io import load_model, write_model_file
+
+    spec = grid_frame()
+    path = tmp_path / "grid.toml"
+    write_model_file(spec, path)
+    assert getattr(load_model(path, params=[]).affine, "is_sparse", False)
+    out = tmp_path / "modes.json"
+    assert main(["modes", str(path), "--count", "4", "--json", str(out)]) == 0
+    f = [m["frequency_hz"] for m in json.loads(out.read_text())["modes"]]
+    K, M = (np.asarray(a) for a in frame_affine_model(spec, params=[]).matrices())
+    lam = scipy.linalg.eigh(K, M, subset_by_index=[0, 3], eigvals_only=True)
+    np.testing.assert_allclose(f, np.sqrt(lam) / (2 * np.pi), rtol=1e-8)

@@ -11,7 +11,8 @@ from .._affine import AffineModel
 from .._dofs import dof_label
 from .._errors import InputError
 from .._frame import FrameSpec
-from .._structure import DEFAULT_KINDS, frame_affine_model
+from .._sparse import select_model
+from .._structure import DEFAULT_KINDS
 from ._matrix_model import read_matrix_model
 from ._model_file import read_model_file
 
@@ -48,7 +49,8 @@ def load_model(path, kinds=DEFAULT_KINDS, params=None) -> LoadedModel:
         return LoadedModel(affine, None, str(path))
     if suffix in MODEL_SUFFIXES:
         spec = read_model_file(path)
-        return LoadedModel(frame_affine_model(spec, params, kinds=kinds, source=str(path)), spec, str(path))
+        # dense below SPARSE_THRESHOLD free DOFs, sparse (shift-invert eigsh, sparse Nelson) from it
+        return LoadedModel(select_model(spec, params, kinds=kinds, source=str(path)), spec, str(path))
     if not path.is_file():
         raise InputError("no such file", source=str(path))
     raise InputError(
