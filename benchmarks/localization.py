@@ -32,7 +32,7 @@ largest |frequency error| and the smallest MAC over the used pairs and over
 the held-out pairs (modes left unpaired are counted); the time.
 
     python benchmarks/localization.py [--seeds 1-8] [--budget-s 900] [--workers 1] [--json out.json]
-    python benchmarks/localization.py --quick     # 2 seeds, paper methods only, about a minute or two
+    python benchmarks/localization.py --quick     # 2 seeds, paper methods, linear updates only: about a minute
 
 `--budget-s` stops starting new seeds once that much wall time has passed.
 """
@@ -285,13 +285,14 @@ def main(argv=None) -> int:
     ap.add_argument("--budget-s", type=float, default=None, help="start no new seed after this many seconds")
     ap.add_argument("--workers", type=int, default=1, help="seeds run in this many processes")
     ap.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear refit of the paper methods' selections")
-    ap.add_argument("--quick", action="store_true", help="2 seeds, subspace and fuzzy only")
+    ap.add_argument("--quick", action="store_true", help="2 seeds, subspace and fuzzy only, linear updates only")
     ap.add_argument("--json", metavar="FILE", help="write per-method means (and per-seed rows) as JSON")
     args = ap.parse_args(argv)
     seeds = _seeds(args.seeds)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if args.quick:
         seeds, methods = seeds[:2], tuple(m for m in methods if m != "default")
+        args.no_nonlinear = True
     t0 = time.perf_counter()
     results = []
     if args.workers > 1:
