@@ -82,8 +82,11 @@ def test_eigenpairs_agree_with_scipy(mass, pinned):
     phi = modes.shapes
     np.testing.assert_allclose(phi.T @ M @ phi, np.eye(phi.shape[1]), atol=1e-9)
     np.testing.assert_allclose(K @ phi, M @ phi * modes.eigenvalues, atol=1e-7 * np.abs(K).max())
-    # sign convention: largest component positive
-    assert np.all(phi[np.argmax(np.abs(phi), axis=0), np.arange(phi.shape[1])] > 0)
+    # sign convention: the largest component positive (the first of near-equal
+    # largest ones, so that symmetric structures get one answer from every solver)
+    a = np.abs(phi)
+    k = np.argmax(a >= (1 - 1e-6) * a.max(axis=0), axis=0)
+    assert np.all(phi[k, np.arange(phi.shape[1])] > 0)
 
 
 def test_assembly_is_differentiable_wrt_section_properties():
