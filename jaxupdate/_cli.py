@@ -246,7 +246,8 @@ def _print_update(result, measured) -> None:
     for r in result.after.pairs:
         b = before.get(r["test"])
         trows.append([
-            f"{r['test']}-{r['model']}", "held out" if r["test"] in result.held_out else "used",
+            f"{r['test']}-{r['model']}",
+            "held out" if r["test"] in result.held_out else ("used" if r["test"] in result.used else "not in fit"),
             f"{r['f_test_hz']:.2f}",
             f"{b['frequency_error_pct']:+.2f}" if b else "-", f"{r['frequency_error_pct']:+.3f}",
             f"{b['mac']:.4f}" if b else "-", f"{r['mac']:.4f}",

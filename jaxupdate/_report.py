@@ -32,6 +32,7 @@ class ReportData:
     mac_before: np.ndarray
     mac_after: np.ndarray
     held_out: list[int] = dataclasses.field(default_factory=list)
+    not_in_fit: list[int] = dataclasses.field(default_factory=list)
     path_names: list[str] | None = None
     path_values: np.ndarray | None = None
     path_label: str = "criterion"
@@ -69,8 +70,11 @@ _PAIR_COLUMNS = [
 ]
 
 
-def _pairs(rows, held_out):
-    return [{**r, "pair": f"{r['test']}-{r['model']}", "use": "held out" if r["test"] in held_out else "yes"} for r in rows]
+def _pairs(rows, held_out, not_in_fit=()):
+    def use(t):
+        return "held out" if t in held_out else ("not in fit" if t in not_in_fit else "yes")
+
+    return [{**r, "pair": f"{r['test']}-{r['model']}", "use": use(r["test"])} for r in rows]
 
 
 def _figures(folder: Path, data: ReportData) -> list[tuple[str, str, str]]:
@@ -142,8 +146,8 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
         if data.selected:
             parts.append("<h2>Identified parameters</h2>")
             parts.append(_table(data.selected, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"), ("unit", "unit", "")]))
-        parts.append("<h2>Correlation before updating</h2>" + _table(_pairs(data.before_pairs, data.held_out), _PAIR_COLUMNS))
-        parts.append("<h2>Correlation after updating</h2>" + _table(_pairs(data.after_pairs, data.held_out), _PAIR_COLUMNS))
+        parts.append("<h2>Correlation before updating</h2>" + _table(_pairs(data.before_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
+        parts.append("<h2>Correlation after updating</h2>" + _table(_pairs(data.after_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         for file, heading, caption in figs:
             parts.append(f"<h2>{html.escape(heading)}</h2><p>{html.escape(caption)}</p><img src='{file}' alt='{html.escape(heading)}'>")
         parts.append("</body></html>")

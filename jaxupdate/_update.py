@@ -33,8 +33,9 @@ class UpdateResult:
     """Everything an update run found, JSON-ready through `to_json`.
 
     `model` is the candidate model the parameters belong to, `p` its full
-    parameter vector after correction; `used` and `held_out` are 1-based test
-    mode numbers.
+    parameter vector after correction; `used` (the modes the fit saw),
+    `not_in_fit` (given to the fit but unpaired at the initial model, so never
+    used) and `held_out` are 1-based test mode numbers.
     """
 
     model: LoadedModel
@@ -45,6 +46,7 @@ class UpdateResult:
     after: Correlation
     used: list[int]
     held_out: list[int]
+    not_in_fit: list[int]
     method: str
     time_s: float
 
@@ -76,6 +78,7 @@ class UpdateResult:
             "method": self.method,
             "used_test_modes": self.used,
             "held_out_test_modes": self.held_out,
+            "not_in_fit_test_modes": self.not_in_fit,
             "gain": self.gain(),
             "correction": {
                 k: v for k, v in self.correction.to_json().items() if k != "selected"
@@ -171,10 +174,12 @@ def update(
     p = np.asarray(fit.p, dtype=np.float64)
     say("correlating the updated model")
     after = correlate(cand, measured, p, mac_threshold=mac_threshold)
-    used = [k + 1 for k in used0]
+    paired0 = {r["test"] for r in before.pairs}
+    used = [k + 1 for k in used0 if k + 1 in paired0]
+    not_in_fit = [k + 1 for k in used0 if k + 1 not in paired0]
     return UpdateResult(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
-        used=used, held_out=held, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
+        used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
     )
 
 
@@ -223,7 +228,8 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     g = result.gain()
     summary = [
         f"Model {result.model.source}, measured modes {measured.source}: {len(result.used)} test modes used in the fit "
-        f"({', '.join(map(str, result.used))}), {len(result.held_out)} held out ({', '.join(map(str, result.held_out)) or 'none'}).",
+        f"({', '.join(map(str, result.used))}), {len(result.held_out)} held out ({', '.join(map(str, result.held_out)) or 'none'})"
+        + (f", {len(result.not_in_fit)} not in the fit (unpaired at the initial model: {', '.join(map(str, result.not_in_fit))})." if result.not_in_fit else "."),
         f"Method: {result.method}; {len(result.correction.names)} parameters corrected; "
         f"{result.correction.iterations} Levenberg-Marquardt steps; {result.time_s:.1f} s.",
     ]
@@ -246,6 +252,7 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
         mac_before=result.before.mac_matrix,
         mac_after=result.after.mac_matrix,
         held_out=result.held_out,
+        not_in_fit=result.not_in_fit,
         path_names=path_names,
         path_values=path_values,
         path_label=label,
