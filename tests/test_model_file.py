@@ -200,3 +200,28 @@ def test_garbage_matrix_file(tmp_path):
     path.write_bytes(b"not a zip file at all")
     with pytest.raises(InputError, match="cannot read matrix model"):
         read_matrix_model(path)
+
+
+def test_large_sparse_mat_stays_sparse(tmp_path):
+    # A 2500-DOF spring-mass chain as a sparse .mat: read into the sparse path,
+    # its lowest frequencies equal a dense LAPACK subset solve of the same matrices.
+    import scipy.linalg
+
+    from jaxupdate import modal_analysis
+
+    n = 2500
+    k = np.full(n, 1.0e6) * (1 + 0.3 * np.sin(np.arange(n)))
+    main = k + np.r_[k[1:], 0.0]
+    K0 = sp.diags([main, -k[1:], -k[1:]], [0, 1, -1], format="csc")
+    M0 = sp.diags(np.full(n, 2.0), 0, format="csc")
+    K1 = sp.coo_matrix(([k[0]], ([0], [0])), shape=(n, n)).tocsc()
+    cells = np.empty((1,), dtype=object)
+    cells[0] = K1
+    path = tmp_path / "chain.mat"
+    scipy.io.savemat(path, {"K0": K0, "M0": M0, "Kj": cells, "param_names": np.array(["base.k"], dtype=object),
+                            "dof_labels": np.array([f"{j + 1}:ux" for j in range(n)], dtype=object)})
+    model = read_matrix_model(path)
+    assert getattr(model, "is_sparse", False) and model.param_names == ("base.k",)
+    f = modal_analysis(model, np.array([0.5]), count=3).elastic_frequencies_hz
+    lam = scipy.linalg.eigh((K0 + 0.5 * K1).toarray(), M0.toarray(), subset_by_index=[0, 2], eigvals_only=True)
+    np.testing.assert_allclose(f, np.sqrt(lam) / (2 * np.pi), rtol=1e-8)

@@ -15,6 +15,7 @@ import scipy.io
 import scipy.sparse as sp
 
 from .._affine import AffineModel, make_affine
+from .._sparse import SPARSE_THRESHOLD, make_sparse_affine
 from .._dofs import parse_dof_label
 from .._errors import InputError
 
@@ -181,6 +182,17 @@ def read_matrix_model(path) -> AffineModel:
         raise InputError(f"{len(Mj)} matrices for {len(names)} parameter names", source=src, field="Mj")
     if len(set(names)) != len(names) or any(not s for s in names):
         raise InputError("parameter names must be non-empty and unique", source=src, field="param_names")
+    entries = [_entries(Kj[j], Mj[j], n) for j in range(len(names))]
+    if n >= SPARSE_THRESHOLD:
+        # Large models stay sparse (shift-invert eigsh, sparse Nelson); the dense
+        # definiteness checks are left to the eigensolver, which refuses a
+        # singular or indefinite K - sigma M.
+        Ks, Ms = sp.csc_matrix(K0), sp.csc_matrix(M0)
+        if np.any(Ms.diagonal() < 0):
+            raise InputError("negative diagonal entries (not a mass matrix)", source=src, field="M0")
+        if Ms.nnz == 0 or not np.any(Ms.data):
+            raise InputError("zero at every entry (no DOF carries mass)", source=src, field="M0")
+        return make_sparse_affine(Ks, Ms, entries, names, labels, expected_rigid=None)
     dense = lambda m: m.toarray() if sp.issparse(m) else m
     K0d, M0d = dense(K0), dense(M0)
     if np.any(np.diag(M0d) < 0):
@@ -189,15 +201,16 @@ def read_matrix_model(path) -> AffineModel:
         raise InputError("zero at every entry (no DOF carries mass)", source=src, field="M0")
     _check_semidefinite(K0d, src, "K0", "stiffness", labels)
     _check_semidefinite(M0d, src, "M0", "mass", labels)
-    entries = []
-    for j in range(len(names)):
-        k = sp.coo_matrix(Kj[j])
-        m = sp.coo_matrix(Mj[j]) if Mj[j] is not None else sp.coo_matrix((n, n))
-        both = sp.coo_matrix((np.ones(k.nnz + m.nnz), (np.r_[k.row, m.row], np.r_[k.col, m.col])), shape=(n, n)).tocsr()
-        both.sum_duplicates()
-        r, c = both.nonzero()
-        entries.append((r, c, np.asarray(sp.csr_matrix(k)[r, c]).ravel(), np.asarray(sp.csr_matrix(m)[r, c]).ravel()))
     return make_affine(K0d, M0d, entries, names, labels, expected_rigid=None)
+
+
+def _entries(Kj, Mj, n):
+    """COO `(rows, cols, k, m)` of one parameter on the union of the patterns of `K_j` and `M_j`."""
+    k = sp.csr_matrix(Kj)
+    m = sp.csr_matrix(Mj) if Mj is not None else sp.csr_matrix((n, n))
+    both = (abs(k) + abs(m)).tocoo()
+    r, c = both.row, both.col
+    return r, c, np.asarray(k[r, c]).ravel(), np.asarray(m[r, c]).ravel()
 
 
 def write_matrix_model(path, K0, M0, Kj, Mj, param_names, dof_labels, inputs=()) -> None:
