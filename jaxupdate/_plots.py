@@ -81,6 +81,9 @@ def selection_path(path, names: list[str], values: np.ndarray, ylabel: str, mark
     for tick, name in zip(ax.get_xticklabels(), names):
         if name in marked:
             tick.set_color("C3")
+    positive = np.asarray(values)[np.isfinite(values)]
+    if positive.size and positive.min() > 0 and positive.max() > 100 * positive.min():
+        ax.set_yscale("log")
     ax.set_xlabel("selected parameter (step)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
