@@ -18,7 +18,24 @@ from jaxtyping import Array, Float, Int
 from ._config import check_x64
 
 
-class AffineModel(eqx.Module):
+class NamedLookups:
+    """Lookups by name shared by the dense and the sparse affine models
+    (they hold `param_names` and `dof_labels`)."""
+
+    def param_index(self, name: str) -> int:
+        try:
+            return self.param_names.index(name)
+        except ValueError:
+            raise KeyError(f"no parameter {name!r}") from None
+
+    def dof_index(self, label: str) -> int:
+        try:
+            return self.dof_labels.index(label)
+        except ValueError:
+            raise KeyError(f"no DOF {label!r}") from None
+
+
+class AffineModel(eqx.Module, NamedLookups):
     """Nominal matrices and sparse influence matrices on the free DOFs.
 
     **Fields:**
@@ -89,17 +106,6 @@ class AffineModel(eqx.Module):
         np.add.at(Mj, (r, c), np.asarray(self.m_vals[j]))
         return Kj, Mj
 
-    def param_index(self, name: str) -> int:
-        try:
-            return self.param_names.index(name)
-        except ValueError:
-            raise KeyError(f"no parameter {name!r}") from None
-
-    def dof_index(self, label: str) -> int:
-        try:
-            return self.dof_labels.index(label)
-        except ValueError:
-            raise KeyError(f"no DOF {label!r}") from None
 
 
 def coo_from_dense(

@@ -38,7 +38,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 from jaxtyping import Array, Float, Int
 
-from ._affine import AffineModel, make_affine, pad_coo
+from ._affine import AffineModel, NamedLookups, make_affine, pad_coo
 from ._config import check_x64
 from ._errors import NumericalError
 from ._host import rayleigh_scale, sign_normalize
@@ -129,7 +129,7 @@ class SparseProblem:
         return out
 
 
-class SparseAffineModel(eqx.Module):
+class SparseAffineModel(eqx.Module, NamedLookups):
     """Like `AffineModel`, with the nominal matrices as coordinate lists too.
 
     **Fields:**
@@ -207,18 +207,6 @@ class SparseAffineModel(eqx.Module):
             scipy.sparse.csr_matrix((np.asarray(self.k_vals[j]), (r, c)), shape=shape),
             scipy.sparse.csr_matrix((np.asarray(self.m_vals[j]), (r, c)), shape=shape),
         )
-
-    def param_index(self, name: str) -> int:
-        try:
-            return self.param_names.index(name)
-        except ValueError:
-            raise KeyError(f"no parameter {name!r}") from None
-
-    def dof_index(self, label: str) -> int:
-        try:
-            return self.dof_labels.index(label)
-        except ValueError:
-            raise KeyError(f"no DOF {label!r}") from None
 
     def to_dense(self) -> AffineModel:
         """The same model as a dense `AffineModel` (small models, tests)."""
