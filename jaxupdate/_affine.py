@@ -147,8 +147,7 @@ def make_affine(
 ) -> AffineModel:
     """Build an `AffineModel` from numpy matrices and per-parameter COO entries."""
     check_x64("AffineModel")
-    rows, cols, kv, mv = pad_coo(entries) if entries else (
-        np.zeros((0, 0), np.int32), np.zeros((0, 0), np.int32), np.zeros((0, 0)), np.zeros((0, 0)))
+    rows, cols, kv, mv = pad_coo(entries)
     K0 = np.asarray(K0, dtype=np.float64)
     M0 = np.asarray(M0, dtype=np.float64)
     return AffineModel(

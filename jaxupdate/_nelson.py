@@ -99,11 +99,10 @@ from jaxtyping import Array, Bool, Float
 from . import _host
 from ._affine import AffineModel
 from ._eigen import condensed_eigh
+from ._modal import RIGID_RTOL  # one rigid-body tolerance for the whole engine
 
 #: Relative gap below which two eigenvalues are treated as one cluster.
 CLUSTER_RTOL = 1e-6
-#: Relative level below which an eigenvalue is a rigid-body one (as in `_modal`).
-RIGID_RTOL = 1e-10
 #: Half-width of the window of neighbouring modes searched for a cluster.
 CLUSTER_HALF_WIDTH = 3
 SOLVERS = ("auto", "host", "jax")

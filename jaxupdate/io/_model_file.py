@@ -104,6 +104,19 @@ def _table(data, key, src) -> dict:
     return table
 
 
+def _property_tables(data, key, fields, src) -> dict:
+    """`materials` or `sections`: name -> {field: number}; unknown fields warned about."""
+    out = {}
+    for name, entry in _table(data, key, src).items():
+        if not isinstance(entry, dict):
+            raise InputError(f"expected a table with {' and '.join(fields)}", source=src, field=f"{key}.{name}")
+        extra = sorted(set(entry) - set(fields))
+        if extra:
+            warnings.warn(f"{src}: {key}.{name}: unknown keys ignored: {', '.join(extra)}", stacklevel=4)
+        out[name] = {k: _number(entry[k], src, f"{key}.{name}.{k}") for k in fields if k in entry}
+    return out
+
+
 def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
     """Parse and validate the keys of a model file."""
     src = source
@@ -116,22 +129,8 @@ def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
     kind = data.get("kind", "frame2d")
     if kind != "frame2d":
         raise InputError(f"unsupported kind {kind!r} (expected 'frame2d')", source=src, field="kind")
-    materials = {}
-    for name, mat in _table(data, "materials", src).items():
-        if not isinstance(mat, dict):
-            raise InputError("expected a table with E and rho", source=src, field=f"materials.{name}")
-        extra = sorted(set(mat) - {"E", "rho"})
-        if extra:
-            warnings.warn(f"{src}: materials.{name}: unknown keys ignored: {', '.join(extra)}", stacklevel=3)
-        materials[name] = {k: _number(mat[k], src, f"materials.{name}.{k}") for k in ("E", "rho") if k in mat}
-    sections = {}
-    for name, sec in _table(data, "sections", src).items():
-        if not isinstance(sec, dict):
-            raise InputError("expected a table with A and I", source=src, field=f"sections.{name}")
-        extra = sorted(set(sec) - {"A", "I"})
-        if extra:
-            warnings.warn(f"{src}: sections.{name}: unknown keys ignored: {', '.join(extra)}", stacklevel=3)
-        sections[name] = {k: _number(sec[k], src, f"sections.{name}.{k}") for k in ("A", "I") if k in sec}
+    materials = _property_tables(data, "materials", ("E", "rho"), src)
+    sections = _property_tables(data, "sections", ("A", "I"), src)
     nodes = tuple(
         (_int_id(i, src, f"nodes[{k}]"), _number(x, src, f"nodes[{k}]"), _number(y, src, f"nodes[{k}]"))
         for k, (i, x, y) in enumerate(_rows(data, "nodes", 3, src))
