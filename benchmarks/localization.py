@@ -19,7 +19,16 @@ Per seed, on the same data:
   turns negative, the number clipped recorded), and `nonlinear`, the same 13
   parameters refitted by `correct` (Levenberg-Marquardt);
 - `default` (`localize` with its defaults: stepwise selection with nonlinear
-  refits and chi-square stopping; its own fit is the update);
+  refits and chi-square stopping), ranked on to 13 selections like the
+  paper's methods (`stop=False`); its update is its own fit where its rule
+  stopped (`rule_keeps` selections);
+- `oracle`: exactly the truly perturbed parameters fitted (`correct`), and
+  how many perturbed subdomains the data *detect*: dropping one subdomain's
+  parameters from that set (the rest refitted) raises chi-square by more than
+  the 99 % quantile of `chi2(1)`. It bounds what a fit-based localization can
+  find in these data;
+- `truth`: the perturbed structure itself against the noisy data, the noise
+  floor of the frequency errors and MACs;
 - `random`: 13 parameters drawn at random among the 66, exactly (hypergeometric)
   and by draws.
 
@@ -117,12 +126,22 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
     data = meas.select([k for k in range(meas.n_modes) if k + 1 not in held])
     out = {"seed": seed, "perturbed_subdomains": truth_sd, "perturbed_params": truth_p, "used": used, "held_out": held,
            "unpaired_nominal": before.unpaired_test, "before": _gain(before, used, held)}
+    out["truth"] = _gain(correlate(_truth_model(pert), meas, np.zeros(0)), used, held)
+    if "oracle" in methods:
+        out["oracle"] = oracle(model, data, meas, truth_sd, truth_p, used, held)
     for method in methods:
         t0 = time.perf_counter()
+        if method == "oracle":
+            continue
         if method == "default":
-            loc = localize(model, data)
-            row = {"selected": list(loc.selected), "stop_reason": loc.stop_reason, **_selection_counts(list(loc.selected), truth_sd, truth_p)}
-            row["default"] = _gain(correlate(model, meas, np.asarray(loc.correction.p)), used, held) if loc.correction else None
+            # ranked to 13 like the paper's methods; the update is the fit where its own rule stopped
+            loc = localize(model, data, stop=False, max_params=13)
+            rule_sel = list(loc.details.get("rule_selected", loc.selected))
+            rule_p = np.asarray(loc.details.get("rule_p", loc.correction.p if loc.correction else np.zeros(model.affine.n_params)))
+            row = {"selected": list(loc.selected), "rule_selected": rule_sel, "stop_reason": loc.stop_reason,
+                   "rule_keeps": len(rule_sel), **_selection_counts(list(loc.selected), truth_sd, truth_p)}
+            row["rule_sd_named"] = len({n.split(".")[0] for n in rule_sel} & set(truth_sd))
+            row["default"] = _gain(correlate(model, meas, rule_p), used, held)
             row["time_s"] = time.perf_counter() - t0
             out["default"] = row
             continue
@@ -146,6 +165,46 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
         out[method] = row
     out["random"] = random_baseline(truth_sd, truth_p, np.random.default_rng(10_000 + seed))
     return out
+
+
+def _truth_model(pert):
+    """The perturbed structure itself (no parameters): its correlation is the noise floor."""
+    from jaxupdate._structure import frame_affine_model
+    from jaxupdate.examples.garteur import garteur_truth
+    from jaxupdate.io import LoadedModel
+
+    spec = garteur_truth(pert)
+    return LoadedModel(frame_affine_model(spec, params=[]), spec, "garteur truth")
+
+
+def oracle(model, data, meas, truth_sd, truth_p, used, held, significance: float = 0.01) -> dict:
+    """The fit of exactly the truly perturbed parameters, and which of them the data detect.
+
+    The perturbation acts on sub-beams, the parameters on whole subdomains, so
+    even this fit leaves a model-form error. A perturbed subdomain counts as
+    *detectable* when dropping its parameters from the oracle set (the rest
+    refitted) raises the chi-square by more than the `1 - significance`
+    quantile of `chi2(1)`: the information any fit-based localization has.
+    """
+    import scipy.stats
+
+    from jaxupdate._correction import fit_parameters
+    from jaxupdate._distance import ModalProblem
+    from jaxupdate._workflow import correlate
+
+    t0 = time.perf_counter()
+    problem = ModalProblem(model.affine, data)
+    full = fit_parameters(problem, truth_p)
+    drops = {}
+    for sd in truth_sd:
+        rest = [n for n in truth_p if n.split(".")[0] != sd]
+        drops[sd] = float(fit_parameters(problem, rest).chi2 - full.chi2) if rest else float("nan")
+    keep = float(scipy.stats.chi2.ppf(1.0 - significance, 1))
+    return {
+        "chi2": float(full.chi2), "dof": int(full.dof), "chi2_q99": float(scipy.stats.chi2.ppf(0.99, full.dof)),
+        "sd_drop_chi2": drops, "sd_detectable": int(sum(d > keep for d in drops.values())),
+        "oracle": _gain(correlate(model, meas, np.asarray(full.p)), used, held), "time_s": time.perf_counter() - t0,
+    }
 
 
 def random_baseline(truth_sd, truth_p, rng, k: int = 13, k8: int = 8, draws: int = 20_000) -> dict:
@@ -200,11 +259,17 @@ def summarize(results: list[dict], methods) -> dict:
         rows = [r[m] for r in results if m in r]
         if not rows:
             continue
-        s = {k: _mean([r[k] for r in rows]) for k in ("sd_in_8", "sd_in_13", "params_in_13", "first_perturbed", "n_selected", "time_s")}
-        if m != "default":
-            s["rule_keeps"] = _mean([r["rule_keeps"] for r in rows])
+        if m == "oracle":
+            s = {"sd_detectable": _mean([r["sd_detectable"] for r in rows]), "chi2": _mean([r["chi2"] for r in rows]),
+                 "chi2_q99": _mean([r["chi2_q99"] for r in rows]), "time_s": _mean([r["time_s"] for r in rows])}
+        else:
+            s = {k: _mean([r[k] for r in rows]) for k in ("sd_in_8", "sd_in_13", "params_in_13", "first_perturbed", "n_selected",
+                                                         "rule_keeps", "time_s")}
+        if m not in ("default", "oracle"):
             s["n_clipped"] = _mean([r["n_clipped"] for r in rows])
-        for upd in ("linear", "nonlinear", "default"):
+        if m == "default":
+            s["rule_sd_named"] = _mean([r["rule_sd_named"] for r in rows])
+        for upd in ("linear", "nonlinear", "default", "oracle"):
             got = [r[upd] for r in rows if r.get(upd)]
             if not got:
                 continue
@@ -217,8 +282,10 @@ def summarize(results: list[dict], methods) -> dict:
         out[m] = s
     rnd = [r["random"] for r in results]
     out["random"] = {kind: {k: _mean([x[kind][k] for x in rnd]) for k in rnd[0][kind]} for kind in ("exact", "drawn")}
-    out["before"] = {g: {k: _mean([r["before"][g][k] for r in results]) for k in ("max_freq_error_pct", "min_mac")}
-                     for g in ("used", "held_out")}
+    for key in ("before", "truth"):
+        out[key] = {g: {k: _mean([r[key][g][k] for r in results]) for k in ("max_freq_error_pct", "min_mac")}
+                    for g in ("used", "held_out")}
+        out[key]["used"]["worst_min_mac"] = min(float(r[key]["used"]["min_mac"]) for r in results)
     return out
 
 
@@ -237,20 +304,30 @@ def print_table(summary: dict, n_seeds: int) -> None:
     for kind in ("exact", "drawn"):
         r = summary["random"][kind]
         print(f"{'random 13 (' + kind + ')':<22}" + "".join(f"{_f(r.get(k)):>13}" for k, _ in cols[:4]) + f"{'-':>13}")
+    if "default" in summary:
+        d = summary["default"]
+        print(f"default: its own rule stops after {_f(d['rule_keeps'])} selections (mean) and names "
+              f"{_f(d['rule_sd_named'])} of the 8 perturbed subdomains there")
+    if "oracle" in summary:
+        o = summary["oracle"]
+        print(f"oracle (the truly perturbed parameters fitted): {_f(o['sd_detectable'])} of the 8 perturbed subdomains are "
+              f"detectable (dropping them costs more than the chi2(1) 99 % quantile); its chi2 {_f(o['chi2'], '{:.0f}')} "
+              f"against the 99 % quantile {_f(o['chi2_q99'], '{:.0f}')} (model-form error: sub-beams vs subdomains)")
     print("\nAfter updating: mean over seeds of the largest |freq error| % and of the smallest MAC (worst seed in brackets)")
     print(f"{'model':<22}{'used err%':>16}{'used MAC':>10}{'held err%':>16}{'held MAC':>10}{'unpaired u/h':>14}")
-    b = summary["before"]
-    print(f"{'initial':<22}{_f(b['used']['max_freq_error_pct']):>16}{_f(b['used']['min_mac'], '{:.3f}'):>10}"
-          f"{_f(b['held_out']['max_freq_error_pct']):>16}{_f(b['held_out']['min_mac'], '{:.3f}'):>10}")
-    for m in ("subspace", "fuzzy", "default"):
+    for key, label in (("before", "initial"), ("truth", "true structure (floor)")):
+        b = summary[key]
+        print(f"{label:<22}{_f(b['used']['max_freq_error_pct']):>16}{_f(b['used']['min_mac'], '{:.3f}'):>10}"
+              f"{_f(b['held_out']['max_freq_error_pct']):>16}{_f(b['held_out']['min_mac'], '{:.3f}'):>10}")
+    for m in ("subspace", "fuzzy", "default", "oracle"):
         if m not in summary:
             continue
         s = summary[m]
-        for upd in ("linear", "nonlinear", "default"):
+        for upd in ("linear", "nonlinear", "default", "oracle"):
             key = f"{upd}_used_max_freq_error_pct"
             if key not in s:
                 continue
-            name = m if upd == "default" else f"{m} {upd}"
+            name = m if upd in ("default", "oracle") else f"{m} {upd}"
             print(f"{name:<22}{_f(s[key]) + ' (' + _f(s[f'{upd}_used_worst_max_freq_error_pct']) + ')':>16}"
                   f"{_f(s[f'{upd}_used_min_mac'], '{:.3f}'):>10}"
                   f"{_f(s[f'{upd}_held_out_max_freq_error_pct']) + ' (' + _f(s[f'{upd}_held_out_worst_max_freq_error_pct']) + ')':>16}"
@@ -268,6 +345,9 @@ def print_table(summary: dict, n_seeds: int) -> None:
             "used MAC >= 0.98": s["default_used_min_mac"] >= 0.98,
         }
         print("goal for the default (on the means): " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in goal.items()))
+        t = summary["truth"]["used"]
+        print(f"(the true structure itself, against the same noisy data: smallest used MAC {t['min_mac']:.3f} on the mean, "
+              f"{t['worst_min_mac']:.3f} on the worst seed)")
 
 
 def _seeds(text: str) -> list[int]:
@@ -281,7 +361,7 @@ def _seeds(text: str) -> list[int]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-8", help="seeds, e.g. 1-8 or 1,3,5 (default 1-8)")
-    ap.add_argument("--methods", default="subspace,fuzzy,default")
+    ap.add_argument("--methods", default="subspace,fuzzy,default,oracle")
     ap.add_argument("--budget-s", type=float, default=None, help="start no new seed after this many seconds")
     ap.add_argument("--workers", type=int, default=1, help="seeds run in this many processes")
     ap.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear refit of the paper methods' selections")
@@ -291,7 +371,7 @@ def main(argv=None) -> int:
     seeds = _seeds(args.seeds)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if args.quick:
-        seeds, methods = seeds[:2], tuple(m for m in methods if m != "default")
+        seeds, methods = seeds[:2], tuple(m for m in methods if m not in ("default", "oracle"))
         args.no_nonlinear = True
     t0 = time.perf_counter()
     results = []

@@ -340,6 +340,7 @@ def stepwise_selection(
     n_removed = 0
     stop_reason = f"reached max_params = {max_params}"
     stop_index = None
+    rule = None  # the selection and fit where the stopping rule fired (kept when `stop=False` ranks on)
     for _ in range(3 * max_params):
         if len(selected) >= max_params:
             break
@@ -352,6 +353,7 @@ def stepwise_selection(
             )
             if stop_index is None:
                 stop_index, stop_reason = len(selected), reason
+                rule = {"selected": [names[i] for i in selected], "p": p.copy()}
             if stop:
                 break
         b, S = problem.distance_and_sensitivity(p, pairs)
@@ -411,6 +413,7 @@ def stepwise_selection(
             )
             if stop_index is None:
                 stop_index, stop_reason = len(selected), reason
+                rule = {"selected": [names[i] for i in selected], "p": p.copy()}
             if stop:
                 break
         selected.append(j)
@@ -447,6 +450,8 @@ def stepwise_selection(
         path.append(chi2_now)
     if stop_index is None:
         stop_index = len(selected)
+    if rule is not None and not stop:
+        steps.append({"rule": rule})
     if selected:
         fit = fit_parameters(problem, [names[i] for i in selected], start=p[selected], p_base=p, pairs=pairs, bounds=bounds)
     if removed:
@@ -540,7 +545,9 @@ def localize(
       level of the tests (stepwise, 0.01).
     - `max_params`: most parameters to select; `stop=False` ranks `max_params`
       parameters regardless of the stopping rule (`details["stop_index"]` says
-      where it would have stopped).
+      where it would have stopped; for `stepwise`, `details["rule_selected"]`
+      and `details["rule_p"]` are the selection and the fitted parameter
+      vector at that point).
     - `weighting`: rows `"unit"` or `"uncertainty"` (default: `"unit"` for the
       paper's methods, as the paper; `"uncertainty"` for stepwise, required).
     - `mac_threshold`: smallest MAC for a test mode to be used.
@@ -620,7 +627,12 @@ def localize(
         problem, significance=tol, max_params=max_params, stop=stop, shortlist=shortlist
     )
     group_note(sel)
+    rule = next((s.pop("rule") for s in steps if "rule" in s), None)
+    steps = [s for s in steps if s]
     details.update({"stop_index": stop_index, "steps": steps, "dof_start": problem.dof(0)})
+    if rule is not None:
+        # `stop=False` ranked past the stopping rule: where the rule stopped, and its fitted parameters
+        details.update({"rule_selected": rule["selected"], "rule_p": rule["p"]})
     if fit is not None and not fit.converged:
         warns.append(f"the final fit did not converge ({fit.result})")
     return LocalizationResult(

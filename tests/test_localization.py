@@ -349,6 +349,22 @@ def test_default_result_object_json_and_table(ei_case):
     assert any("collinear" in w for w in res.warnings)
 
 
+@pytest.mark.slow
+def test_ranking_on_past_the_rule_keeps_the_rules_selection_and_fit(ei_case, model):
+    # `stop=False` ranks further candidates (as the paper's methods rank 13) but
+    # says where the rule stopped and what it had fitted there: the same as the
+    # stopped run.
+    measured, res = ei_case
+    ranked = localize(model, measured, stop=False, max_params=len(res.selected) + 2)
+    assert ranked.selected[: len(res.selected)] == res.selected
+    assert len(ranked.selected) == len(res.selected) + 2
+    assert ranked.details["stop_index"] == len(res.selected)
+    assert ranked.details["rule_selected"] == list(res.selected)
+    p_rule = np.asarray(ranked.details["rule_p"])
+    for name, value, std in zip(res.selected, res.values, res.std):
+        assert p_rule[model.affine.param_index(name)] == pytest.approx(value, abs=0.1 * std)
+
+
 def test_fuzzy_result_gives_alpha_cuts(ei_case, model):
     measured, _ = ei_case
     res = localize(model, measured, "fuzzy", n_alpha=6)
