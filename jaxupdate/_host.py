@@ -10,9 +10,8 @@ on the host, called from JAX through `jax.pure_callback` (`_nelson`,
   eigensolver (`scipy.linalg.eigh(..., subset_by_index=...)`, `?sygvx`) with
   static condensation of massless DOFs as in `_eigen.condensed_eigh`. The
   pinned systems of Nelson's method are solved by a banded LU (`?gbsv`) after
-  a reverse Cuthill-McKee ordering of the pattern of `K`, `M` (Cuthill &
-  McKee 1969; George & Liu 1981) when the bandwidth is small, otherwise by a
-  dense LU.
+  a reverse Cuthill-McKee ordering of the pattern of `K`, `M` (`band_ordering`)
+  when the bandwidth is small, otherwise by a dense LU.
 - `SparseProblem` (in `_sparse`) has the same methods on `scipy.sparse`
   matrices.
 
@@ -38,6 +37,8 @@ from ._eigen import SIGN_TIE_RTOL
 
 #: Use the banded LU when `(2 b + 1) * BAND_RATIO <= n` (half-bandwidth `b`).
 BAND_RATIO = 4
+#: Starting vertices tried by `band_ordering`.
+BAND_SEARCH = 400
 _PLANS: dict = {}
 _MAX_PLANS = 32
 
@@ -63,18 +64,75 @@ def rayleigh_scale(kdiag: np.ndarray, mdiag: np.ndarray) -> float:
     return float(max(np.max(kdiag[has] / mdiag[has]), np.finfo(float).tiny))
 
 
+def _half_bandwidth(perm: np.ndarray, r: np.ndarray, c: np.ndarray) -> int:
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    return int(np.max(np.abs(inv[r] - inv[c]))) if r.size else 0
+
+
+def _cuthill_mckee(graph: scipy.sparse.csr_matrix, degree: np.ndarray, start: int) -> np.ndarray | None:
+    """Cuthill-McKee order from `start` (neighbours by increasing degree), reversed; `None` if not connected."""
+    n = degree.size
+    seen = np.zeros(n, dtype=bool)
+    seen[start] = True
+    order = [start]
+    k = 0
+    while k < len(order):
+        v = order[k]
+        k += 1
+        nb = graph.indices[graph.indptr[v] : graph.indptr[v + 1]]
+        nb = nb[~seen[nb]]
+        if nb.size:
+            nb = nb[np.argsort(degree[nb], kind="stable")]
+            seen[nb] = True
+            order.extend(nb.tolist())
+    return np.asarray(order[::-1], dtype=np.int64) if len(order) == n else None
+
+
+def band_ordering(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """A bandwidth-reducing permutation of a symmetric pattern, and its half-bandwidth.
+
+    Reverse Cuthill-McKee (Cuthill & McKee 1969; George & Liu 1981) depends
+    on its starting vertex; scipy's picks one, and on the frames here a
+    search over starting vertices finds narrower bands (the bundled frame:
+    half-bandwidth 17 instead of 22, which makes each banded LU and solve
+    about 1.3-1.7 times cheaper). Every vertex is tried up to `BAND_SEARCH`
+    vertices (0.3 s for the bundled frame's 222), else `BAND_SEARCH`
+    candidates: the farthest from a minimum-degree vertex (pseudo-peripheral)
+    and an even spread. The plan is cached per pattern.
+    """
+    n = mask.shape[0]
+    graph = scipy.sparse.csr_matrix(mask | mask.T)
+    r, c = graph.nonzero()
+    best = np.asarray(reverse_cuthill_mckee(graph, symmetric_mode=True), dtype=np.int64)
+    best_b = _half_bandwidth(best, r, c)
+    degree = np.diff(graph.indptr)
+    if n <= BAND_SEARCH:
+        starts = np.arange(n)
+    else:  # the farthest from a minimum-degree vertex, and an even spread over the rest
+        depth = scipy.sparse.csgraph.shortest_path(graph, unweighted=True, indices=int(np.argmin(degree)))
+        depth = np.where(np.isfinite(depth), depth, -1.0)
+        far = np.argsort(-depth, kind="stable")[: BAND_SEARCH // 8]
+        starts = np.unique(np.concatenate([far, np.linspace(0, n - 1, BAND_SEARCH // 8 * 7).astype(np.int64)]))
+    for s0 in starts:
+        perm = _cuthill_mckee(graph, degree, int(s0))
+        if perm is None:  # more than one component: keep scipy's order
+            break
+        b = _half_bandwidth(perm, r, c)
+        if b < best_b:
+            best, best_b = perm, b
+    return best, best_b
+
+
 class _BandPlan:
-    """RCM permutation and band indexing of one sparsity pattern."""
+    """Bandwidth-reducing permutation and band indexing of one sparsity pattern."""
 
     def __init__(self, mask: np.ndarray):
         n = mask.shape[0]
         self.n = n
-        graph = scipy.sparse.csr_matrix(mask | mask.T)
-        perm = np.asarray(reverse_cuthill_mckee(graph, symmetric_mode=True), dtype=np.int64)
+        perm, b = band_ordering(mask)
         inv = np.empty_like(perm)
         inv[perm] = np.arange(n)
-        r, c = np.nonzero(mask)
-        b = int(np.max(np.abs(inv[r] - inv[c]))) if r.size else 0
         self.perm, self.inv, self.b = perm, inv, b
         self.banded = (2 * b + 1) * BAND_RATIO <= n
         if self.banded:
@@ -150,18 +208,19 @@ class DenseProblem:
         if plan.banded:
             b, n = plan.b, self.n
             abK, abM = plan.to_band(self.K), plan.to_band(self.M)
-            ab = np.zeros((3 * b + 1, n))  # LAPACK's gbsv storage: b extra rows for the fill of pivoting
             for i, (lam_i, k) in enumerate(zip(lam, pins)):
                 kp = int(plan.inv[k])
+                # LAPACK's gbsv storage: b extra rows for the fill of pivoting (np.empty: no fresh zero pages)
+                ab = np.empty((3 * b + 1, n), order="F")
+                ab[:b] = 0.0
                 band = ab[b:]
                 np.multiply(abM, -lam_i, out=band)
                 band += abK
-                ab[:b] = 0.0
                 j = np.arange(max(0, kp - b), min(n, kp + b + 1))
                 band[b + kp - j, j] = 0.0  # row kp
                 band[:, kp] = 0.0  # column kp
                 band[b, kp] = 1.0
-                r = rhs[i][plan.perm]
+                r = np.asfortranarray(rhs[i][plan.perm])
                 r[kp] = 0.0
                 _, _, x, info = dgbsv(b, b, ab, r, overwrite_ab=1, overwrite_b=1)
                 if info != 0:
@@ -180,24 +239,110 @@ class DenseProblem:
         return out
 
 
-def adjoint_rhs(problem, phi: np.ndarray, pins: np.ndarray, sensors: np.ndarray) -> np.ndarray:
+def adjoint_rhs(mphi: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     """Right sides `[E_s, M phi_i]` of the sensor-row (adjoint) form of Nelson's method, `(mode, dof, s + 1)`."""
-    n, n_modes = phi.shape
+    n, n_modes = mphi.shape
     ns = len(sensors)
     rhs = np.zeros((n_modes, n, ns + 1))
     rhs[:, sensors, np.arange(ns)] = 1.0
-    rhs[:, :, ns] = problem.mass_times(phi).T
+    rhs[:, :, ns] = mphi.T
     return rhs
 
 
-def modes_and_adjoint(problem, count: int, which: np.ndarray, sensors: np.ndarray):
+def modes_and_adjoint(problem, count: int, which: np.ndarray, sensors: np.ndarray, *, with_mphi: bool = False):
     """Host side of the sensor-row Nelson: modes `0..count-1` and `W_i = A_i^-1 P_i [E_s, M phi_i]`.
 
     **Returns:** `(lam, phi, scale, W)`: `(count,)`, `(dof, count)`, `()` and
-    `(mode, dof, sensor + 1)`.
+    `(mode, dof, sensor + 1)`; with `with_mphi`, also `M phi_i`, `(dof, mode)`.
     """
     lam, phi, scale = problem.eigs(count)
     pw = phi[:, which]
     pins = np.argmax(np.abs(pw), axis=0)
-    W = problem.solve_pinned(lam[which], pins, adjoint_rhs(problem, pw, pins, sensors))
-    return lam, phi, np.float64(scale), W
+    mphi = problem.mass_times(pw)
+    W = problem.solve_pinned(lam[which], pins, adjoint_rhs(mphi, sensors))
+    out = (lam, phi, np.float64(scale), W)
+    return out + (mphi,) if with_mphi else out
+
+
+class Influence:
+    """An affine model's influence entries on the host: assembly, and the products of the sensor-row Nelson.
+
+    The JAX side forms the same products by scatters and gathers over the
+    padded COO entries (`_nelson.adjoint_products`), which XLA on a CPU runs
+    an order of magnitude slower than `scipy.sparse` does here; this is the
+    concrete (eager) hot path of `sensitivity_array`. Only the rows that some
+    `K_j` or `M_j` touches are kept (`_dof`, grouped by parameter), so no
+    product is formed over a dense `(param, dof)` array.
+    """
+
+    def __init__(self, K0, M0, rows, cols, k_vals, m_vals):
+        self.K0 = np.asarray(K0, dtype=np.float64)
+        self.M0 = np.asarray(M0, dtype=np.float64)
+        rows, cols = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+        k_vals, m_vals = np.asarray(k_vals, dtype=np.float64), np.asarray(m_vals, dtype=np.float64)
+        self.n_par, n = rows.shape[0], self.K0.shape[0]
+        self.n = n
+        self._flat = (rows * n + cols).ravel()
+        self._k, self._m = k_vals, m_vals
+        # rows (param, dof) of the stacked influence matrices that hold an entry, param-major
+        stacked = (np.arange(self.n_par)[:, None] * n + rows).ravel()
+        live = (k_vals != 0).ravel() | (m_vals != 0).ravel()
+        keys, row_of = np.unique(stacked[live], return_inverse=True)
+        self._dof = keys % n
+        owner = keys // n
+        shape = (keys.size, n)
+        self.K_rows = scipy.sparse.csr_matrix((k_vals.ravel()[live], (row_of, cols.ravel()[live])), shape=shape)
+        self.M_rows = scipy.sparse.csr_matrix((m_vals.ravel()[live], (row_of, cols.ravel()[live])), shape=shape)
+        self._indptr = np.searchsorted(owner, np.arange(self.n_par + 1))
+        self._owner = scipy.sparse.csr_matrix((np.ones(keys.size), np.arange(keys.size), self._indptr),
+                                              shape=(self.n_par, keys.size))
+        self._blocks: dict = {}
+
+    def matrices(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """`K(p)`, `M(p)`."""
+        p = np.asarray(p, dtype=np.float64)[:, None]
+        nn = self.n * self.n
+        K = self.K0 + np.bincount(self._flat, (p * self._k).ravel(), minlength=nn).reshape(self.n, self.n)
+        M = self.M0 + np.bincount(self._flat, (p * self._m).ravel(), minlength=nn).reshape(self.n, self.n)
+        return K, M
+
+    def _block(self, m: int):
+        """CSR indices and row pointers of `m` copies of the `(param, dof)` pattern on the block diagonal."""
+        if m not in self._blocks:
+            c = self._dof.size
+            indices = (self._dof[None, :] + self.n * np.arange(m)[:, None]).ravel()
+            indptr = np.concatenate([[0], (self._indptr[1:][None, :] + c * np.arange(m)[:, None]).ravel()])
+            self._blocks[m] = (indices, indptr)
+        return self._blocks[m]
+
+    def sensor_products(self, phi: np.ndarray, lam: np.ndarray, W: np.ndarray, mphi: np.ndarray):
+        """The products `_nelson.sensor_rows_from` combines, for modes `phi` `(dof, mode)`.
+
+        **Returns:** `(wkp, wm, qk, qm)`: `W_i^T (K_j - lam_i M_j) phi_i` `(mode,
+        param, s + 1)`, `W_i^T M phi_i` `(mode, s + 1)`, `phi_i^T K_j phi_i` and
+        `phi_i^T M_j phi_i` `(param, mode)`.
+        """
+        m, r = phi.shape[1], W.shape[2]
+        kp, mp = self.K_rows @ phi, self.M_rows @ phi  # (row, mode)
+        at = phi[self._dof]
+        qk, qm = self._owner @ (kp * at), self._owner @ (mp * at)
+        g = kp - mp * lam[None, :]
+        G = scipy.sparse.csr_matrix((g.T.ravel(), *self._block(m)), shape=(m * self.n_par, m * self.n))
+        wkp = (G @ W.reshape(m * self.n, r)).reshape(m, self.n_par, r)
+        wm = np.matmul(W.transpose(0, 2, 1), mphi.T[:, :, None])[..., 0]
+        return wkp, wm, qk, qm
+
+
+_INFLUENCE: dict = {}
+
+
+def influence_of(model) -> Influence:
+    """The (cached) `Influence` of a dense affine model with concrete arrays."""
+    arrays = (model.K0, model.M0, model.rows, model.cols, model.k_vals, model.m_vals)
+    key = tuple(id(a) for a in arrays)
+    hit = _INFLUENCE.get(key)
+    if hit is None or any(a is not b for a, b in zip(hit[0], arrays)):
+        if len(_INFLUENCE) >= _MAX_PLANS:
+            _INFLUENCE.pop(next(iter(_INFLUENCE)))
+        hit = _INFLUENCE[key] = (arrays, Influence(*arrays))
+    return hit[1]

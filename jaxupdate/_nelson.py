@@ -120,25 +120,26 @@ _CLUSTER_MESSAGE = (
 # ---------------------------------------------------------------------------
 
 
-def close_matrix(lam_a, lam_b, lam_all, cluster_rtol: float = CLUSTER_RTOL, *, scale=None) -> Bool[Array, "a b"]:
+def close_matrix(lam_a, lam_b, lam_all, cluster_rtol: float = CLUSTER_RTOL, *, scale=None, xp=jnp) -> Bool[Array, "a b"]:
     """`close[i, j]`: eigenvalue `lam_a[i]` and `lam_b[j]` belong to one cluster.
 
-    `scale` is the size of the spectrum (default `max |lam_all|`).
+    `scale` is the size of the spectrum (default `max |lam_all|`); `xp`: `jnp`
+    or `np` (the host path).
     """
-    scale = jnp.max(jnp.abs(lam_all)) if scale is None else scale
+    scale = xp.max(xp.abs(lam_all)) if scale is None else scale
     floor = RIGID_RTOL * scale
     a, b = lam_a[:, None], lam_b[None, :]
-    return jnp.abs(a - b) <= cluster_rtol * jnp.maximum(jnp.abs(a), jnp.abs(b)) + floor
+    return xp.abs(a - b) <= cluster_rtol * xp.maximum(xp.abs(a), xp.abs(b)) + floor
 
 
 def cluster_flags(
-    lam_all, which: tuple[int, ...], cluster_rtol: float = CLUSTER_RTOL, *, scale=None
+    lam_all, which: tuple[int, ...], cluster_rtol: float = CLUSTER_RTOL, *, scale=None, xp=jnp
 ) -> Bool[Array, " mode"]:
     """For each wanted mode, whether another mode is close to it (see the module notes)."""
-    w = jnp.asarray(which)
-    close = close_matrix(lam_all[w], lam_all, lam_all, cluster_rtol, scale=scale)
-    close = close.at[jnp.arange(len(which)), w].set(False)
-    return jnp.any(close, axis=1)
+    w = np.asarray(which)
+    close = close_matrix(lam_all[w], lam_all, lam_all, cluster_rtol, scale=scale, xp=xp)
+    itself = w[:, None] == np.arange(lam_all.shape[0])[None, :]
+    return xp.any(close & ~itself, axis=1)
 
 
 # ---------------------------------------------------------------------------
@@ -310,12 +311,15 @@ def _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol
     return jax.vmap(one_mode, out_axes=1)(win_c, member, lam_w)
 
 
-def eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale=None):
-    """`(dlam, dlam_simple, flags)`: `(param, mode)` adjacent-basis and Fox-Kapoor derivatives."""
+def eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale=None, quadratic=None):
+    """`(dlam, dlam_simple, qm, flags)`: `(param, mode)` adjacent-basis and Fox-Kapoor derivatives.
+
+    `quadratic`: `(qk, qm)` = `phi^T K_j phi`, `phi^T M_j phi` when already formed.
+    """
     w = jnp.asarray(which)
     lam, phi = lam_all[w], phi_all[:, w]
     flags = cluster_flags(lam_all, which, cluster_rtol, scale=scale)
-    qk, qm = influence_quadratic(model, phi)  # (param, mode)
+    qk, qm = influence_quadratic(model, phi) if quadratic is None else quadratic  # (param, mode)
     dlam_simple = qk - lam[None, :] * qm
     dlam = jax.lax.cond(
         jnp.any(flags),
@@ -412,58 +416,94 @@ def host_sensor_parts(model, p, which: tuple[int, ...], sensors: tuple[int, ...]
     """The host part of `nelson_sensor_rows` called directly, for concrete `model` and `p`.
 
     Outside `jit` this skips the callback's round trip between threads (on a
-    loaded machine, each hand-over costs a scheduling delay).
+    loaded machine, each hand-over costs a scheduling delay); for a dense
+    model the products of `sensor_rows_from` are formed here too
+    (`_host.Influence`). **Returns:** the arguments of `sensor_rows_from`
+    after `cluster_rtol`: `(lam, phi, scale, W, products)`, `W` `None` where
+    the products are formed, the products `None` for a sparse model.
     """
+    which_, sensors_ = np.asarray(which), np.asarray(sensors)
+    count = known_count(model, which)
     if is_sparse_model(model):
         problem = model.host_problem(*(np.asarray(a) for a in model.host_arrays(jnp.asarray(p))))
-    else:
-        pn = np.asarray(p, dtype=np.float64)
-        n = model.n_dof
-        idx = (np.asarray(model.rows) * n + np.asarray(model.cols)).ravel()
-        K = np.array(model.K0, dtype=np.float64)
-        M = np.array(model.M0, dtype=np.float64)
-        K.ravel()[:] += np.bincount(idx, (pn[:, None] * np.asarray(model.k_vals)).ravel(), minlength=n * n)
-        M.ravel()[:] += np.bincount(idx, (pn[:, None] * np.asarray(model.m_vals)).ravel(), minlength=n * n)
-        problem = _host.DenseProblem(K, M, model.massless)
-    return _host.modes_and_adjoint(problem, known_count(model, which), np.asarray(which), np.asarray(sensors))
+        return (*_host.modes_and_adjoint(problem, count, which_, sensors_), None)
+    influence = _host.influence_of(model)
+    problem = _host.DenseProblem(*influence.matrices(p), model.massless)
+    lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_, with_mphi=True)
+    # W itself is not needed once the products are formed (and not sent to the device)
+    return lam, phi, scale, None, influence.sensor_products(phi[:, which_], lam[which_], W, mphi)
 
 
-def sensor_rows_from(model, p, which, sensors, cluster_rtol, lam_k, phi_k, scale, W):
-    """The JAX part of `nelson_sensor_rows`, from the known modes and the adjoint solutions `W`."""
-    w = jnp.asarray(which)
-    s = jnp.asarray(sensors)
-    ns = len(sensors)
-    phi = phi_k[:, w]
-    Mphi = mass_times(model, p, phi)
-    lam = lam_k[w]
-    dlam, dlam_simple, qm, flags = eigenvalue_derivatives(model, lam_k, phi_k, which, cluster_rtol, scale)
-    phi_s = phi[s]
-
+def adjoint_products(model, p, phi, lam, W):
+    """`(wkp, wm, qk, qm)` of `sensor_rows_from` in JAX, as `_host.Influence.sensor_products`."""
+    ns = W.shape[2] - 1
     n_par, n = model.n_params, model.n_dof
+    Mphi = mass_times(model, p, phi)
+    qk, qm = influence_quadratic(model, phi)
     # dense (param, dof) scatter + matmul while it is small, else a gather over the COO entries
     dense_forms = n_par * n <= 2**20
     pidx = jnp.broadcast_to(jnp.arange(n_par)[:, None], model.rows.shape)
 
     def one_mode(args):
-        W_i, phi_i, Mphi_i, lam_i, dl_i, qm_i, phis_i = args
-        # W^T (K_j - lam M_j) phi: (param, s + 1)
+        W_i, phi_i, lam_i = args
         g = (model.k_vals - lam_i * model.m_vals) * phi_i[model.cols]
         if dense_forms:
             G = jnp.zeros((n_par, n), g.dtype).at[pidx, model.rows].add(g)
-            wkp = G @ W_i
-        else:
-            Wg = jnp.take(W_i, model.rows.ravel(), axis=0).reshape(*model.rows.shape, ns + 1)
-            wkp = jnp.einsum("pe,per->pr", g, Wg)
-        wf = -wkp + dl_i[:, None] * (W_i.T @ Mphi_i)[None, :]  # W^T f_j
-        c = -wf[:, ns] - 0.5 * qm_i  # (param,)
-        return wf[:, :ns] + c[:, None] * phis_i[None, :]  # (param, sensor)
+            return G @ W_i
+        Wg = jnp.take(W_i, model.rows.ravel(), axis=0).reshape(*model.rows.shape, ns + 1)
+        return jnp.einsum("pe,per->pr", g, Wg)
 
-    xs = (W, phi.T, Mphi.T, lam, dlam_simple.T, qm.T, phi_s.T)
     work = (n_par * n if dense_forms else model.rows.size) * (ns + 1)
-    batch = len(which) if work * len(which) <= 2**24 else max(1, 2**24 // max(work, 1))
-    dphi_s = jax.lax.map(one_mode, xs, batch_size=min(batch, len(which)))  # (mode, param, sensor)
+    batch = len(lam) if work * len(lam) <= 2**24 else max(1, 2**24 // max(work, 1))
+    wkp = jax.lax.map(one_mode, (W, phi.T, lam), batch_size=min(batch, len(lam)))  # (mode, param, s + 1)
+    wm = jnp.einsum("mdr,dm->mr", W, Mphi)
+    return wkp, wm, qk, qm
+
+
+def sensor_rows_from(model, p, which, sensors, cluster_rtol, lam_k, phi_k, scale, W, products=None):
+    """The JAX part of `nelson_sensor_rows`, from the known modes and the adjoint solutions `W`.
+
+    `products`: `(wkp, wm, qk, qm)` formed on the host (`host_sensor_parts`;
+    `W` is then not needed), else formed here (`adjoint_products`). With `W_i = A_i^-1 P_i [E_s, M
+    phi_i]` and `f_j = -(K_j - lam_i M_j - dlam_j M) phi_i`, the sensor rows
+    are `W_i[:, :s]^T f_j + c_j phi_i[s]`, `c_j = -W_i[:, s]^T f_j - phi_i^T M_j
+    phi_i / 2` (module notes).
+    """
+    w = jnp.asarray(which)
+    s = jnp.asarray(sensors)
+    phi = phi_k[:, w]
+    lam = lam_k[w]
+    wkp, wm, qk, qm = adjoint_products(model, p, phi, lam, W) if products is None else products
+    dlam, dlam_simple, qm, flags = eigenvalue_derivatives(model, lam_k, phi_k, which, cluster_rtol, scale, (qk, qm))
+    dphi_s = combine_sensor_rows(wkp, wm, dlam_simple, qm, phi[s])
     dphi_s = jnp.where(flags[:, None, None], jnp.nan, dphi_s)
-    return lam, phi_s, dlam.T, jnp.transpose(dphi_s, (2, 0, 1)), flags, lam_k, scale
+    return lam, phi[s], dlam.T, jnp.transpose(dphi_s, (2, 0, 1)), flags, lam_k, scale
+
+
+def combine_sensor_rows(wkp, wm, dlam, qm, phi_s):
+    """Nelson's sensor rows `(mode, param, sensor)` from the products (numpy or JAX arrays).
+
+    `wkp` `(mode, param, s + 1)`, `wm` `(mode, s + 1)`, `dlam` and `qm`
+    `(param, mode)`, `phi_s` `(sensor, mode)`; see `sensor_rows_from`.
+    """
+    ns = phi_s.shape[0]
+    wf = -wkp + dlam.T[:, :, None] * wm[:, None, :]  # W^T f_j: (mode, param, s + 1)
+    c = -wf[:, :, ns] - 0.5 * qm.T  # (mode, param)
+    return wf[:, :, :ns] + c[:, :, None] * phi_s.T[:, None, :]
+
+
+def host_sensor_rows(parts, which, sensors, cluster_rtol: float = CLUSTER_RTOL):
+    """`(dlam, dphi_s)` as `sensor_rows_from` in numpy from `host_sensor_parts`, or `None` when the
+    products were not formed on the host (sparse model) or a wanted mode is in a cluster (then
+    `sensor_rows_from` gives its adjacent-basis rows)."""
+    lam_k, phi_k, scale, _, products = parts
+    if products is None or np.any(cluster_flags(lam_k, which, cluster_rtol, scale=scale, xp=np)):
+        return None
+    wkp, wm, qk, qm = products
+    w = np.asarray(which)
+    dlam = qk - lam_k[w][None, :] * qm  # (param, mode)
+    dphi_s = combine_sensor_rows(wkp, wm, dlam, qm, phi_k[np.asarray(sensors)][:, w])
+    return dlam.T, np.transpose(dphi_s, (2, 0, 1))
 
 
 # ---------------------------------------------------------------------------

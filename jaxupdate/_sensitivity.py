@@ -75,6 +75,7 @@ from ._nelson import (
     influence_products,
     influence_quadratic,
     host_sensor_parts,
+    host_sensor_rows,
     nelson_sensor_rows,
     resolve_solver,
     sensor_rows_from,
@@ -285,10 +286,10 @@ def _scipy_eigh(K, M, massless, subset=None):
 _BLOCKS = {"nelson": _nelson_blocks, "jacfwd": _jacfwd_blocks, "modal": _modal_blocks, "fd": _fd_blocks}
 
 
-def stack_rows(dlam, dphi_s):
+def stack_rows(dlam, dphi_s, xp=jnp):
     """`S` from `(mode, param)` eigenvalue and `(sensor, mode, param)` shape derivatives."""
     n_par = dlam.shape[-1]
-    return jnp.concatenate([jnp.transpose(dphi_s, (1, 0, 2)).reshape(-1, n_par), dlam])
+    return xp.concatenate([xp.transpose(dphi_s, (1, 0, 2)).reshape(-1, n_par), dlam])
 
 
 @eqx.filter_jit
@@ -324,6 +325,9 @@ def sensitivity_array(
     modes, sensors = tuple(modes), tuple(sensors)
     if method == "nelson" and solver == "host" and _concrete(model, p):
         parts = host_sensor_parts(model, p, modes, sensors)
+        rows = host_sensor_rows(parts, modes, sensors)
+        if rows is not None:  # dense, no cluster: all on the host
+            return jnp.asarray(stack_rows(*rows, xp=np))
         return _sensor_S_jit(model, p, modes, sensors, CLUSTER_RTOL, *parts)
     return _sensitivity_array(model, p, modes, sensors, method, solver)
 

@@ -354,6 +354,22 @@ def test_repeated_modes_in_jacfwd(cross):
     assert np.all(np.isnan(dphi[:, :2])) and np.all(np.isfinite(dphi[:, 2]))
 
 
+def test_host_fast_path_on_a_cluster(cross):
+    # sensitivity_array forms S on the host unless a wanted mode is in a cluster;
+    # there it falls back to the adjacent-basis rows (shape rows NaN), and the
+    # host's cluster test (numpy) says what the JAX one says.
+    model, lam, i = cross
+    modes, sensors = (i, i + 1, i + 2), tuple(range(0, model.n_dof, 2))
+    for which in [(i, i + 1, i + 2), (i + 2,)]:
+        assert cluster_flags(lam, which, xp=np).tolist() == cluster_flags(jnp.asarray(lam), which).tolist()
+    S = np.asarray(sensitivity_array(model, jnp.zeros(model.n_params), modes, sensors))
+    with pytest.warns(RuntimeWarning, match="cluster"):
+        ref = sensitivity_matrix(model, None, modes, sensors, throw=False)
+    ns = len(sensors)
+    assert np.all(np.isnan(S[: 2 * ns])) and np.all(np.isfinite(S[2 * ns :]))
+    np.testing.assert_allclose(S[2 * ns :], ref.S[2 * ns :], rtol=1e-12, atol=1e-12 * np.abs(ref.S[3 * ns :]).max())
+
+
 def test_rigid_modes_refused():
     spec = beam_spec(ne=6, supports=())
     model = frame_affine_model(spec, kinds=("EI",))
