@@ -6,6 +6,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import scipy.linalg  # noqa: E402
+import scipy.sparse  # noqa: E402
+import scipy.sparse.csgraph  # noqa: E402
 
 from jaxupdate._batch import batched_fit, batched_sensitivity  # noqa: E402
 from jaxupdate._host import DenseProblem, band_plan  # noqa: E402
@@ -106,10 +108,30 @@ def test_host_and_jax_solvers_agree(garteur):
     # the banded plan: RCM gives a narrow band on the frame
     K, M = (np.asarray(a) for a in garteur.matrices())
     plan = band_plan(K, M)
-    assert plan.banded and plan.b < 30
+    mask = (K != 0) | (M != 0)
+    r, c = np.nonzero(mask)
+    rcm = np.asarray(scipy.sparse.csgraph.reverse_cuthill_mckee(scipy.sparse.csr_matrix(mask), symmetric_mode=True))
+    inv = np.argsort(rcm)
+    assert plan.banded and plan.b <= np.max(np.abs(inv[r] - inv[c])) and plan.b <= 17  # scipy's RCM: 22
+    assert sorted(plan.perm) == list(range(K.shape[0])) and np.max(np.abs(plan.inv[r] - plan.inv[c])) == plan.b
     lam, phi, scale = DenseProblem(K, M).eigs(12)
     np.testing.assert_allclose(lam[3:], scipy.linalg.eigh(K, M, subset_by_index=[3, 11])[0], rtol=1e-10)
     assert scale <= 1.0001 * scipy.linalg.eigh(K, M, eigvals_only=True)[-1]  # a lower bound of lambda_max
+
+
+def test_band_ordering_of_a_pattern_with_two_components():
+    # Cuthill-McKee from one vertex cannot reach a second component: scipy's
+    # ordering (which handles components) is kept, and it is a permutation.
+    from jaxupdate._host import band_ordering
+
+    n = 12
+    mask = np.eye(n, dtype=bool)
+    for i in range(5):
+        mask[i, i + 1] = mask[i + 1, i] = True
+    for i in range(6, n - 1):
+        mask[i, i + 1] = mask[i + 1, i] = True
+    perm, b = band_ordering(mask)
+    assert sorted(perm) == list(range(n)) and b == 1
 
 
 def test_batched_sensitivity_and_fit(portal_pair):
