@@ -201,8 +201,13 @@ def fit_parameters(
     theta = jnp.asarray(np.concatenate([theta_k, np.zeros(pad)]))
     if pairs is None:
         pairs, _ = problem.pair(p_start)
+        p_ref = p_start
+    else:
+        # `pairs` are window indices at `p_base`: the first pass tracks those
+        # modes from there (a start far from `p_base` may have reordered them)
+        p_ref = p_base
     pairs = np.asarray(pairs)
-    chi2_start = problem.chi2(p_start, pairs)
+    chi2_start = problem.chi2(p_start, pairs, p_ref)
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
     j_idx = jnp.asarray(np.concatenate([idx, np.full(pad, len(problem.names))]))
     j_codes = jnp.asarray(np.concatenate([codes, np.zeros(pad, dtype=codes.dtype)]))
@@ -213,8 +218,12 @@ def fit_parameters(
     p_now = p_start.copy()
     converged = False
     message = ""
+    # The best state seen (chi-square, theta, p, pairs): a pass after a
+    # re-pairing (modes crossing) can end worse than where it began; the fit
+    # never returns a state worse than its start.
+    best = (chi2_start, theta, p_start.copy(), pairs)
     for outer in range(1, max_outer + 1):
-        args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_now))
+        args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_ref))
         sol = optx.least_squares(_fit_residual, solver, theta, args=args, max_steps=max_steps, throw=False)
         iterations += int(sol.stats["num_steps"])
         ok = sol.result == optx.RESULTS.successful
@@ -223,15 +232,24 @@ def fit_parameters(
             theta = sol.value
         p_now = p_base.copy()
         p_now[idx] = np.asarray(to_parameters(theta, j_codes, j_refs))[:k]
+        chi2_pass = float(np.sum(np.asarray(_fit_residual(theta, args)) ** 2))
+        if np.isfinite(chi2_pass) and chi2_pass <= best[0]:
+            best = (chi2_pass, theta, p_now.copy(), pairs)
         new_pairs, macs = problem.pair(p_now)
+        p_ref = p_now
         if np.array_equal(new_pairs, pairs):
             converged = bool(ok)
             break
         pairs = new_pairs
+    if not np.array_equal(best[2], p_now):
+        _, theta, p_now, _ = best
+        pairs, _ = problem.pair(p_now)
+        converged = False
+        message += " (kept the best state of the passes: a later pass, after the modes re-paired, ended worse)"
     args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_now))
     r, J = (np.asarray(a) for a in _fit_jacobian(theta, args))
     J = J[:, :k]
-    _, macs = problem.pair(p_now)
+    macs = problem.pair_macs(p_now, pairs)
     th = np.asarray(theta)[:k]
     D = np.where(codes == PLAIN, 1.0, np.where(codes == RELATIVE, np.exp(th), refs * np.exp(th)))
     finite = bool(np.all(np.isfinite(J)))

@@ -281,6 +281,15 @@ class ModalProblem:
         macs[self.test[pr.test]] = pr.mac
         return out, macs
 
+    def pair_macs(self, p, pairs) -> np.ndarray:
+        """MACs of the used test modes with the model modes `pairs` (window indices) at `p`, by test mode."""
+        _, phi_w = _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window)
+        z = np.asarray(phi_w)[self.rows][:, np.asarray(pairs)[self.test]]
+        x = self.z_test[:, self.test]
+        macs = np.zeros(self.n_slots)
+        macs[self.test] = np.sum(z * x, axis=0) ** 2 / (np.sum(z * z, axis=0) * np.sum(x * x, axis=0))
+        return macs
+
     @property
     def nominal_pairs(self) -> np.ndarray:
         return self._pairs0.copy()
@@ -297,9 +306,11 @@ class ModalProblem:
         phi_ref = phi_w[:, jnp.asarray(pairs)]
         return (self.model, self.window, j["rows"], phi_ref, j["lam_t"], j["z_t"], self.w_lam, self.w_z, j["use"])
 
-    def distance(self, p, pairs) -> np.ndarray:
-        """The weighted distance `b(p)` (measured minus model) with the model modes `pairs` at `p`."""
-        return np.asarray(_distance(jnp.asarray(p, dtype=jnp.float64), *self.jax_args(pairs, p)))
+    def distance(self, p, pairs, p_ref=None) -> np.ndarray:
+        """The weighted distance `b(p)` (measured minus model) with the model modes `pairs` at `p`
+        (or at `p_ref`, tracked from there to `p`)."""
+        p_ref = p if p_ref is None else p_ref
+        return np.asarray(_distance(jnp.asarray(p, dtype=jnp.float64), *self.jax_args(pairs, p_ref)))
 
     def distance_and_sensitivity(self, p, pairs) -> tuple[np.ndarray, np.ndarray]:
         """`b(p)` and `S = -db/dp` (exact, the MSF's dependence on the model included).
@@ -309,8 +320,8 @@ class ModalProblem:
         b, J = _distance_and_jacobian(jnp.asarray(p, dtype=jnp.float64), *self.jax_args(pairs, p))
         return np.asarray(b), -np.asarray(J)
 
-    def chi2(self, p, pairs) -> float:
-        b = self.distance(p, pairs)
+    def chi2(self, p, pairs, p_ref=None) -> float:
+        b = self.distance(p, pairs, p_ref)
         return float(b @ b)
 
     def paper_system(self, p, pairs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

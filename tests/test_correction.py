@@ -118,6 +118,26 @@ def test_screening_fit_agrees_with_the_full_fit(spec, model):
     assert p_s[prob.names.index("mass.20")] == pytest.approx(full.values[0], rel=1e-2)
 
 
+def test_a_start_that_reorders_modes_tracks_them_from_the_base(spec, model):
+    # The stepwise localization passes the pairs of its current model and a
+    # start far from it (a screening fit's result). At that start a 60 %
+    # stiffness loss has reordered the modes: the pairs must be tracked from
+    # the base, not read as indices at the start (which paired the wrong modes
+    # and ended the fit far worse than its start: found by the GARTEUR benchmark).
+    truth = {"C10.EI": -0.6}
+    measured = simulate(spec, truth, 0, eig_pct=0.0, shape_pct=0.0, stated=(0.5, 10.0))
+    prob = ModalProblem(model.affine, measured)
+    p0 = np.zeros(len(prob.names))
+    at_truth = p0.copy()
+    at_truth[prob.names.index("C10.EI")] = -0.6
+    assert not np.array_equal(prob.pair(at_truth)[0], prob.nominal_pairs)  # the modes did reorder
+    res = fit_parameters(prob, ["C10.EI"], start=np.array([-0.55]), p_base=p0, pairs=prob.nominal_pairs)
+    assert res.chi2_start < 0.1 * prob.chi2(p0, prob.nominal_pairs)
+    assert res.chi2 <= res.chi2_start and res.values[0] == pytest.approx(-0.6, rel=1e-4)
+    # the MACs reported are those of the pairs the fit ends with
+    assert min(res.pairs.mac) > 0.99
+
+
 def test_all_parameters_and_unknown_names(spec, model):
     measured = simulate(spec, {"C10.EI": -0.2}, 3)
     with pytest.raises(KeyError, match="no parameter"):
