@@ -74,15 +74,6 @@ def _setup():
     jax.config.update("jax_enable_x64", True)
 
 
-def _truth(pert):
-    from jaxupdate.examples.garteur import garteur_nominal, perturbed_subdomains
-
-    spec = garteur_nominal()
-    owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
-    params = sorted({f"{owner[e]}.{'A' if part == 'A' else 'EI'}" for e, part, _ in pert})
-    return perturbed_subdomains(pert), params
-
-
 def _gain(corr, used, held):
     out = {}
     for group, modes in (("used", used), ("held_out", held)):
@@ -113,22 +104,30 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
     from jaxupdate._localization import localize
     from jaxupdate._update import default_hold_out
     from jaxupdate._workflow import correlate
-    from jaxupdate.examples.garteur import garteur_measured, garteur_model, garteur_nominal, garteur_perturbation
+    from jaxupdate.examples.garteur import (
+        garteur_measured,
+        garteur_model,
+        garteur_nominal,
+        garteur_perturbation,
+        garteur_truth_model,
+        perturbed_parameters,
+        perturbed_subdomains,
+    )
     from jaxupdate.io import LoadedModel
 
     model = LoadedModel(garteur_model(), garteur_nominal(), "garteur")
     pert = garteur_perturbation(seed)
     meas = garteur_measured(seed, perturbation=pert)
-    truth_sd, truth_p = _truth(pert)
+    truth_sd, truth_p = perturbed_subdomains(pert), perturbed_parameters(pert)
     before = correlate(model, meas, np.zeros(model.affine.n_params))
     held = default_hold_out([r["test"] for r in before.pairs])
     used = [r["test"] for r in before.pairs if r["test"] not in held]
     data = meas.select([k for k in range(meas.n_modes) if k + 1 not in held])
     out = {"seed": seed, "perturbed_subdomains": truth_sd, "perturbed_params": truth_p, "used": used, "held_out": held,
            "unpaired_nominal": before.unpaired_test, "before": _gain(before, used, held)}
-    out["truth"] = _gain(correlate(_truth_model(pert), meas, np.zeros(0)), used, held)
+    out["truth"] = _gain(correlate(garteur_truth_model(pert), meas, np.zeros(0)), used, held)
     if "oracle" in methods:
-        out["oracle"] = oracle(model, data, meas, truth_sd, truth_p, used, held)
+        out["oracle"] = oracle(model, data, meas, pert, used, held)
     for method in methods:
         t0 = time.perf_counter()
         if method == "oracle":
@@ -167,43 +166,18 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
     return out
 
 
-def _truth_model(pert):
-    """The perturbed structure itself (no parameters): its correlation is the noise floor."""
-    from jaxupdate._structure import frame_affine_model
-    from jaxupdate.examples.garteur import garteur_truth
-    from jaxupdate.io import LoadedModel
-
-    spec = garteur_truth(pert)
-    return LoadedModel(frame_affine_model(spec, params=[]), spec, "garteur truth")
-
-
-def oracle(model, data, meas, truth_sd, truth_p, used, held, significance: float = 0.01) -> dict:
-    """The fit of exactly the truly perturbed parameters, and which of them the data detect.
-
-    The perturbation acts on sub-beams, the parameters on whole subdomains, so
-    even this fit leaves a model-form error. A perturbed subdomain counts as
-    *detectable* when dropping its parameters from the oracle set (the rest
-    refitted) raises the chi-square by more than the `1 - significance`
-    quantile of `chi2(1)`: the information any fit-based localization has.
-    """
-    import scipy.stats
-
-    from jaxupdate._correction import fit_parameters
-    from jaxupdate._distance import ModalProblem
+def oracle(model, data, meas, pert, used, held) -> dict:
+    """`garteur_oracle` (the truly perturbed parameters fitted; per-subdomain detectability) and its update."""
     from jaxupdate._workflow import correlate
+    from jaxupdate.examples.garteur import garteur_oracle
 
     t0 = time.perf_counter()
-    problem = ModalProblem(model.affine, data)
-    full = fit_parameters(problem, truth_p)
-    drops = {}
-    for sd in truth_sd:
-        rest = [n for n in truth_p if n.split(".")[0] != sd]
-        drops[sd] = float(fit_parameters(problem, rest).chi2 - full.chi2) if rest else float("nan")
-    keep = float(scipy.stats.chi2.ppf(1.0 - significance, 1))
+    o = garteur_oracle(model, data, pert)
+    fit = o["fit"]
     return {
-        "chi2": float(full.chi2), "dof": int(full.dof), "chi2_q99": float(scipy.stats.chi2.ppf(0.99, full.dof)),
-        "sd_drop_chi2": drops, "sd_detectable": int(sum(d > keep for d in drops.values())),
-        "oracle": _gain(correlate(model, meas, np.asarray(full.p)), used, held), "time_s": time.perf_counter() - t0,
+        "chi2": float(fit.chi2), "dof": int(fit.dof), "chi2_q99": o["chi2_q99"], "sd_drop_chi2": o["drop"],
+        "sd_detectable": len(o["detectable"]), "detectable": o["detectable"],
+        "oracle": _gain(correlate(model, meas, np.asarray(fit.p)), used, held), "time_s": time.perf_counter() - t0,
     }
 
 

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -386,6 +388,49 @@ _plots.frame_drawing(FIG / "fig_default_selected.png", spec,
                      {n.split(".")[0]: n for n in loc_sw.selected}, {}, "subdomains selected by the default method")
 print(table(["mode", "default"], [[f"{t}" + ("*" if t in HELD else ""), grade(corr_sw, t)] for t in TEST_MODES],
             title="confidence per test mode, default method (* held out)"))
+
+# %% [markdown]
+# ## What the data can tell: the noise floor and an oracle
+#
+# Two references that no localization can beat on these data:
+#
+# - **the true structure itself** against the same noisy test modes: 10 % of
+#   the largest component on every shape component is a lot of noise for 40
+#   sensors, and even the exact structure does not reach a MAC of 0.98 on
+#   every mode (the goal); its frequency errors are the eigenvalue
+#   noise (+-1 % on eigenvalues, +-0.5 % on frequencies);
+# - **an oracle fit**: exactly the truly perturbed subdomain parameters,
+#   fitted. The perturbation acts on sub-beams and the parameters on whole
+#   subdomains, so even this fit keeps a model-form error (its chi-square
+#   stays above the 99 % quantile). Dropping one perturbed subdomain at a time
+#   (the rest refitted) shows which of them the data *detect* (the chi-square
+#   rises by more than the chi2(1) 99 % quantile): a subdomain the data do not
+#   detect can be named only by chance. (Quick mode: no drop test.)
+
+# %%
+from jaxupdate.examples.garteur import garteur_oracle, garteur_truth_model  # noqa: E402
+
+corr_truth = correlate(garteur_truth_model(pert), measured, np.zeros(0))
+print(summary_line(corr_truth, "the true structure (noise floor)"))
+oracle = garteur_oracle(model, data, pert, **({"drop_test": False, "max_steps": 8, "max_outer": 1} if QUICK else {}))
+corr_oracle = correlate(model, measured, np.asarray(oracle["fit"].p))
+print(summary_line(corr_oracle, "oracle fit of the perturbed parameters" + (" [quick: capped]" if QUICK else "")))
+print(f"oracle chi-square {oracle['fit'].chi2:.0f} on {oracle['fit'].dof} degrees of freedom "
+      f"(99 % quantile {oracle['chi2_q99']:.0f})")
+if oracle["drop"]:
+    print(table(["perturbed subdomain", "chi2 rise when dropped", "detectable", "named by the default"],
+                [[sd, f"{d:.1f}", "yes" if sd in oracle["detectable"] else "no",
+                  "yes" if sd in {n.split('.')[0] for n in loc_sw.selected} else "no"] for sd, d in oracle["drop"].items()],
+                title="which perturbed subdomains the data detect"))
+    print(f"{len(oracle['detectable'])} of the 8 perturbed subdomains are detectable in these data")
+
+# %% [markdown]
+# Read the default method's numbers against these: its frequency errors and
+# MACs sit at or below the oracle's (it may fit some noise with parameters of
+# its own choice), and the perturbed subdomains it misses are mostly ones the
+# data do not detect. Over many seeds (`benchmarks/localization.py`, numbers in
+# `benchmarks/README.md`) the data detect between five and six of the eight
+# perturbed subdomains on average, which bounds any fit-based localization.
 
 # %% [markdown]
 # ## Closing note: the paper's fuzzy criterion against random selection

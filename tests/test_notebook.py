@@ -35,6 +35,7 @@ def test_paper_study_runs_in_quick_mode(tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "Table 2: correlation of the initial model" in proc.stdout
     assert "hits among the first 13 selections" in proc.stdout
+    assert "the true structure (noise floor)" in proc.stdout and "oracle chi-square" in proc.stdout
     for name in EXPECTED:
         f = tmp_path / "figs" / name
         assert f.exists() and f.stat().st_size > 0, name

@@ -186,6 +186,65 @@ def perturbed_subdomains(perturbation) -> list[str]:
     return sorted({owner[e] for e, _, _ in perturbation})
 
 
+def perturbed_parameters(perturbation) -> list[str]:
+    """The subdomain parameters a perturbation changes (the paper's count): `<sd>.A` for an area
+    sub-beam, `<sd>.EI` for an inertia one."""
+    owner = {e: sd for sd, els in _MESH.spec.subdomains.items() for e in els}
+    return sorted({f"{owner[e]}.{'A' if part == 'A' else 'EI'}" for e, part, _ in perturbation})
+
+
+def garteur_oracle(model, measured, perturbation, *, significance: float = 0.01, drop_test: bool = True,
+                   **fit_options) -> dict:
+    """What the data can tell: the fit of exactly the truly perturbed parameters, and which
+    perturbed subdomains the data detect.
+
+    The perturbation acts on sub-beams, the parameters on whole subdomains, so
+    even this fit keeps a model-form error. With `drop_test`, each perturbed
+    subdomain is dropped from the set in turn (the rest refitted): it is
+    *detectable* when that raises the chi-square by more than the
+    `1 - significance` quantile of `chi2(1)`, the evidence a fit-based
+    localization needs to name it.
+
+    **Arguments:** `model` a `LoadedModel` of the nominal frame (or its
+    `AffineModel`), `measured` the test modes used, `perturbation` as
+    `garteur_perturbation`; `fit_options` go to `fit_parameters`.
+
+    **Returns:** `{"fit": CorrectionResult, "chi2_q99": ..., "drop": {sd: Delta
+    chi2}, "detectable": [sd, ...]}` (`drop` and `detectable` empty without
+    `drop_test`).
+    """
+    import scipy.stats
+
+    from .._correction import fit_parameters
+    from .._distance import ModalProblem
+
+    affine = getattr(model, "affine", model)
+    problem = ModalProblem(affine, measured)
+    params = perturbed_parameters(perturbation)
+    fit = fit_parameters(problem, params, **fit_options)
+    drop = {}
+    if drop_test:
+        for sd in perturbed_subdomains(perturbation):
+            rest = [n for n in params if n.split(".")[0] != sd]
+            drop[sd] = float(fit_parameters(problem, rest, **fit_options).chi2 - fit.chi2) if rest else float("nan")
+    keep = float(scipy.stats.chi2.ppf(1.0 - significance, 1))
+    return {
+        "fit": fit,
+        "chi2_q99": float(scipy.stats.chi2.ppf(0.99, fit.dof)),
+        "drop": drop,
+        "detectable": [sd for sd, d in drop.items() if d > keep],
+    }
+
+
+def garteur_truth_model(perturbation=None):
+    """The perturbed structure itself as a `LoadedModel` without parameters (its correlation with
+    the test data is the noise floor)."""
+    from ..io import LoadedModel
+
+    spec = garteur_truth(perturbation)
+    return LoadedModel(frame_affine_model(spec, params=[]), spec, "garteur truth")
+
+
 def garteur_truth(perturbation=None) -> FrameSpec:
     """The "measured" structure: the nominal frame with its sub-beams perturbed element by element."""
     perturbation = DEFAULT_PERTURBATION if perturbation is None else perturbation
