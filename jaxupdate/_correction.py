@@ -162,8 +162,9 @@ def fit_parameters(
 
     - `problem`: model, data and weighting.
     - `names`: the parameters to fit (others stay at `p_base`).
-    - `start`: starting values in the contract's units (default: one
-      Gauss-Newton step from `p_base`, moved inside the bounds).
+    - `start`: starting values in the contract's units (default: `p_base`
+      for relative changes, one Gauss-Newton step from `p_base` for point
+      masses and springs; moved inside the bounds).
     - `p_base`: the full parameter vector the fit starts from (default nominal).
     - `pairs`: the starting pairing (window indices; default: re-paired at the start).
     - `bounds`: reparameterize as in the module notes (else `p = theta`).
@@ -183,14 +184,21 @@ def fit_parameters(
     refs = problem.refs[idx]
     p_base = np.zeros(len(problem.names)) if p_base is None else np.asarray(p_base, dtype=np.float64).copy()
     if start is None:
-        # A Gauss-Newton step at p_base: a spring's effect saturates as the
-        # support becomes rigid, and from a start far below the linear
-        # estimate the log-scale steps can overshoot onto that flat plateau.
-        pairs0 = problem.pair(p_base)[0] if pairs is None else np.asarray(pairs)
-        b0, S0 = problem.distance_and_sensitivity(p_base, pairs0)
-        Ssel = np.where(np.isfinite(S0[:, idx]), S0[:, idx], 0.0)
-        start = p_base[idx] + np.linalg.lstsq(Ssel, b0, rcond=None)[0]
-        start = np.where(codes == RELATIVE, np.clip(start, -0.9, 2.0), start)
+        # Point masses and springs start at a Gauss-Newton step from p_base: a
+        # spring's effect saturates as the support becomes rigid, and from a
+        # start far below the linear estimate the log-scale steps can
+        # overshoot onto that flat plateau. Relative changes start where they
+        # are and let the damped steps find their length: after a large error
+        # the linear estimate overshoots into another basin (the GARTEUR
+        # frame's default case: chi-square 2648 from the Gauss-Newton start,
+        # 631 from the nominal model, with the 12 true parameters).
+        start = p_base[idx].copy()
+        if np.any(codes == POSITIVE):
+            pairs0 = problem.pair(p_base)[0] if pairs is None else np.asarray(pairs)
+            b0, S0 = problem.distance_and_sensitivity(p_base, pairs0)
+            Ssel = np.where(np.isfinite(S0[:, idx]), S0[:, idx], 0.0)
+            gn = p_base[idx] + np.linalg.lstsq(Ssel, b0, rcond=None)[0]
+            start = np.where(codes == POSITIVE, gn, start)
     start = np.asarray(start, dtype=np.float64)
     k = len(names)
     n_slots = SLOTS * max(1, -(-k // SLOTS))
