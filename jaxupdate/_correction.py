@@ -76,6 +76,10 @@ def to_theta(p, codes, refs, floor: float = 1e-3) -> np.ndarray:
     return np.where(codes == PLAIN, p, np.where(codes == RELATIVE, rel, pos))
 
 
+#: A pass that ends above the best chi-square seen by more than this (relative)
+#: is undone (round-off at an optimum is not "worse").
+WORSE_RTOL = 1e-8
+
 #: The fitted vector is padded to a multiple of this many slots (unused slots
 #: scatter nowhere and have zero Jacobian columns), so that one compilation of
 #: the Levenberg-Marquardt solve serves every set of up to that many parameters.
@@ -230,6 +234,7 @@ def fit_parameters(
     # re-pairing (modes crossing) can end worse than where it began; the fit
     # never returns a state worse than its start.
     best = (chi2_start, theta, p_start.copy(), pairs)
+    last_worse = False
     for outer in range(1, max_outer + 1):
         args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_ref))
         sol = optx.least_squares(_fit_residual, solver, theta, args=args, max_steps=max_steps, throw=False)
@@ -241,6 +246,7 @@ def fit_parameters(
         p_now = p_base.copy()
         p_now[idx] = np.asarray(to_parameters(theta, j_codes, j_refs))[:k]
         chi2_pass = float(np.sum(np.asarray(_fit_residual(theta, args)) ** 2))
+        last_worse = not (np.isfinite(chi2_pass) and chi2_pass <= best[0] * (1.0 + WORSE_RTOL))
         if np.isfinite(chi2_pass) and chi2_pass <= best[0]:
             best = (chi2_pass, theta, p_now.copy(), pairs)
         new_pairs, macs = problem.pair(p_now)
@@ -249,7 +255,7 @@ def fit_parameters(
             converged = bool(ok)
             break
         pairs = new_pairs
-    if not np.array_equal(best[2], p_now):
+    if last_worse:
         _, theta, p_now, _ = best
         pairs, _ = problem.pair(p_now)
         converged = False

@@ -48,6 +48,11 @@ DEFAULT_METHOD = "stepwise"
 DEFAULT_TOL = {"subspace": 0.01, "fuzzy": 0.25, "stepwise": 0.01}
 #: |cos| between sensitivity columns above which candidates count as collinear.
 COLLINEAR_COS = 0.995
+#: Tolerances of the stepwise method's fits between steps (the final fit uses
+#: `fit_parameters`' own, 1e-7): parameters to 1e-5 relative are far inside
+#: their standard deviations, and the chi-square they reach agrees to about
+#: 1e-8 relative while the Levenberg-Marquardt tail takes a third of the steps.
+STEP_FIT = {"rtol": 1e-5, "atol": 1e-5}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -401,7 +406,8 @@ def stepwise_selection(
             break
         j, _, start = best
         res = fit_parameters(
-            problem, [names[i] for i in selected + [j]], start=start, p_base=p, pairs=pairs, bounds=bounds, max_outer=3
+            problem, [names[i] for i in selected + [j]], start=start, p_base=p, pairs=pairs, bounds=bounds, max_outer=3,
+            **STEP_FIT,
         )
         drop = chi2_now - res.chi2
         thresh = float(scipy.stats.chi2.ppf(1.0 - significance / max(n_c, 1), 1))
@@ -443,7 +449,7 @@ def stepwise_selection(
             p_rest = p.copy()
             p_rest[i] = 0.0
             res = fit_parameters(problem, [names[s] for s in selected], start=p[selected], p_base=p_rest, pairs=pairs,
-                                 bounds=bounds, max_outer=3)
+                                 bounds=bounds, max_outer=3, **STEP_FIT)
             steps.append({"removed": names[i], "chi2_increase": float(cost), "threshold": keep, "chi2": res.chi2})
             fit, p, pairs, chi2_now = res, res.p.copy(), res.pairs_index, res.chi2
             removed.append(names[i])
