@@ -230,10 +230,10 @@ def fit_parameters(
     p_now = p_start.copy()
     converged = False
     message = ""
-    # The best state seen (chi-square, theta, p, pairs): a pass after a
-    # re-pairing (modes crossing) can end worse than where it began; the fit
-    # never returns a state worse than its start.
-    best = (chi2_start, theta, p_start.copy(), pairs)
+    # The best state seen (chi-square, theta, p): a pass after a re-pairing
+    # (modes crossing) can end worse than where it began; the fit never
+    # returns a state worse than its start.
+    best = (chi2_start, theta, p_start.copy())
     last_worse = False
     for outer in range(1, max_outer + 1):
         args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_ref))
@@ -248,7 +248,7 @@ def fit_parameters(
         chi2_pass = float(np.sum(np.asarray(_fit_residual(theta, args)) ** 2))
         last_worse = not (np.isfinite(chi2_pass) and chi2_pass <= best[0] * (1.0 + WORSE_RTOL))
         if np.isfinite(chi2_pass) and chi2_pass <= best[0]:
-            best = (chi2_pass, theta, p_now.copy(), pairs)
+            best = (chi2_pass, theta, p_now.copy())
         new_pairs, macs = problem.pair(p_now)
         p_ref = p_now
         if np.array_equal(new_pairs, pairs):
@@ -256,10 +256,10 @@ def fit_parameters(
             break
         pairs = new_pairs
     if last_worse:
-        _, theta, p_now, _ = best
+        _, theta, p_now = best
         pairs, _ = problem.pair(p_now)
         converged = False
-        message += " (kept the best state of the passes: a later pass, after the modes re-paired, ended worse)"
+        message += " (kept the best state: the last pass, after the modes re-paired, ended worse than an earlier state)"
     args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_now))
     r, J = (np.asarray(a) for a in _fit_jacobian(theta, args))
     J = J[:, :k]
