@@ -22,6 +22,7 @@ the load of other processes falls on all of them alike. Prints each time and
 its ratio to one eigensolve; `--json FILE` writes them.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/sensitivity.py [--repeats 100] [--json out.json]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/sensitivity.py --frame 3x8x6 --repeats 20   # a larger dense model
 
 (On a loaded 2-core machine, one BLAS thread makes every timing faster and
 steadier, the baseline's included.)
@@ -77,11 +78,23 @@ def main(argv=None) -> dict:
     ap.add_argument("--modes", type=int, default=9, help="elastic modes (default 9)")
     ap.add_argument("--repeats", type=int, default=100, help="rounds of the fast timings (default 100)")
     ap.add_argument("--fd-repeats", type=int, default=3, help="repeats of the finite differences (default 3)")
+    ap.add_argument("--frame", metavar="BxSxP",
+                    help="instead of the bundled frame: a meshed storey frame (benchmarks/scale.py's storey_frame, "
+                         "B bays, S storeys, P elements per member, 33 subdomains with A and EI) and 40 DOFs as sensors")
     ap.add_argument("--json", metavar="FILE", help="write the timings as JSON")
     args = ap.parse_args(argv)
 
-    model = garteur_model()
-    sensors = sensor_indices(model, garteur_sensors())
+    if args.frame:
+        from scale import storey_frame
+
+        from jaxupdate._structure import frame_affine_model
+
+        bays, storeys, per = (int(x) for x in args.frame.lower().split("x"))
+        model = frame_affine_model(storey_frame(bays, storeys, per, n_groups=33), kinds=("A", "EI"))
+        sensors = tuple(int(i) for i in np.linspace(0, model.n_dof - 1, 40).astype(int))
+    else:
+        model = garteur_model()
+        sensors = sensor_indices(model, garteur_sensors())
     n_rigid = model.expected_rigid or 0
     modes = tuple(range(n_rigid, n_rigid + args.modes))
     top = modes[-1]
@@ -113,13 +126,23 @@ def main(argv=None) -> dict:
     w = np.asarray(modes)
     s = np.asarray(sensors)
 
+    # the continuous branch through the package's sign convention at p: each
+    # perturbed eigenvector signed like the unperturbed one (on a symmetric
+    # frame two mirrored components tie for the largest, and signing each
+    # perturbed vector by its own largest component would flip some of them)
+    phi0 = sign_normalize(scipy.linalg.eigh(K, M, subset_by_index=subset)[1])
+    M_phi0 = M @ phi0
+
+    def aligned(f):
+        return f * np.where(np.sum(M_phi0 * f, axis=0) < 0, -1.0, 1.0)
+
     def fd():
         rows_l = np.empty((len(modes), model.n_params))
         rows_z = np.empty((len(sensors), len(modes), model.n_params))
         for j, (Kj, Mj) in enumerate(dense):
             lp, fp = scipy.linalg.eigh(K + h * Kj, M + h * Mj, subset_by_index=subset)
             lm, fm = scipy.linalg.eigh(K - h * Kj, M - h * Mj, subset_by_index=subset)
-            fp, fm = sign_normalize(fp), sign_normalize(fm)  # the package's sign convention
+            fp, fm = aligned(fp), aligned(fm)
             rows_l[:, j] = (lp[w] - lm[w]) / (2 * h)
             rows_z[:, :, j] = (fp[np.ix_(s, w)] - fm[np.ix_(s, w)]) / (2 * h)
         return np.concatenate([rows_z.transpose(1, 0, 2).reshape(-1, model.n_params), rows_l])
@@ -143,6 +166,7 @@ def main(argv=None) -> dict:
         "eigensolve_variant": "subset" if subset else "all",
         "eigensolve_all_s": t_all,
         "eigensolve_subset_s": t_sub,
+        "model": f"storey frame {args.frame}" if args.frame else "GARTEUR (bundled)",
         "n_dof": model.n_dof,
         "n_params": model.n_params,
         "n_modes": len(modes),
