@@ -59,11 +59,11 @@ from .io._measured import MeasuredModes
 THETA_RANGE = {RELATIVE: (-5.0, 5.0), POSITIVE: (-25.0, 12.0)}
 
 
-def to_parameters(theta, codes, refs):
-    """`p(theta)` of the module notes, elementwise."""
-    rel = jnp.expm1(jnp.clip(theta, *THETA_RANGE[RELATIVE]))
-    pos = refs * jnp.exp(jnp.clip(theta, *THETA_RANGE[POSITIVE]))
-    return jnp.where(codes == PLAIN, theta, jnp.where(codes == RELATIVE, rel, pos))
+def to_parameters(theta, codes, refs, xp=jnp):
+    """`p(theta)` of the module notes, elementwise (`xp=np` on the host: no dispatch, no compilation per size)."""
+    rel = xp.expm1(xp.clip(theta, *THETA_RANGE[RELATIVE]))
+    pos = refs * xp.exp(xp.clip(theta, *THETA_RANGE[POSITIVE]))
+    return xp.where(codes == PLAIN, theta, xp.where(codes == RELATIVE, rel, pos))
 
 
 def to_theta(p, codes, refs, floor: float = 1e-3) -> np.ndarray:
@@ -209,7 +209,7 @@ def fit_parameters(
     pad = n_slots - k
     theta_k = to_theta(start, codes, refs)
     p_start = p_base.copy()
-    p_start[idx] = np.asarray(to_parameters(theta_k, codes, refs))
+    p_start[idx] = to_parameters(theta_k, codes, refs, np)
     theta = jnp.asarray(np.concatenate([theta_k, np.zeros(pad)]))
     if pairs is None:
         pairs, _ = problem.pair(p_start)
@@ -244,7 +244,7 @@ def fit_parameters(
         if np.all(np.isfinite(np.asarray(sol.value))):
             theta = sol.value
         p_now = p_base.copy()
-        p_now[idx] = np.asarray(to_parameters(theta, j_codes, j_refs))[:k]
+        p_now[idx] = to_parameters(np.asarray(theta)[:k], codes, refs, np)
         chi2_pass = float(np.sum(np.asarray(_fit_residual(theta, args)) ** 2))
         last_worse = not (np.isfinite(chi2_pass) and chi2_pass <= best[0] * (1.0 + WORSE_RTOL))
         if np.isfinite(chi2_pass) and chi2_pass <= best[0]:
@@ -371,7 +371,7 @@ def screening_fit(
             if damping > 1e8:
                 break
     p = p_base.copy()
-    p[idx] = np.asarray(to_parameters(th, codes, refs))
+    p[idx] = to_parameters(th, codes, refs, np)
     return chi, p
 
 

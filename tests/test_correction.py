@@ -37,6 +37,9 @@ def test_transforms_respect_bounds_and_invert():
     p = np.array([-3.0, -0.4, 7.0])
     th = to_theta(p, codes, refs)
     np.testing.assert_allclose(np.asarray(to_parameters(jnp.asarray(th), codes, refs)), p, rtol=1e-12)
+    for t in (th, np.array([-1e3, 2.0, 1e3])):  # the host (numpy) form is the same function
+        np.testing.assert_allclose(to_parameters(t, codes, refs, np), np.asarray(to_parameters(jnp.asarray(t), codes, refs)),
+                                   rtol=1e-15)
     big = np.asarray(to_parameters(jnp.array([-1e3, -1e3, -1e3]), codes, refs))
     assert big[1] > -1.0 and big[2] > 0.0
     # Values outside the bounds are moved inside.
