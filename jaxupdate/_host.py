@@ -249,19 +249,18 @@ def adjoint_rhs(mphi: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     return rhs
 
 
-def modes_and_adjoint(problem, count: int, which: np.ndarray, sensors: np.ndarray, *, with_mphi: bool = False):
+def modes_and_adjoint(problem, count: int, which: np.ndarray, sensors: np.ndarray):
     """Host side of the sensor-row Nelson: modes `0..count-1` and `W_i = A_i^-1 P_i [E_s, M phi_i]`.
 
-    **Returns:** `(lam, phi, scale, W)`: `(count,)`, `(dof, count)`, `()` and
-    `(mode, dof, sensor + 1)`; with `with_mphi`, also `M phi_i`, `(dof, mode)`.
+    **Returns:** `(lam, phi, scale, W, mphi)`: `(count,)`, `(dof, count)`, `()`,
+    `(mode, dof, sensor + 1)` and `M phi_i` `(dof, mode)`.
     """
     lam, phi, scale = problem.eigs(count)
     pw = phi[:, which]
     pins = np.argmax(np.abs(pw), axis=0)
     mphi = problem.mass_times(pw)
     W = problem.solve_pinned(lam[which], pins, adjoint_rhs(mphi, sensors))
-    out = (lam, phi, np.float64(scale), W)
-    return out + (mphi,) if with_mphi else out
+    return lam, phi, np.float64(scale), W, mphi
 
 
 class Influence:

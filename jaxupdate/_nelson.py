@@ -399,6 +399,7 @@ def nelson_sensor_rows(model, p, which: tuple[int, ...], sensors: tuple[int, ...
         E = jnp.zeros((n, ns), p.dtype).at[s, jnp.arange(ns)].set(1.0)
         rhs = jnp.concatenate([jnp.broadcast_to(E, (len(which), n, ns)), Mphi.T[:, :, None]], axis=2)
         W = pinned_solve(model, p, lam_k[w], pins, rhs, "jax")
+        adjoint = (W, Mphi)
     else:
         args, build = _host_parts(model, p)
         count = known_count(model, which)
@@ -407,9 +408,10 @@ def nelson_sensor_rows(model, p, which: tuple[int, ...], sensors: tuple[int, ...
         def cb(*a):
             return _host.modes_and_adjoint(build(*a), count, wh, sh)
 
-        shapes = (_sds((count,), p), _sds((n, count), p), _sds((), p), _sds((len(which), n, ns + 1), p))
-        lam_k, phi_k, scale, W = jax.pure_callback(cb, shapes, *args, vmap_method="sequential")
-    return sensor_rows_from(model, p, which, sensors, cluster_rtol, lam_k, phi_k, scale, W)
+        shapes = (_sds((count,), p), _sds((n, count), p), _sds((), p), _sds((len(which), n, ns + 1), p),
+                  _sds((n, len(which)), p))
+        lam_k, phi_k, scale, *adjoint = jax.pure_callback(cb, shapes, *args, vmap_method="sequential")
+    return sensor_rows_from(model, which, sensors, cluster_rtol, lam_k, phi_k, scale, tuple(adjoint))
 
 
 def host_sensor_parts(model, p, which: tuple[int, ...], sensors: tuple[int, ...]):
@@ -419,26 +421,26 @@ def host_sensor_parts(model, p, which: tuple[int, ...], sensors: tuple[int, ...]
     loaded machine, each hand-over costs a scheduling delay); for a dense
     model the products of `sensor_rows_from` are formed here too
     (`_host.Influence`). **Returns:** the arguments of `sensor_rows_from`
-    after `cluster_rtol`: `(lam, phi, scale, W, products)`, `W` `None` where
-    the products are formed, the products `None` for a sparse model.
+    after `cluster_rtol`: `(lam, phi, scale, adjoint, products)`, `adjoint` =
+    `(W, M phi)` for a sparse model and `None` where the products are formed
+    (it is then not needed, nor sent to the device).
     """
     which_, sensors_ = np.asarray(which), np.asarray(sensors)
     count = known_count(model, which)
     if is_sparse_model(model):
         problem = model.host_problem(*(np.asarray(a) for a in model.host_arrays(jnp.asarray(p))))
-        return (*_host.modes_and_adjoint(problem, count, which_, sensors_), None)
+        lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_)
+        return lam, phi, scale, (W, mphi), None
     influence = _host.influence_of(model)
     problem = _host.DenseProblem(*influence.matrices(p), model.massless)
-    lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_, with_mphi=True)
-    # W itself is not needed once the products are formed (and not sent to the device)
+    lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_)
     return lam, phi, scale, None, influence.sensor_products(phi[:, which_], lam[which_], W, mphi)
 
 
-def adjoint_products(model, p, phi, lam, W):
+def adjoint_products(model, phi, lam, W, Mphi):
     """`(wkp, wm, qk, qm)` of `sensor_rows_from` in JAX, as `_host.Influence.sensor_products`."""
     ns = W.shape[2] - 1
     n_par, n = model.n_params, model.n_dof
-    Mphi = mass_times(model, p, phi)
     qk, qm = influence_quadratic(model, phi)
     # dense (param, dof) scatter + matmul while it is small, else a gather over the COO entries
     dense_forms = n_par * n <= 2**20
@@ -460,11 +462,13 @@ def adjoint_products(model, p, phi, lam, W):
     return wkp, wm, qk, qm
 
 
-def sensor_rows_from(model, p, which, sensors, cluster_rtol, lam_k, phi_k, scale, W, products=None):
-    """The JAX part of `nelson_sensor_rows`, from the known modes and the adjoint solutions `W`.
+def sensor_rows_from(model, which, sensors, cluster_rtol, lam_k, phi_k, scale, adjoint, products=None):
+    """The JAX part of `nelson_sensor_rows`, from the known modes and the adjoint solutions.
 
-    `products`: `(wkp, wm, qk, qm)` formed on the host (`host_sensor_parts`;
-    `W` is then not needed), else formed here (`adjoint_products`). With `W_i = A_i^-1 P_i [E_s, M
+    `adjoint`: `(W, M phi)`, the adjoint solutions and the mass products of
+    the wanted modes; `products`: `(wkp, wm, qk, qm)` formed on the host
+    (`host_sensor_parts`; `adjoint` is then not needed), else formed here
+    from `adjoint` (`adjoint_products`). With `W_i = A_i^-1 P_i [E_s, M
     phi_i]` and `f_j = -(K_j - lam_i M_j - dlam_j M) phi_i`, the sensor rows
     are `W_i[:, :s]^T f_j + c_j phi_i[s]`, `c_j = -W_i[:, s]^T f_j - phi_i^T M_j
     phi_i / 2` (module notes).
@@ -473,7 +477,7 @@ def sensor_rows_from(model, p, which, sensors, cluster_rtol, lam_k, phi_k, scale
     s = jnp.asarray(sensors)
     phi = phi_k[:, w]
     lam = lam_k[w]
-    wkp, wm, qk, qm = adjoint_products(model, p, phi, lam, W) if products is None else products
+    wkp, wm, qk, qm = adjoint_products(model, phi, lam, *adjoint) if products is None else products
     dlam, dlam_simple, qm, flags = eigenvalue_derivatives(model, lam_k, phi_k, which, cluster_rtol, scale, (qk, qm))
     dphi_s = combine_sensor_rows(wkp, wm, dlam_simple, qm, phi[s])
     dphi_s = jnp.where(flags[:, None, None], jnp.nan, dphi_s)

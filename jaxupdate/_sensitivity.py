@@ -171,7 +171,7 @@ def residual_vector(eigenvalues, shapes, measured_eigenvalues, measured_shapes, 
 def _nelson_blocks(model, p, which, sensors, cluster_rtol, solver="host"):
     if solver == "host" and _concrete(model, p):
         parts = host_sensor_parts(model, p, which, sensors)
-        return _sensor_rows_jit(model, p, which, sensors, cluster_rtol, *parts)
+        return _sensor_rows_jit(model, which, sensors, cluster_rtol, *parts)
     return _nelson_blocks_jit(model, p, which, sensors, cluster_rtol, solver)
 
 
@@ -293,8 +293,8 @@ def stack_rows(dlam, dphi_s, xp=jnp):
 
 
 @eqx.filter_jit
-def _sensor_S_jit(model, p, modes, sensors, cluster_rtol, *parts):
-    _, _, dlam, dphi_s, _, _, _ = sensor_rows_from(model, p, modes, sensors, cluster_rtol, *parts)
+def _sensor_S_jit(model, modes, sensors, cluster_rtol, *parts):
+    _, _, dlam, dphi_s, _, _, _ = sensor_rows_from(model, modes, sensors, cluster_rtol, *parts)
     return stack_rows(dlam, dphi_s)
 
 
@@ -328,7 +328,7 @@ def sensitivity_array(
         rows = host_sensor_rows(parts, modes, sensors)
         if rows is not None:  # dense, no cluster: all on the host
             return jnp.asarray(stack_rows(*rows, xp=np))
-        return _sensor_S_jit(model, p, modes, sensors, CLUSTER_RTOL, *parts)
+        return _sensor_S_jit(model, modes, sensors, CLUSTER_RTOL, *parts)
     return _sensitivity_array(model, p, modes, sensors, method, solver)
 
 
