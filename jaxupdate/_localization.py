@@ -328,7 +328,9 @@ def stepwise_selection(
       the candidates it was chosen among (a likelihood-ratio test with a
       Bonferroni correction for taking the best of `n_c`).
 
-    **Returns:** `(selected, fit, path, stop_reason, steps)`.
+    **Returns:** `(selected, fit, path, stop_reason, steps, stop_index, rule)`:
+    `rule` is the selection and parameter vector where a stopping rule first
+    fired (`None` if none did).
     """
     names = problem.names
     n_par = len(names)
@@ -346,19 +348,23 @@ def stepwise_selection(
     stop_reason = f"reached max_params = {max_params}"
     stop_index = None
     rule = None  # the selection and fit where the stopping rule fired (kept when `stop=False` ranks on)
+
+    def rule_fires(reason):
+        nonlocal stop_index, stop_reason, rule
+        if stop_index is None:
+            stop_index, stop_reason = len(selected), reason
+            rule = {"selected": [names[i] for i in selected], "p": p.copy()}
+
     for _ in range(3 * max_params):
         if len(selected) >= max_params:
             break
         nu = problem.dof(len(selected))
         gof = float(scipy.stats.chi2.ppf(1.0 - significance, nu))
         if chi2_now <= gof:
-            reason = (
+            rule_fires(
                 f"chi-square {chi2_now:.1f} <= {gof:.1f} (the {100 * (1 - significance):g} % quantile of "
                 f"chi2({nu})): the remaining distance is within the stated measurement uncertainty"
             )
-            if stop_index is None:
-                stop_index, stop_reason = len(selected), reason
-                rule = {"selected": [names[i] for i in selected], "p": p.copy()}
             if stop:
                 break
         b, S = problem.distance_and_sensitivity(p, pairs)
@@ -413,13 +419,10 @@ def stepwise_selection(
         thresh = float(scipy.stats.chi2.ppf(1.0 - significance / max(n_c, 1), 1))
         steps.append({"chosen": names[j], "chi2": res.chi2, "drop": drop, "threshold": thresh, "tried": tried})
         if drop <= thresh:
-            reason = (
+            rule_fires(
                 f"best improvement Delta chi2 = {drop:.2f} by {names[j]} is not significant "
                 f"(<= {thresh:.2f}, the chi2(1) quantile at {significance:g} / {n_c} candidates)"
             )
-            if stop_index is None:
-                stop_index, stop_reason = len(selected), reason
-                rule = {"selected": [names[i] for i in selected], "p": p.copy()}
             if stop:
                 break
         selected.append(j)
@@ -456,13 +459,11 @@ def stepwise_selection(
         path.append(chi2_now)
     if stop_index is None:
         stop_index = len(selected)
-    if rule is not None and not stop:
-        steps.append({"rule": rule})
     if selected:
         fit = fit_parameters(problem, [names[i] for i in selected], start=p[selected], p_base=p, pairs=pairs, bounds=bounds)
     if removed:
         steps.append({"removed_in_total": removed})
-    return [names[i] for i in selected], fit, np.asarray(path), stop_reason, steps, stop_index
+    return [names[i] for i in selected], fit, np.asarray(path), stop_reason, steps, stop_index, rule
 
 
 # ---------------------------------------------------------------------------
@@ -629,14 +630,12 @@ def localize(
             stop_reason=out["stop_reason"], warnings=tuple(warns), collinear_groups=groups, fuzzy=out["fuzzy"],
             details=details, time_s=time.perf_counter() - t0,
         )
-    sel, fit, path, reason, steps, stop_index = stepwise_selection(
+    sel, fit, path, reason, steps, stop_index, rule = stepwise_selection(
         problem, significance=tol, max_params=max_params, stop=stop, shortlist=shortlist
     )
     group_note(sel)
-    rule = next((s.pop("rule") for s in steps if "rule" in s), None)
-    steps = [s for s in steps if s]
     details.update({"stop_index": stop_index, "steps": steps, "dof_start": problem.dof(0)})
-    if rule is not None:
+    if rule is not None and not stop:
         # `stop=False` ranked past the stopping rule: where the rule stopped, and its fitted parameters
         details.update({"rule_selected": rule["selected"], "rule_p": rule["p"]})
     if fit is not None and not fit.converged:
