@@ -92,6 +92,9 @@ def _fit_residual(theta, args):
     return whitened_distance(p, *dist_args)
 
 
+_fit_residual_jit = eqx.filter_jit(_fit_residual)
+
+
 @eqx.filter_jit
 def _fit_jacobian(theta, args):
     return _fit_residual(theta, args), jax.jacfwd(_fit_residual)(theta, args)
@@ -245,7 +248,7 @@ def fit_parameters(
             theta = sol.value
         p_now = p_base.copy()
         p_now[idx] = to_parameters(np.asarray(theta)[:k], codes, refs, np)
-        chi2_pass = float(np.sum(np.asarray(_fit_residual(theta, args)) ** 2))
+        chi2_pass = float(np.sum(np.asarray(_fit_residual_jit(theta, args)) ** 2))
         last_worse = not (np.isfinite(chi2_pass) and chi2_pass <= best[0] * (1.0 + WORSE_RTOL))
         if np.isfinite(chi2_pass) and chi2_pass <= best[0]:
             best = (chi2_pass, theta, p_now.copy())
