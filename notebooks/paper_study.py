@@ -63,7 +63,6 @@ from jaxupdate._correction import correct
 from jaxupdate._frf import frequency_grid, receptance
 from jaxupdate._localization import localize
 from jaxupdate._modal import modal_analysis
-from jaxupdate._structure import frame_affine_model
 from jaxupdate._tables import table
 from jaxupdate._update import default_hold_out
 from jaxupdate._workflow import correlate
@@ -71,8 +70,10 @@ from jaxupdate.examples.garteur import (
     garteur_measured,
     garteur_model,
     garteur_nominal,
+    garteur_oracle,
     garteur_perturbation,
-    garteur_truth,
+    garteur_truth_model,
+    perturbed_parameters,
     perturbed_subdomains,
 )
 from jaxupdate.io import LoadedModel
@@ -101,9 +102,9 @@ model = LoadedModel(garteur_model(), spec, "garteur (reconstruction)")
 affine = model.affine
 pert = garteur_perturbation(None)
 measured = garteur_measured(SEED, perturbation=pert)
-owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
 TRUE_SD = perturbed_subdomains(pert)
-TRUE_P = sorted({f"{owner[e]}.{'A' if part == 'A' else 'EI'}" for e, part, _ in pert})
+TRUE_P = perturbed_parameters(pert)
+TRUTH = garteur_truth_model(pert)  # the simulated test structure itself
 print(f"{len(spec.nodes)} nodes, {len(spec.elements)} elements, {affine.n_dof} DOF, "
       f"{len(spec.subdomains)} subdomains, {affine.n_params} parameters")
 print(f"perturbed subdomains ({len(TRUE_SD)}): {', '.join(TRUE_SD)}")
@@ -171,8 +172,7 @@ print(f"used test modes {USED}, held out {HELD}")
 
 # %%
 K_SENSOR = 0
-truth_affine = frame_affine_model(garteur_truth(pert), params=[])
-truth_modes = modal_analysis(truth_affine, count=measured.n_modes + 6)
+truth_modes = modal_analysis(TRUTH.affine, count=measured.n_modes + 6)
 node, dof = measured.sensors[K_SENSOR]
 f_grid = frequency_grid(1.15 * float(np.max(measured.frequencies_hz)))
 
@@ -182,7 +182,7 @@ def frf_of(modes, row):
     return np.asarray(receptance(modes.elastic_frequencies_hz, phi, phi, f_grid))[:, 0, 0]
 
 
-H_TRUTH = frf_of(truth_modes, truth_affine.dof_index(f"{node}:{dof}"))
+H_TRUTH = frf_of(truth_modes, TRUTH.affine.dof_index(f"{node}:{dof}"))
 ROW = affine.dof_index(f"{node}:{dof}")
 _plots.frf_overlay(FIG / "fig05_frf_initial.png", f_grid,
                    {"structure (perturbed frame)": H_TRUTH, "initial model": frf_of(before.modes, ROW)},
@@ -408,9 +408,7 @@ print(table(["mode", "default"], [[f"{t}" + ("*" if t in HELD else ""), grade(co
 #   detect can be named only by chance. (Quick mode: no drop test.)
 
 # %%
-from jaxupdate.examples.garteur import garteur_oracle, garteur_truth_model  # noqa: E402
-
-corr_truth = correlate(garteur_truth_model(pert), measured, np.zeros(0))
+corr_truth = correlate(TRUTH, measured, np.zeros(0))
 print(summary_line(corr_truth, "the true structure (noise floor)"))
 oracle = garteur_oracle(model, data, pert, **({"drop_test": False, "max_steps": 8, "max_outer": 1} if QUICK else {}))
 corr_oracle = correlate(model, measured, np.asarray(oracle["fit"].p))
