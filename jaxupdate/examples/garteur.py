@@ -108,6 +108,7 @@ def _mesh() -> _Mesh:
 
 
 _MESH = _mesh()
+_OWNER = {e: sd for sd, els in _MESH.spec.subdomains.items() for e in els}  # element id -> its subdomain
 
 
 def garteur_nominal() -> FrameSpec:
@@ -182,15 +183,13 @@ def garteur_perturbation(seed: int | None = None) -> tuple[tuple[int, str, float
 
 def perturbed_subdomains(perturbation) -> list[str]:
     """Names of the subdomains that hold a perturbed sub-beam."""
-    owner = {e: sd for sd, els in _MESH.spec.subdomains.items() for e in els}
-    return sorted({owner[e] for e, _, _ in perturbation})
+    return sorted({_OWNER[e] for e, _, _ in perturbation})
 
 
 def perturbed_parameters(perturbation) -> list[str]:
     """The subdomain parameters a perturbation changes (the paper's count): `<sd>.A` for an area
     sub-beam, `<sd>.EI` for an inertia one."""
-    owner = {e: sd for sd, els in _MESH.spec.subdomains.items() for e in els}
-    return sorted({f"{owner[e]}.{'A' if part == 'A' else 'EI'}" for e, part, _ in perturbation})
+    return sorted({f"{_OWNER[e]}.{'A' if part == 'A' else 'EI'}" for e, part, _ in perturbation})
 
 
 def garteur_oracle(model, measured, perturbation, *, significance: float = 0.01, drop_test: bool = True,
