@@ -152,7 +152,11 @@ class _BandPlan:
 
 def band_plan(K: np.ndarray, M: np.ndarray) -> _BandPlan:
     """The (cached) banded-solve plan of the pattern of `K`, `M`."""
-    mask = (K != 0) | (M != 0)
+    return pattern_plan((K != 0) | (M != 0))
+
+
+def pattern_plan(mask: np.ndarray) -> _BandPlan:
+    """The (cached) banded-solve plan of a boolean pattern."""
     key = (mask.shape[0], hashlib.blake2b(np.packbits(mask).tobytes(), digest_size=16).digest())
     plan = _PLANS.get(key)
     if plan is None:
@@ -165,12 +169,12 @@ def band_plan(K: np.ndarray, M: np.ndarray) -> _BandPlan:
 class DenseProblem:
     """`K phi = lambda M phi` with dense `K`, `M` on the host."""
 
-    def __init__(self, K, M, massless=()):
+    def __init__(self, K, M, massless=(), plan=None):
         self.K = np.asarray(K, dtype=np.float64)
         self.M = np.asarray(M, dtype=np.float64)
         self.n = self.K.shape[0]
         self.massless = tuple(massless)
-        self._plan = None
+        self._plan = plan  # of the pattern of K, M or of a superset of it; found from K, M when None
 
     def eigs(self, count: int):
         """The lowest `count` eigenpairs `(lam, phi, scale)`, `phi` mass-normalized, sign-normalized."""
@@ -296,6 +300,9 @@ class Influence:
         self._owner = scipy.sparse.csr_matrix((np.ones(keys.size), np.arange(keys.size), self._indptr),
                                               shape=(self.n_par, keys.size))
         self._blocks: dict = {}
+        mask = (self.K0 != 0) | (self.M0 != 0)
+        mask[rows.ravel(), cols.ravel()] = True
+        self.plan = pattern_plan(mask)  # every K(p), M(p) lies in this pattern
 
     def matrices(self, p) -> tuple[np.ndarray, np.ndarray]:
         """`K(p)`, `M(p)`."""

@@ -432,7 +432,7 @@ def host_sensor_parts(model, p, which: tuple[int, ...], sensors: tuple[int, ...]
         lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_)
         return lam, phi, scale, (W, mphi), None
     influence = _host.influence_of(model)
-    problem = _host.DenseProblem(*influence.matrices(p), model.massless)
+    problem = _host.DenseProblem(*influence.matrices(p), model.massless, plan=influence.plan)
     lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_)
     return lam, phi, scale, None, influence.sensor_products(phi[:, which_], lam[which_], W, mphi)
 
