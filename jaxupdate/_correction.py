@@ -258,15 +258,15 @@ def fit_parameters(
             converged = bool(ok)
             break
         pairs = new_pairs
-    if last_worse:
+    if last_worse or outer == 0:  # (no pass at all: max_outer = 0)
         _, theta, p_now = best
-        pairs, _ = problem.pair(p_now)
+        pairs, macs = problem.pair(p_now)
+    if last_worse:
         converged = False
         message += " (kept the best state: the last pass, after the modes re-paired, ended worse than an earlier state)"
     args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_now))
     r, J = (np.asarray(a) for a in _fit_jacobian(theta, args))
     J = J[:, :k]
-    macs = problem.pair_macs(p_now, pairs)
     th = np.asarray(theta)[:k]
     D = np.where(codes == PLAIN, 1.0, np.where(codes == RELATIVE, np.exp(th), refs * np.exp(th)))
     finite = bool(np.all(np.isfinite(J)))

@@ -281,15 +281,6 @@ class ModalProblem:
         macs[self.test[pr.test]] = pr.mac
         return out, macs
 
-    def pair_macs(self, p, pairs) -> np.ndarray:
-        """MACs of the used test modes with the model modes `pairs` (window indices) at `p`, by test mode."""
-        _, phi_w = _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window)
-        z = np.asarray(phi_w)[self.rows][:, np.asarray(pairs)[self.test]]
-        x = self.z_test[:, self.test]
-        macs = np.zeros(self.n_slots)
-        macs[self.test] = np.sum(z * x, axis=0) ** 2 / (np.sum(z * z, axis=0) * np.sum(x * x, axis=0))
-        return macs
-
     @property
     def nominal_pairs(self) -> np.ndarray:
         return self._pairs0.copy()
