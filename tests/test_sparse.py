@@ -132,6 +132,21 @@ def test_band_ordering_of_a_pattern_with_two_components():
         mask[i, i + 1] = mask[i + 1, i] = True
     perm, b = band_ordering(mask)
     assert sorted(perm) == list(range(n)) and b == 1
+    # above BAND_SEARCH vertices only candidate starts are tried: a 21 x 21 grid
+    m = 21
+    grid = np.eye(m * m, dtype=bool)
+    for i in range(m):
+        for j in range(m):
+            k = i * m + j
+            if j + 1 < m:
+                grid[k, k + 1] = grid[k + 1, k] = True
+            if i + 1 < m:
+                grid[k, k + m] = grid[k + m, k] = True
+    perm, b = band_ordering(grid)
+    rcm = np.asarray(scipy.sparse.csgraph.reverse_cuthill_mckee(scipy.sparse.csr_matrix(grid), symmetric_mode=True))
+    r, c = np.nonzero(grid)
+    inv = np.argsort(rcm)
+    assert sorted(perm) == list(range(m * m)) and b <= np.max(np.abs(inv[r] - inv[c])) and b >= m
 
 
 def test_batched_sensitivity_and_fit(portal_pair):
