@@ -113,7 +113,7 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
         perturbed_parameters,
         perturbed_subdomains,
     )
-    from jaxupdate.io import LoadedModel
+    from jaxupdate import LoadedModel
 
     model = LoadedModel(garteur_model(), garteur_nominal(), "garteur")
     pert = garteur_perturbation(seed)

@@ -30,6 +30,8 @@ from ._errors import InputError as InputError
 from ._errors import NumericalError as NumericalError
 from ._frame import FrameSpec as FrameSpec
 from ._localization import localize as localize
+from ._measured import MeasuredModes as MeasuredModes
+from ._model import LoadedModel as LoadedModel
 from ._localization import LocalizationResult as LocalizationResult
 from ._modal import eigenpairs as eigenpairs
 from ._modal import modal_analysis as modal_analysis

@@ -118,7 +118,7 @@ def _print_correlation(corr, measured) -> None:
 def cmd_correlate(args) -> int:
     from ._workflow import correlate
     from .io._load import load_model
-    from .io._measured import read_modes
+    from .io._modes import read_modes
 
     inputs = [args.model, args.measured]
     _check_output(args.json, inputs)
@@ -153,7 +153,7 @@ def _progress(msg: str) -> None:
 def cmd_localize(args) -> int:
     from ._localization import localize
     from .io._load import load_model
-    from .io._measured import read_modes
+    from .io._modes import read_modes
 
     inputs = [args.model, args.measured]
     _check_output(args.json, inputs)
@@ -199,7 +199,7 @@ def cmd_update(args) -> int:
     from ._report import write_report
     from ._update import report_data, update
     from .io._load import load_model
-    from .io._measured import read_modes
+    from .io._modes import read_modes
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
@@ -267,7 +267,7 @@ def _print_update(result, measured) -> None:
 
 def cmd_example(args) -> int:
     from .examples.garteur import garteur_measured, garteur_nominal
-    from .io._measured import write_modes_json, write_modes_uff
+    from .io import write_modes_json, write_modes_uff
     from .io._model_file import write_model_file
 
     out = Path(args.dir)

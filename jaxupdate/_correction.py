@@ -49,8 +49,8 @@ import optimistix as optx
 
 from ._affine import AffineModel
 from ._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
-from .io._load import LoadedModel
-from .io._measured import MeasuredModes
+from ._model import LoadedModel
+from ._measured import MeasuredModes
 
 
 #: `theta` is clipped to these ranges (a relative change in [-0.993, 147], a

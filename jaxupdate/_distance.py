@@ -49,8 +49,8 @@ from ._correlation import modal_scale_factor, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import mode_subset
-from .io._load import sensor_rows
-from .io._measured import MeasuredModes
+from ._model import sensor_rows
+from ._measured import MeasuredModes
 
 WEIGHTINGS = ("unit", "uncertainty")
 #: Standard deviation of a uniform error per unit half-width.

@@ -37,8 +37,8 @@ from ._distance import ModalProblem, param_kind
 from ._errors import InputError
 from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
 from ._tables import table
-from .io._load import LoadedModel
-from .io._measured import MeasuredModes
+from ._model import LoadedModel
+from ._measured import MeasuredModes
 
 METHODS = ("stepwise", "subspace", "fuzzy")
 DEFAULT_METHOD = "stepwise"

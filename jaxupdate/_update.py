@@ -24,8 +24,8 @@ from ._correction import CorrectionResult, correct
 from ._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
 from ._workflow import Correlation, correlate
-from .io._load import LoadedModel
-from .io._measured import MeasuredModes
+from ._model import LoadedModel
+from ._measured import MeasuredModes
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,8 +10,8 @@ import numpy as np
 from ._checks import looks_like_rad_per_s, rad_per_s_message
 from ._correlation import comac, correlation_table, mac, pair_modes
 from ._modal import Modes, modal_analysis
-from .io._load import LoadedModel, sensor_rows
-from .io._measured import MeasuredModes
+from ._model import LoadedModel, sensor_rows
+from ._measured import MeasuredModes
 
 DEFAULT_MAC_THRESHOLD = 0.5
 

@@ -76,7 +76,7 @@ from jaxupdate.examples.garteur import (
     perturbed_parameters,
     perturbed_subdomains,
 )
-from jaxupdate.io import LoadedModel
+from jaxupdate import LoadedModel
 
 QUICK = os.environ.get("JAXUPDATE_QUICK", "0") not in ("", "0")
 FIG = Path(os.environ.get("JAXUPDATE_FIGURES", Path("notebooks") / "_out" / "paper_study_figures"))

@@ -9,7 +9,8 @@ import pytest
 
 from jaxupdate._cli import main
 from jaxupdate.examples import garteur_measured
-from jaxupdate.io import MeasuredModes, write_matrix_model, write_modes_json
+from jaxupdate import MeasuredModes
+from jaxupdate.io import write_matrix_model, write_modes_json
 
 from test_model_file import GOOD, shear_building
 

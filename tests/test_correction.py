@@ -18,7 +18,7 @@ from jaxupdate._correction import (
 )
 from jaxupdate._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem
 from jaxupdate._structure import frame_affine_model
-from jaxupdate.io._load import LoadedModel
+from jaxupdate import LoadedModel
 
 
 @pytest.fixture(scope="module")

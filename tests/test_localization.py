@@ -32,8 +32,7 @@ from jaxupdate._localization import (
 from jaxupdate._modal import modal_analysis
 from jaxupdate._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
-from jaxupdate.io import MeasuredModes
-from jaxupdate.io._load import LoadedModel
+from jaxupdate import LoadedModel, MeasuredModes
 
 SEEDS = (0, 1, 2)
 

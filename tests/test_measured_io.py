@@ -11,8 +11,8 @@ import pytest  # noqa: E402
 import pyuff  # noqa: E402
 
 from jaxupdate._errors import InputError  # noqa: E402
+from jaxupdate import MeasuredModes  # noqa: E402
 from jaxupdate.io import (  # noqa: E402
-    MeasuredModes,
     read_modes,
     read_modes_json,
     read_modes_uff,
@@ -20,7 +20,7 @@ from jaxupdate.io import (  # noqa: E402
     write_modes_json,
     write_modes_uff,
 )
-from jaxupdate.io import _measured  # noqa: E402
+from jaxupdate.io import _atomic  # noqa: E402
 
 EXAMPLE = """{
   "format": "jaxupdate.modes/1",
@@ -242,7 +242,7 @@ def test_write_refuses_to_overwrite_the_source(tmp_path):
     d = read_modes(p)
     for target in (p, tmp_path / "sub" / ".." / "m.json", d.select([1]).source):
         (tmp_path / "sub").mkdir(exist_ok=True)
-        with pytest.raises(InputError, match="m.json: refusing to overwrite"):
+        with pytest.raises(InputError, match="m.json: output: refusing to overwrite"):
             write_modes_json(d, target)
     with pytest.raises(InputError, match="refusing to overwrite"):
         write_modes_json(d.select([0]), p)
@@ -260,8 +260,8 @@ def test_failed_write_leaves_no_temp_file_and_keeps_target(tmp_path, monkeypatch
     def broken_replace(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(_measured.os, "replace", broken_replace)
-    with pytest.raises(InputError, match=f"{name}: could not write the file: disk full"):
+    monkeypatch.setattr(_atomic.os, "replace", broken_replace)
+    with pytest.raises(InputError, match=f"{name}: output: could not write the file: disk full"):
         write_modes(_frame_data(), target)
     assert _files(tmp_path) == [name]
     assert target.read_text() == "old contents\n"
@@ -272,7 +272,7 @@ def test_failed_uff_write_inside_pyuff_leaves_no_temp_file(tmp_path, monkeypatch
         raise Exception("pyuff failure")
 
     monkeypatch.setattr(pyuff.UFF, "write_sets", broken_write_sets)
-    with pytest.raises(InputError, match="out.uff: could not write"):
+    with pytest.raises(InputError, match="out.uff: output: could not write"):
         write_modes_uff(_frame_data(), tmp_path / "out.uff")
     assert _files(tmp_path) == []
 

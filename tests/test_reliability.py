@@ -497,7 +497,7 @@ def test_repeated_eigenvalues_of_a_symmetric_frame_are_paired(tmp_path, capsys):
 def test_close_eigenvalues_are_paired_in_order():
     """Outcome: a slightly broken symmetry splits the pair; the modes pair one to one with MAC ~ 1."""
     spec = plus_frame(e_factor=1.001)
-    from jaxupdate.io._load import LoadedModel
+    from jaxupdate import LoadedModel
 
     model = LoadedModel(frame_affine_model(spec, params=[]), spec, None)
     modes = modal_analysis(model.affine, count=6)

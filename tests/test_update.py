@@ -8,7 +8,8 @@ import pytest
 from jaxupdate import frame_affine_model, modal_analysis
 from jaxupdate._cli import main
 from jaxupdate.examples.garteur import add_noise
-from jaxupdate.io import MeasuredModes, read_matrix_model, read_model_file, write_matrix_model, write_model_file, write_modes_json
+from jaxupdate import MeasuredModes
+from jaxupdate.io import read_matrix_model, read_model_file, write_matrix_model, write_model_file, write_modes_json
 
 from _frames import portal
 from test_model_file import shear_building

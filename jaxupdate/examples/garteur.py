@@ -238,7 +238,7 @@ def garteur_oracle(model, measured, perturbation, *, significance: float = 0.01,
 def garteur_truth_model(perturbation=None):
     """The perturbed structure itself as a `LoadedModel` without parameters (its correlation with
     the test data is the noise floor)."""
-    from ..io import LoadedModel
+    from .._model import LoadedModel
 
     spec = garteur_truth(perturbation)
     return LoadedModel(frame_affine_model(spec, params=[]), spec, "garteur truth")
@@ -279,7 +279,7 @@ def garteur_measured(seed: int = 0, n_modes: int = 9, *, perturbation=None, eig_
     **Returns:** a `jaxupdate.io.MeasuredModes` with the uncertainty block set
     to the noise levels (frequency imprecision = half the eigenvalue one).
     """
-    from ..io import MeasuredModes
+    from .._measured import MeasuredModes
 
     truth = frame_affine_model(garteur_truth(perturbation), params=[])
     modes = modal_analysis(truth, count=n_modes)

@@ -1,18 +1,19 @@
-"""File input and output: model files, matrix models, measured modes (JSON, Universal File 55)."""
+"""File input and output: model files, matrix models, measured modes (JSON, Universal File 55).
+
+Readers build the core types (`jaxupdate.LoadedModel`, `jaxupdate.MeasuredModes`);
+nothing outside `io` imports from here but the command line.
+"""
 
 from ._load import load_model as load_model
-from ._load import LoadedModel as LoadedModel
-from ._load import sensor_rows as sensor_rows
 from ._matrix_model import read_matrix_model as read_matrix_model
 from ._matrix_model import write_matrix_model as write_matrix_model
-from ._measured import MeasuredModes as MeasuredModes
-from ._measured import read_modes as read_modes
-from ._measured import read_modes_json as read_modes_json
-from ._measured import read_modes_uff as read_modes_uff
-from ._measured import write_modes as write_modes
-from ._measured import write_modes_json as write_modes_json
-from ._measured import write_modes_uff as write_modes_uff
 from ._model_file import read_model_file as read_model_file
 from ._model_file import spec_from_dict as spec_from_dict
 from ._model_file import spec_to_dict as spec_to_dict
 from ._model_file import write_model_file as write_model_file
+from ._modes import read_modes as read_modes
+from ._modes import write_modes as write_modes
+from ._modes_json import read_modes_json as read_modes_json
+from ._modes_json import write_modes_json as write_modes_json
+from ._modes_uff import read_modes_uff as read_modes_uff
+from ._modes_uff import write_modes_uff as write_modes_uff

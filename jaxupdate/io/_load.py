@@ -1,16 +1,11 @@
-"""Load a model (model file or matrix model) and map sensors onto its DOFs."""
+"""Load a model (model file or matrix model) as a `LoadedModel`."""
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
-import numpy as np
-
-from .._affine import AffineModel
-from .._dofs import dof_label
 from .._errors import InputError
-from .._frame import FrameSpec
+from .._model import LoadedModel
 from .._sparse import select_model
 from .._structure import DEFAULT_KINDS
 from ._matrix_model import read_matrix_model
@@ -18,19 +13,6 @@ from ._model_file import read_model_file
 
 MATRIX_SUFFIXES = (".npz", ".mat")
 MODEL_SUFFIXES = (".toml", ".json")
-
-
-@dataclasses.dataclass(frozen=True)
-class LoadedModel:
-    """A model ready for the engine: its `AffineModel`, and its `FrameSpec` when it is a frame."""
-
-    affine: AffineModel
-    spec: FrameSpec | None
-    source: str | None
-
-    @property
-    def is_frame(self) -> bool:
-        return self.spec is not None
 
 
 def load_model(path, kinds=DEFAULT_KINDS, params=None) -> LoadedModel:
@@ -56,20 +38,3 @@ def load_model(path, kinds=DEFAULT_KINDS, params=None) -> LoadedModel:
     raise InputError(
         f"unknown model type {suffix or '(none)'!r} (expected .toml, .json, .npz or .mat)", source=str(path)
     )
-
-
-def sensor_rows(model: AffineModel, sensors, source: str | None = None, model_source: str | None = None) -> np.ndarray:
-    """Indices of the model DOFs measured by `sensors` (`(node, dof)` pairs)."""
-    index = {lab: k for k, lab in enumerate(model.dof_labels)}
-    rows = []
-    for k, (node, dof) in enumerate(sensors):
-        label = dof_label(node, dof)
-        if label not in index:
-            where = f" of {model_source}" if model_source else ""
-            raise InputError(
-                f"DOF {label} is not a free DOF of the model{where} (unknown node, or fixed by a support)",
-                source=source,
-                field=f"sensors[{k}]",
-            )
-        rows.append(index[label])
-    return np.asarray(rows, dtype=np.int64)

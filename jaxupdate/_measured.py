@@ -1,0 +1,255 @@
+"""Measured modes, the core type: natural frequencies and mode shapes at sensors.
+
+Everything here is numpy; the correlation and updating code turns the arrays
+into JAX arrays where it needs them. Every violated invariant is an
+`InputError` naming the source and the field as in the `jaxupdate.modes/1` file,
+e.g. `modes[2].shape`. The readers and writers live in `jaxupdate.io`
+(`_modes_json.py`, `_modes_uff.py`) and build this type; it knows no file format.
+
+Sensors are `(node, dof)` pairs. For a `frame2d` model the DOF is one of
+`FRAME2D_DOFS` (`ux`, `uy`, `rz`); for a matrix model it is the part after the
+colon of a `dof_labels` entry (`"3:ux"` -> `(3, "ux")`), any identifier. The
+readers accept any identifier of letters, digits and underscores; the model
+decides which exist (`MeasuredModes.check_dofs`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ._dofs import FRAME2D_DOFS, dof_label
+from ._errors import InputError
+
+__all__ = ["MeasuredModes", "DEFAULT_FREQUENCY_PCT", "DEFAULT_SHAPE_PCT"]
+
+DEFAULT_FREQUENCY_PCT = 0.5
+DEFAULT_SHAPE_PCT = 10.0
+
+_DOF_NAME = re.compile(r"[A-Za-z0-9_]+\Z")
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _is_number(x) -> bool:
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        return False
+    try:
+        float(x)
+    except OverflowError:  # an integer literal beyond the float range
+        return False
+    return True
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MeasuredModes:
+    """Measured natural frequencies and mode shapes at a set of sensors.
+
+    Invariants are checked on construction; a violation is an `InputError` whose
+    field is named as in the JSON file (`sensors[k]`, `modes[j].frequency_hz`,
+    `modes[j].shape`, `uncertainty.frequency_pct`) and whose source is `source`.
+
+    **Fields:**
+
+    - `sensors`: `((node, dof), ...)`, one per shape row; node a positive int,
+      dof a name of letters, digits and underscores (`ux`, `uy`, `rz` for a frame).
+    - `frequencies_hz`: `(mode,)` natural frequencies, finite and positive, in the
+      file's order (no sorting: pairing handles order).
+    - `shapes`: `(sensor, mode)` shapes, columns are modes, any scale and sign;
+      no column is all zero.
+    - `frequency_pct`: imprecision of each frequency, percent (default 0.5, i.e.
+      1 % on eigenvalues as in the reference paper).
+    - `shape_pct`: imprecision of each shape component, percent of the mode's
+      largest component (default 10).
+    - `source`: the file the data were read from, if any.
+    """
+
+    sensors: tuple[tuple[int, str], ...]
+    frequencies_hz: np.ndarray
+    shapes: np.ndarray
+    frequency_pct: float = DEFAULT_FREQUENCY_PCT
+    shape_pct: float = DEFAULT_SHAPE_PCT
+    source: str | None = None
+
+    def __post_init__(self):
+        src = None if self.source is None else str(self.source)
+        object.__setattr__(self, "source", src)
+
+        def fail(message, field):
+            raise InputError(message, source=src, field=field)
+
+        # Sensors.
+        try:
+            sensors = list(self.sensors)
+        except TypeError:
+            fail("sensors must be a sequence of (node, dof) pairs", "sensors")
+        if not sensors:
+            fail("no sensors given", "sensors")
+        clean: list[tuple[int, str]] = []
+        seen: dict[tuple[int, str], int] = {}
+        for k, entry in enumerate(sensors):
+            field = f"sensors[{k}]"
+            if isinstance(entry, (str, bytes)) or not hasattr(entry, "__len__") or len(entry) != 2:
+                fail(f"a sensor is a [node, dof] pair, got {entry!r}", field)
+            node, dof = entry[0], entry[1]
+            if not _is_int(node) or int(node) <= 0:
+                fail(f"node must be a positive integer, got {node!r}", field)
+            if not isinstance(dof, str) or not _DOF_NAME.match(dof):
+                fail(
+                    f"dof must be a name of letters, digits and underscores "
+                    f"(e.g. {', '.join(FRAME2D_DOFS)}), got {dof!r}",
+                    field,
+                )
+            key = (int(node), dof)
+            if key in seen:
+                fail(f"duplicate sensor {list(key)!r} (also sensors[{seen[key]}])", field)
+            seen[key] = k
+            clean.append(key)
+        object.__setattr__(self, "sensors", tuple(clean))
+
+        # Frequencies.
+        freqs = self._numeric(self.frequencies_hz, "frequencies_hz", fail)
+        if freqs.ndim != 1:
+            fail(f"frequencies must be a vector, got shape {freqs.shape}", "modes")
+        if freqs.size == 0:
+            fail("no modes given", "modes")
+        for j, f in enumerate(freqs):
+            if not math.isfinite(f):
+                fail(f"frequency is {f}, not a finite number", f"modes[{j}].frequency_hz")
+            if f <= 0.0:
+                fail(f"frequency must be positive, got {f}", f"modes[{j}].frequency_hz")
+        object.__setattr__(self, "frequencies_hz", _frozen(freqs))
+
+        # Shapes.
+        shapes = self._numeric(self.shapes, "shapes", fail)
+        c, m = len(clean), freqs.size
+        if shapes.ndim == 1 and m == 1:
+            shapes = shapes[:, None]
+        if shapes.ndim != 2 or shapes.shape[1] != m:
+            fail(f"shapes must be a (sensor, mode) = ({c}, {m}) array, got shape {shapes.shape}", "modes")
+        for j in range(m):
+            col = shapes[:, j]
+            field = f"modes[{j}].shape"
+            if col.size != c:
+                fail(f"shape has {col.size} components but there are {c} sensors", field)
+            bad = np.flatnonzero(~np.isfinite(col))
+            if bad.size:
+                fail(f"component {bad[0]} is {col[bad[0]]}, not a finite number", field)
+            if not np.any(col):
+                fail("shape is zero at every sensor", field)
+        object.__setattr__(self, "shapes", _frozen(shapes))
+
+        # Uncertainty.
+        for name in ("frequency_pct", "shape_pct"):
+            value = getattr(self, name)
+            if not _is_number(value) or not math.isfinite(float(value)) or float(value) < 0.0:
+                fail(f"must be a finite number >= 0, got {value!r}", f"uncertainty.{name}")
+            object.__setattr__(self, name, float(value))
+
+    @staticmethod
+    def _numeric(x, name: str, fail: Callable) -> np.ndarray:
+        try:
+            arr = np.asarray(x)
+        except (TypeError, ValueError):
+            fail(f"{name} is not a rectangular array of numbers", "modes")
+        if np.iscomplexobj(arr):
+            fail(f"{name}: complex values are not accepted (real normal modes only)", "modes")
+        if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.number) or arr.size == 0):
+            fail(f"{name} must contain numbers, got {arr.dtype} values", "modes")
+        return arr.astype(np.float64)
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.frequencies_hz.shape[0])
+
+    @property
+    def n_sensors(self) -> int:
+        return len(self.sensors)
+
+    @property
+    def sensor_labels(self) -> tuple[str, ...]:
+        """The sensors as matrix-model DOF labels, `"<node>:<dof>"`."""
+        return tuple(dof_label(node, dof) for node, dof in self.sensors)
+
+    def select(self, modes: Sequence[int]) -> "MeasuredModes":
+        """The data restricted to some modes, in the order given.
+
+        **Arguments:**
+
+        - `modes`: 0-based mode indices, each at most once.
+
+        **Returns:**
+
+        A new `MeasuredModes` with the same sensors, uncertainty and source.
+        """
+        idx = list(modes)
+        for k, j in enumerate(idx):
+            if not _is_int(j) or not 0 <= int(j) < self.n_modes:
+                raise InputError(
+                    f"mode index {j!r} is not in 0..{self.n_modes - 1}", source="argument", field=f"modes[{k}]"
+                )
+        if len(set(int(j) for j in idx)) != len(idx):
+            raise InputError("a mode is selected twice", source="argument", field="modes")
+        idx = [int(j) for j in idx]
+        return dataclasses.replace(
+            self, frequencies_hz=self.frequencies_hz[idx], shapes=self.shapes[:, idx]
+        )
+
+    def select_sensors(self, sensors: Sequence[tuple[int, str]]) -> "MeasuredModes":
+        """The data at some of the sensors, in the order given.
+
+        **Arguments:**
+
+        - `sensors`: `(node, dof)` pairs, each one of `self.sensors`.
+
+        **Returns:**
+
+        A new `MeasuredModes`; an `InputError` naming `sensors[k]` for a sensor not in the data.
+        """
+        rows = []
+        where = {s: k for k, s in enumerate(self.sensors)}
+        for k, entry in enumerate(sensors):
+            try:
+                key = (int(entry[0]), str(entry[1]))
+            except (TypeError, ValueError, IndexError):
+                raise InputError(f"a sensor is a (node, dof) pair, got {entry!r}", source="argument",
+                                 field=f"sensors[{k}]") from None
+            if key not in where:
+                raise InputError(f"sensor {list(key)!r} is not in the measured data", source=self.source,
+                                 field=f"sensors[{k}]")
+            rows.append(where[key])
+        return dataclasses.replace(self, sensors=tuple(self.sensors[r] for r in rows), shapes=self.shapes[rows, :])
+
+    def check_dofs(self, allowed: Sequence[str] = FRAME2D_DOFS, *, model: str | None = None) -> None:
+        """Refuse sensors whose DOF name is not one a model has.
+
+        **Arguments:**
+
+        - `allowed`: the model's DOF names (default those of a `frame2d` model).
+        - `model`: the model's name or file, for the message.
+
+        **Raises:**
+
+        `InputError` naming the measured file and `sensors[k]`.
+        """
+        allowed = tuple(allowed)
+        for k, (node, dof) in enumerate(self.sensors):
+            if dof not in allowed:
+                where = f" of {model}" if model else ""
+                raise InputError(
+                    f"sensor [{node}, {dof!r}]: {dof!r} is not a DOF{where}; expected one of {', '.join(allowed)}",
+                    source=self.source,
+                    field=f"sensors[{k}]",
+                )
