@@ -10,6 +10,9 @@ the subdomain parameterization; the paper's eq. 2).
 
 from __future__ import annotations
 
+import abc
+import functools
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -35,7 +38,45 @@ class NamedLookups:
             raise KeyError(f"no DOF {label!r}") from None
 
 
-class AffineModel(eqx.Module, NamedLookups):
+class AbstractAffineModel(eqx.Module, NamedLookups):
+    """What every model the engine treats gives its consumers, dense or sparse (lineax's
+    `AbstractLinearOperator` pattern: consumers never ask which one they hold).
+
+    Both keep the influence matrices as padded coordinate lists `rows`, `cols`,
+    `k_vals`, `m_vals` `(param, nnz)`, the names `param_names`, `dof_labels`,
+    the `massless` DOFs and `expected_rigid`. Subclasses implement:
+
+    - `n_dof`; `nominal_diagonals()`: the diagonals of `K0`, `M0` (numpy);
+    - `mass_times(p, x)`: `M(p) x` in JAX;
+    - `host_parts(p)`: `(arrays, build)`: the JAX arrays a host callback needs
+      and the function that builds the host eigenproblem (`_host.DenseProblem`
+      or `_sparse.SparseProblem`) from them;
+    - `dense`: whether `K(p)`, `M(p)` may be formed as dense arrays
+      (`matrices(p)`; the pure-JAX solver and the dense reference methods
+      need them).
+    """
+
+    dense: eqx.AbstractClassVar[bool]
+
+    @property
+    def n_params(self) -> int:
+        return len(self.param_names)
+
+    @property
+    @abc.abstractmethod
+    def n_dof(self) -> int: ...
+
+    @abc.abstractmethod
+    def nominal_diagonals(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    @abc.abstractmethod
+    def mass_times(self, p, x): ...
+
+    @abc.abstractmethod
+    def host_parts(self, p): ...
+
+
+class AffineModel(AbstractAffineModel):
     """Nominal matrices and sparse influence matrices on the free DOFs.
 
     **Fields:**
@@ -76,13 +117,22 @@ class AffineModel(eqx.Module, NamedLookups):
         if len(self.dof_labels) != n:
             raise ValueError(f"{len(self.dof_labels)} DOF labels for {n} DOFs")
 
+    dense = True
+
     @property
     def n_dof(self) -> int:
         return self.K0.shape[0]
 
-    @property
-    def n_params(self) -> int:
-        return len(self.param_names)
+    def nominal_diagonals(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.diag(np.asarray(self.K0)).copy(), np.diag(np.asarray(self.M0)).copy()
+
+    def mass_times(self, p, x):
+        return self.mass(p) @ x
+
+    def host_parts(self, p):
+        from ._host import DenseProblem
+
+        return self.matrices(p), functools.partial(DenseProblem, massless=self.massless)
 
     def stiffness(self, p: Float[Array, " param"]) -> Float[Array, "dof dof"]:
         return self.K0.at[self.rows, self.cols].add(p[:, None] * self.k_vals)

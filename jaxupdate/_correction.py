@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -86,10 +87,58 @@ WORSE_RTOL = 1e-8
 SLOTS = 8
 
 
+#: The one static step limit of every Levenberg-Marquardt solve (screening
+#: fits, fits between steps, the final correction), so that one compilation of
+#: `optimistix.least_squares` per problem size serves them all; tolerances are
+#: traced arrays for the same reason.
+MAX_STEPS = 100
+
+
+class _Slots:
+    """The fitted parameters of one fit, padded to `SLOTS`: indices, transforms, references."""
+
+    def __init__(self, problem: ModalProblem, names: Sequence[str], bounds: bool, p_base):
+        index = {n: k for k, n in enumerate(problem.names)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise KeyError(f"no parameter {missing[0]!r} in the model")
+        self.idx = np.array([index[n] for n in names], dtype=np.int64)
+        self.k = k = self.idx.size
+        self.codes = problem.transform_codes(bounds)[self.idx]
+        self.refs = problem.refs[self.idx]
+        self.pad = SLOTS * max(1, -(-k // SLOTS)) - k
+        self.p_base = np.asarray(p_base, dtype=np.float64).copy()
+        self.arrays = (
+            jnp.asarray(np.concatenate([self.idx, np.full(self.pad, len(problem.names))])),
+            jnp.asarray(np.concatenate([self.codes, np.zeros(self.pad, dtype=self.codes.dtype)])),
+            jnp.asarray(np.concatenate([self.refs, np.ones(self.pad)])),
+            jnp.asarray(self.p_base),
+        )
+
+    def args(self, dist_args):
+        return (*self.arrays, dist_args)
+
+    def theta(self, values) -> jax.Array:
+        """The padded `theta` of parameter values (contract units), moved inside the bounds."""
+        return jnp.asarray(np.concatenate([to_theta(values, self.codes, self.refs), np.zeros(self.pad)]))
+
+    def p(self, theta) -> np.ndarray:
+        """The full parameter vector at `theta`."""
+        p = self.p_base.copy()
+        p[self.idx] = to_parameters(np.asarray(theta)[: self.k], self.codes, self.refs, np)
+        return p
+
+
+def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS):
+    """One Levenberg-Marquardt solve from `theta` (optimistix; Marquardt 1963, More 1978)."""
+    solver = optx.LevenbergMarquardt(rtol=jnp.asarray(rtol, dtype=jnp.float64), atol=jnp.asarray(atol, dtype=jnp.float64))
+    return optx.least_squares(_fit_residual, solver, theta, args=args, max_steps=max_steps, throw=False)
+
+
 def _fit_residual(theta, args):
     idx, codes, refs, p_base, dist_args = args
     p = p_base.at[idx].set(to_parameters(theta, codes, refs), mode="drop")
-    return whitened_distance(p, *dist_args)
+    return whitened_distance(p, dist_args)
 
 
 _fit_residual_jit = eqx.filter_jit(_fit_residual)
@@ -150,6 +199,39 @@ class CorrectionResult:
         }
 
 
+def _default_start(problem: ModalProblem, slots: _Slots, pairs) -> np.ndarray:
+    """Where a fit starts by default: `p_base` for relative changes, one Gauss-Newton step for extensions.
+
+    Point masses and springs start at a Gauss-Newton step from `p_base`: a
+    spring's effect saturates as the support becomes rigid, and from a start
+    far below the linear estimate the log-scale steps can overshoot onto that
+    flat plateau. Relative changes start where they are and let the damped
+    steps find their length: after a large error the linear estimate overshoots
+    into another basin (the GARTEUR frame's default case: chi-square 2648 from
+    the Gauss-Newton start, 631 from the nominal model, with the 12 true
+    parameters).
+    """
+    idx, p_base = slots.idx, slots.p_base
+    start = p_base[idx].copy()
+    if np.any(slots.codes == POSITIVE):
+        pairs0 = problem.pair(p_base)[0] if pairs is None else np.asarray(pairs)
+        b0, S0 = problem.distance_and_sensitivity(p_base, pairs0)
+        Ssel = S0[:, idx]
+        finite = np.all(np.isfinite(Ssel), axis=0)
+        if not np.all(finite):
+            warnings.warn(
+                "the linear starting estimate leaves out "
+                + ", ".join(problem.names[i] for i in idx[~finite])
+                + " (sensitivity not finite: a paired mode in a cluster)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        gn = np.zeros(idx.size)
+        gn[finite] = np.linalg.lstsq(Ssel[:, finite], b0, rcond=None)[0]
+        start = np.where(slots.codes == POSITIVE, p_base[idx] + gn, start)
+    return start
+
+
 def fit_parameters(
     problem: ModalProblem,
     names: Sequence[str],
@@ -182,38 +264,13 @@ def fit_parameters(
     """
     t0 = time.perf_counter()
     names = tuple(names)
-    index = {n: k for k, n in enumerate(problem.names)}
-    missing = [n for n in names if n not in index]
-    if missing:
-        raise KeyError(f"no parameter {missing[0]!r} in the model")
-    idx = np.array([index[n] for n in names], dtype=np.int64)
-    codes = problem.transform_codes(bounds)[idx]
-    refs = problem.refs[idx]
     p_base = np.zeros(len(problem.names)) if p_base is None else np.asarray(p_base, dtype=np.float64).copy()
+    slots = _Slots(problem, names, bounds, p_base)
+    idx, codes, refs, k = slots.idx, slots.codes, slots.refs, slots.k
     if start is None:
-        # Point masses and springs start at a Gauss-Newton step from p_base: a
-        # spring's effect saturates as the support becomes rigid, and from a
-        # start far below the linear estimate the log-scale steps can
-        # overshoot onto that flat plateau. Relative changes start where they
-        # are and let the damped steps find their length: after a large error
-        # the linear estimate overshoots into another basin (the GARTEUR
-        # frame's default case: chi-square 2648 from the Gauss-Newton start,
-        # 631 from the nominal model, with the 12 true parameters).
-        start = p_base[idx].copy()
-        if np.any(codes == POSITIVE):
-            pairs0 = problem.pair(p_base)[0] if pairs is None else np.asarray(pairs)
-            b0, S0 = problem.distance_and_sensitivity(p_base, pairs0)
-            Ssel = np.where(np.isfinite(S0[:, idx]), S0[:, idx], 0.0)
-            gn = p_base[idx] + np.linalg.lstsq(Ssel, b0, rcond=None)[0]
-            start = np.where(codes == POSITIVE, gn, start)
-    start = np.asarray(start, dtype=np.float64)
-    k = len(names)
-    n_slots = SLOTS * max(1, -(-k // SLOTS))
-    pad = n_slots - k
-    theta_k = to_theta(start, codes, refs)
-    p_start = p_base.copy()
-    p_start[idx] = to_parameters(theta_k, codes, refs, np)
-    theta = jnp.asarray(np.concatenate([theta_k, np.zeros(pad)]))
+        start = _default_start(problem, slots, pairs)
+    theta = slots.theta(np.asarray(start, dtype=np.float64))
+    p_start = slots.p(theta)
     if pairs is None:
         pairs, _ = problem.pair(p_start)
         p_ref = p_start
@@ -223,11 +280,6 @@ def fit_parameters(
         p_ref = p_base
     pairs = np.asarray(pairs)
     chi2_start = problem.chi2(p_start, pairs, p_ref)
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    j_idx = jnp.asarray(np.concatenate([idx, np.full(pad, len(problem.names))]))
-    j_codes = jnp.asarray(np.concatenate([codes, np.zeros(pad, dtype=codes.dtype)]))
-    j_refs = jnp.asarray(np.concatenate([refs, np.ones(pad)]))
-    j_base = jnp.asarray(p_base)
     iterations = 0
     outer = 0
     p_now = p_start.copy()
@@ -239,15 +291,14 @@ def fit_parameters(
     best = (chi2_start, theta, p_start.copy())
     last_worse = False
     for outer in range(1, max_outer + 1):
-        args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_ref))
-        sol = optx.least_squares(_fit_residual, solver, theta, args=args, max_steps=max_steps, throw=False)
+        args = slots.args(problem.jax_args(pairs, p_ref))
+        sol = _lm_pass(theta, args, rtol, atol, max_steps)
         iterations += int(sol.stats["num_steps"])
         ok = sol.result == optx.RESULTS.successful
         message = "successful" if ok else "not converged: " + " ".join(str(sol.result).split())[:160]
         if np.all(np.isfinite(np.asarray(sol.value))):
             theta = sol.value
-        p_now = p_base.copy()
-        p_now[idx] = to_parameters(np.asarray(theta)[:k], codes, refs, np)
+        p_now = slots.p(theta)
         chi2_pass = float(np.sum(np.asarray(_fit_residual_jit(theta, args)) ** 2))
         last_worse = not (np.isfinite(chi2_pass) and chi2_pass <= best[0] * (1.0 + WORSE_RTOL))
         if np.isfinite(chi2_pass) and chi2_pass <= best[0]:
@@ -264,7 +315,7 @@ def fit_parameters(
     if last_worse:
         converged = False
         message += " (kept the best state: the last pass, after the modes re-paired, ended worse than an earlier state)"
-    args = (j_idx, j_codes, j_refs, j_base, problem.jax_args(pairs, p_now))
+    args = slots.args(problem.jax_args(pairs, p_now))
     r, J = (np.asarray(a) for a in _fit_jacobian(theta, args))
     J = J[:, :k]
     th = np.asarray(theta)[:k]
@@ -306,76 +357,29 @@ def screening_fit(
     p_base,
     pairs,
     bounds: bool = True,
-    max_iter: int = 12,
     rtol: float = 1e-6,
 ) -> tuple[float, np.ndarray]:
-    """A quick Levenberg-Marquardt fit in numpy for scoring candidates (no re-pairing).
+    """A quick fit for scoring candidates: one Levenberg-Marquardt solve, no re-pairing.
 
-    Same residual, Jacobian (Nelson) and reparameterization as
-    `fit_parameters`, with Marquardt's diagonal scaling and a damping that is
-    divided by 10 on success and multiplied by 10 on failure (Marquardt 1963);
-    it stops when the chi-square drops by less than `rtol` relative. Used by
-    the stepwise localization to compare candidates by a nonlinear fit at a
-    fraction of the cost of a full solve; the chosen set is then fitted by
-    `fit_parameters`.
+    The same optimistix solve as each pass of `fit_parameters` (same residual,
+    sensor-row Jacobian and reparameterization, hence the same compilation),
+    with the looser tolerance `rtol` and without the re-pairing passes and
+    the covariance. Used by the stepwise localization to compare candidates by
+    a nonlinear fit; the chosen set is then fitted by `fit_parameters`. A
+    solve that ends worse than its start (or not finite) returns the start.
 
     **Returns:** `(chi2, p)`: the chi-square reached and the full parameter vector.
     """
-    index = {n: k for k, n in enumerate(problem.names)}
-    idx = np.array([index[n] for n in names], dtype=np.int64)
-    k = idx.size
-    codes = problem.transform_codes(bounds)[idx]
-    refs = problem.refs[idx]
-    n_slots = SLOTS * max(1, -(-k // SLOTS))
-    pad = n_slots - k
-    p_base = np.asarray(p_base, dtype=np.float64)
-    args = (
-        jnp.asarray(np.concatenate([idx, np.full(pad, len(problem.names))])),
-        jnp.asarray(np.concatenate([codes, np.zeros(pad, dtype=codes.dtype)])),
-        jnp.asarray(np.concatenate([refs, np.ones(pad)])),
-        jnp.asarray(p_base),
-        problem.jax_args(pairs, p_base),
-    )
-
-    def evaluate(th):
-        r, J = _fit_jacobian(jnp.asarray(np.concatenate([th, np.zeros(pad)])), args)
-        return np.asarray(r), np.asarray(J)[:, :k]
-
-    th = to_theta(start, codes, refs)
-    r, J = evaluate(th)
-    chi = float(r @ r)
-    damping = 1e-3
-    for _ in range(max_iter):
-        if not np.all(np.isfinite(J)):
-            break
-        A = J.T @ J
-        g = J.T @ r
-        d = np.maximum(np.diag(A), 1e-12 * max(float(np.max(np.diag(A))), 1e-300))
-        try:
-            step = -np.linalg.solve(A + damping * np.diag(d), g)
-        except np.linalg.LinAlgError:
-            damping *= 10.0
-            continue
-        step = step * min(1.0, 1.0 / max(float(np.max(np.abs(step))), 1e-300))  # at most 1 in theta per step
-        try:
-            r2, J2 = evaluate(th + step)
-            chi2 = float(r2 @ r2)
-        except Exception:  # a trial model the eigensolver refuses: a failed step
-            chi2 = np.inf
-        if np.isfinite(chi2) and chi2 < chi:
-            th, r, J = th + step, r2, J2
-            done = chi - chi2 <= rtol * chi
-            chi = chi2
-            damping = max(damping / 10.0, 1e-12)
-            if done:
-                break
-        else:
-            damping *= 10.0
-            if damping > 1e8:
-                break
-    p = p_base.copy()
-    p[idx] = to_parameters(th, codes, refs, np)
-    return chi, p
+    slots = _Slots(problem, tuple(names), bounds, p_base)
+    args = slots.args(problem.jax_args(pairs, slots.p_base))
+    theta0 = slots.theta(np.asarray(start, dtype=np.float64))
+    chi0 = float(np.sum(np.asarray(_fit_residual_jit(theta0, args)) ** 2))
+    sol = _lm_pass(theta0, args, rtol, rtol)
+    theta = sol.value
+    chi = float(np.sum(np.asarray(_fit_residual_jit(theta, args)) ** 2)) if np.all(np.isfinite(theta)) else np.inf
+    if not (np.isfinite(chi) and chi <= chi0):
+        theta, chi = theta0, chi0  # never worse than the start
+    return chi, slots.p(theta)
 
 
 def correct(

@@ -42,6 +42,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
 from ._affine import AffineModel
 from ._config import check_x64
@@ -49,6 +50,7 @@ from ._correlation import modal_scale_factor, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import mode_subset
+from ._tracked import tracked_modes
 from ._model import sensor_rows
 from ._measured import MeasuredModes
 
@@ -82,8 +84,7 @@ def parameter_references(model: AffineModel) -> np.ndarray:
     `spring.<node>.<dof>` the diagonal of `K0` at the DOF (N/m or N m/rad), so
     that a value of 1 in these units is as large as what the node already has.
     """
-    K0 = np.asarray(model.K0)
-    M0 = np.asarray(model.M0)
+    kdiag, mdiag = model.nominal_diagonals()
     rows = np.asarray(model.rows)
     cols = np.asarray(model.cols)
     kv, mv = np.asarray(model.k_vals), np.asarray(model.m_vals)
@@ -95,10 +96,10 @@ def parameter_references(model: AffineModel) -> np.ndarray:
         diag = rows[j] == cols[j]
         vals = mv[j] if kind == "mass" else kv[j]
         d = rows[j][diag & (vals != 0.0)]
-        base = np.diag(M0 if kind == "mass" else K0)[d] if d.size else np.zeros(0)
+        base = (mdiag if kind == "mass" else kdiag)[d] if d.size else np.zeros(0)
         ref = float(np.mean(np.abs(base))) if base.size else 0.0
         if not ref > 0.0:
-            allm = np.abs(np.diag(M0 if kind == "mass" else K0))
+            allm = np.abs(mdiag if kind == "mass" else kdiag)
             ref = float(np.mean(allm[allm > 0])) if np.any(allm > 0) else 1.0
         refs[j] = ref
     return refs
@@ -122,59 +123,71 @@ def row_weights(measured: MeasuredModes, weighting: str) -> tuple[float, float]:
 
 
 # ---------------------------------------------------------------------------
-# Jitted residuals (module level, the model an argument: one compilation per shape)
+# Jitted residuals (module level, the data one pytree: one compilation per shape)
 # ---------------------------------------------------------------------------
 
 
-def _paired(p, model, which, rows, pm):
-    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan", solver=MODE_SOLVER)
-    return lam_w[pm], phi_w[rows][:, pm]
+class DistanceArgs(eqx.Module):
+    """Everything the residual needs after `p`: the model, the tracked references and the data.
+
+    Arrays are traced and the mode window and sensor rows are static, so one
+    compilation serves every data set of the same sizes (a new uncertainty
+    statement or hold-out does not recompile). `phi_ref` `(dof, slot)` are the
+    model shapes the slots track (`tracked_modes`); `use` `(slot,)` is 1 for a
+    used test mode and 0 for one left out (its rows are exactly zero).
+    """
+
+    model: AffineModel
+    phi_ref: Float[Array, "dof slot"]
+    lam_t: Float[Array, " slot"]
+    z_t: Float[Array, "sensor slot"]
+    w_lam: Float[Array, ""]
+    w_z: Float[Array, ""]
+    use: Float[Array, " slot"]
+    window: tuple[int, ...] = eqx.field(static=True)
+    sensors: tuple[int, ...] = eqx.field(static=True)
 
 
-def _tracked(p, model, which, rows, phi_ref):
-    # Mode tracking: each pair takes the window mode most like its reference
-    # shape in the mass inner product, |phi_ref^T M(p) phi|, so a pair follows
-    # its mode through an eigenvalue crossing instead of its index (the index
-    # jumps to the other mode there and the residual with it).
-    lam_w, phi_w = mode_subset(model, p, which, on_cluster="nan", solver=MODE_SOLVER)
-    corr = jnp.abs(phi_ref.T @ (model.mass(p) @ jax.lax.stop_gradient(phi_w)))
-    pm = jnp.argmax(corr, axis=1)
-    return lam_w[pm], phi_w[rows][:, pm]
+def _modes(p, args: DistanceArgs, rule: str):
+    return tracked_modes(args.model, p, args.phi_ref, args.use, window=args.window, sensors=args.sensors,
+                         solver=MODE_SOLVER, rule=rule)
 
 
-def whitened_distance(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use):
+def whitened_distance(p, args: DistanceArgs, rule: str = "directional"):
     """The weighted dimensionless distance `b(p)` (measured minus model), shape rows first.
 
-    `phi_ref` `(dof, pair)` are the reference model shapes that the pairs track
-    (see `ModalProblem.jax_args`); `use` `(pair,)` is 1 for a used test mode
-    and 0 for one left out (its rows are zero, so that the shapes stay fixed).
+    `rule`: the derivative rule of `tracked_modes` (`"directional"` for fits of
+    a few parameters, `"products"` for the full sensitivity matrix).
     """
-    lam, z = _tracked(p, model, which, rows, phi_ref)
-    zs = z_t * modal_scale_factor(z, z_t)[None, :]
+    lam, z, _, _ = _modes(p, args, rule)
+    used = args.use > 0
+    zs = args.z_t * modal_scale_factor(z, args.z_t)[None, :]
     scale = jnp.max(jnp.abs(z), axis=0)
-    rz = (zs - z) / scale[None, :] * (w_z * use)[None, :]
-    rl = (lam_t - lam) / lam_t * (w_lam * use)
+    # `where`, not a product with `use`: a NaN in an unused slot stays out of the residual
+    rz = jnp.where(used[None, :], (zs - z) / scale[None, :] * args.w_z, 0.0)
+    rl = jnp.where(used, (args.lam_t - lam) / args.lam_t * args.w_lam, 0.0)
     return jnp.concatenate([rz.T.ravel(), rl])
 
 
 @eqx.filter_jit
-def _distance_and_jacobian(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use):
-    args = (model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use)
-    b = whitened_distance(p, *args)
-    J = jax.jacfwd(whitened_distance)(p, *args)
+def _distance_and_jacobian(p, args: DistanceArgs):
+    b = whitened_distance(p, args, "products")
+    J = jax.jacfwd(whitened_distance)(p, args, "products")
     return b, J
 
 
 @eqx.filter_jit
-def _distance(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use):
-    return whitened_distance(p, model, which, rows, phi_ref, lam_t, z_t, w_lam, w_z, use)
+def _distance(p, args: DistanceArgs):
+    return whitened_distance(p, args)
 
 
 @eqx.filter_jit
-def _raw_and_jacobian(p, model, which, rows, pm):
-    vals = _paired(p, model, which, rows, pm)
-    jac = jax.jacfwd(_paired)(p, model, which, rows, pm)
-    return vals, jac
+def _raw_and_jacobian(p, args: DistanceArgs):
+    def raw(q):
+        lam, z, _, _ = _modes(q, args, "products")
+        return lam, z
+
+    return raw(p), jax.jacfwd(raw)(p)
 
 
 @eqx.filter_jit
@@ -256,7 +269,6 @@ class ModalProblem:
         self.n_sensors = int(self.rows.size)
         self.n_rows = self.n_pairs * (self.n_sensors + 1)
         self._j = dict(
-            rows=jnp.asarray(self.rows),
             lam_t=jnp.asarray(self.lam_test),
             z_t=jnp.asarray(self.z_test),
             use=jnp.asarray(self._use),
@@ -286,29 +298,38 @@ class ModalProblem:
         return self._pairs0.copy()
 
     # -- residuals ---------------------------------------------------------
-    def jax_args(self, pairs, p_ref):
-        """The arguments after `p` of `whitened_distance`, for a residual used in `optimistix`.
+    def jax_args(self, pairs, p_ref) -> DistanceArgs:
+        """The `DistanceArgs` of `whitened_distance`, for a residual used in `optimistix`.
 
-        The pairs track the model modes `pairs` (window indices) of the model
-        at `p_ref` (see `_tracked`).
+        The slots track the model modes `pairs` (window indices) of the model
+        at `p_ref` (see `tracked_modes`).
         """
         j = self._j
         _, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
-        phi_ref = phi_w[:, jnp.asarray(pairs)]
-        return (self.model, self.window, j["rows"], phi_ref, j["lam_t"], j["z_t"], self.w_lam, self.w_z, j["use"])
+        return DistanceArgs(
+            model=self.model,
+            phi_ref=phi_w[:, jnp.asarray(pairs)],
+            lam_t=j["lam_t"],
+            z_t=j["z_t"],
+            w_lam=jnp.asarray(self.w_lam, dtype=jnp.float64),
+            w_z=jnp.asarray(self.w_z, dtype=jnp.float64),
+            use=j["use"],
+            window=self.window,
+            sensors=tuple(int(r) for r in self.rows),
+        )
 
     def distance(self, p, pairs, p_ref=None) -> np.ndarray:
         """The weighted distance `b(p)` (measured minus model) with the model modes `pairs` at `p`
         (or at `p_ref`, tracked from there to `p`)."""
         p_ref = p if p_ref is None else p_ref
-        return np.asarray(_distance(jnp.asarray(p, dtype=jnp.float64), *self.jax_args(pairs, p_ref)))
+        return np.asarray(_distance(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p_ref)))
 
     def distance_and_sensitivity(self, p, pairs) -> tuple[np.ndarray, np.ndarray]:
         """`b(p)` and `S = -db/dp` (exact, the MSF's dependence on the model included).
 
         Rows of unused test modes are zero (they keep the shapes fixed).
         """
-        b, J = _distance_and_jacobian(jnp.asarray(p, dtype=jnp.float64), *self.jax_args(pairs, p))
+        b, J = _distance_and_jacobian(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p))
         return np.asarray(b), -np.asarray(J)
 
     def chi2(self, p, pairs, p_ref=None) -> float:
@@ -325,10 +346,9 @@ class ModalProblem:
         **Returns:** `(S, b, lam_model, z_model)`.
         """
         t = self.test
-        (lam, z), (dlam, dz) = _raw_and_jacobian(
-            jnp.asarray(p, dtype=jnp.float64), self.model, self.window, self._j["rows"], jnp.asarray(np.asarray(pairs)[t])
-        )
-        lam, z, dlam, dz = (np.asarray(a) for a in (lam, z, dlam, dz))
+        (lam, z), (dlam, dz) = _raw_and_jacobian(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p))
+        lam, z = np.asarray(lam)[t], np.asarray(z)[:, t]
+        dlam, dz = np.asarray(dlam)[t], np.asarray(dz)[:, t]
         z_t, lam_t = self.z_test[:, t], self.lam_test[t]
         zs = z_t * np.asarray(modal_scale_factor(z, z_t))[None, :]
         scale = np.max(np.abs(z), axis=0)

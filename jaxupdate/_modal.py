@@ -100,7 +100,7 @@ def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigi
     supports leave: `model.expected_rigid`).
     """
     check_x64("modal_analysis")
-    if getattr(model, "is_sparse", False):
+    if not model.dense:
         return _sparse_modal_analysis(model, p, count)
     p = jnp.zeros(model.n_params) if p is None else jnp.asarray(p, dtype=jnp.float64)
     K, M = (np.asarray(a) for a in model.matrices(p))

@@ -88,7 +88,6 @@ their associated eigenvectors", J. Vib. Acoust. 118, 1996.
 
 from __future__ import annotations
 
-import functools
 
 import equinox as eqx
 import jax
@@ -136,9 +135,13 @@ def cluster_flags(
     lam_all, which: tuple[int, ...], cluster_rtol: float = CLUSTER_RTOL, *, scale=None, xp=jnp
 ) -> Bool[Array, " mode"]:
     """For each wanted mode, whether another mode is close to it (see the module notes)."""
-    w = np.asarray(which)
-    close = close_matrix(lam_all[w], lam_all, lam_all, cluster_rtol, scale=scale, xp=xp)
-    itself = w[:, None] == np.arange(lam_all.shape[0])[None, :]
+    return cluster_flags_of(lam_all, np.asarray(which), cluster_rtol, scale=scale, xp=xp)
+
+
+def cluster_flags_of(lam_all, modes, cluster_rtol: float = CLUSTER_RTOL, *, scale=None, xp=jnp):
+    """`cluster_flags` for mode indices `modes` that may be traced (an array, not a static tuple)."""
+    close = close_matrix(lam_all[modes], lam_all, lam_all, cluster_rtol, scale=scale, xp=xp)
+    itself = modes[:, None] == xp.arange(lam_all.shape[0])[None, :]
     return xp.any(close & ~itself, axis=1)
 
 
@@ -179,15 +182,11 @@ def influence_quadratic(model, phi):
 # ---------------------------------------------------------------------------
 
 
-def is_sparse_model(model) -> bool:
-    return getattr(model, "is_sparse", False)
-
-
 def resolve_solver(model, solver: str) -> str:
     """`"host"` or `"jax"` for `solver` in `SOLVERS` (see the module notes)."""
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-    if is_sparse_model(model):
+    if not model.dense:
         if solver == "jax":
             raise ValueError("solver='jax' needs dense matrices; a sparse model is solved on the host")
         return "host"
@@ -198,10 +197,7 @@ def resolve_solver(model, solver: str) -> str:
 
 def _host_parts(model, p):
     """Arrays that the host needs, and the host-side builder of the problem from them."""
-    if is_sparse_model(model):
-        return model.host_arrays(p), model.host_problem
-    K, M = model.matrices(p)
-    return (K, M), functools.partial(_host.DenseProblem, massless=model.massless)
+    return model.host_parts(p)
 
 
 def _sds(shape, like):
@@ -231,9 +227,7 @@ def host_eigs(model, p, count: int):
 
 def mass_times(model, p, x):
     """`M(p) x`."""
-    if is_sparse_model(model):
-        return model.mass_times(p, x)
-    return model.mass(p) @ x
+    return model.mass_times(p, x)
 
 
 def _pinned_jax(K, M, lam, pins):
@@ -427,7 +421,7 @@ def host_sensor_parts(model, p, which: tuple[int, ...], sensors: tuple[int, ...]
     """
     which_, sensors_ = np.asarray(which), np.asarray(sensors)
     count = known_count(model, which)
-    if is_sparse_model(model):
+    if not model.dense:
         problem = model.host_problem(*(np.asarray(a) for a in model.host_arrays(jnp.asarray(p))))
         lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_)
         return lam, phi, scale, (W, mphi), None

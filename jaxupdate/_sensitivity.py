@@ -320,7 +320,7 @@ def sensitivity_array(
     if method not in ("nelson", "jacfwd", "modal"):
         raise ValueError(f"method must be 'nelson', 'jacfwd' or 'modal' inside jit, got {method!r}")
     solver = resolve_solver(model, solver)
-    if getattr(model, "is_sparse", False) and method != "nelson":
+    if not model.dense and method != "nelson":
         raise ValueError(f"method {method!r} needs dense matrices; a sparse model supports 'nelson' only")
     modes, sensors = tuple(modes), tuple(sensors)
     if method == "nelson" and solver == "host" and _concrete(model, p):
@@ -402,7 +402,7 @@ def sensitivity_matrix(
     p = jnp.zeros(model.n_params) if p is None else jnp.asarray(p, dtype=jnp.float64)
     if p.shape != (model.n_params,):
         raise ValueError(f"p: expected shape ({model.n_params},), got {p.shape}")
-    if getattr(model, "is_sparse", False) and method != "nelson":
+    if not model.dense and method != "nelson":
         raise ValueError(f"method {method!r} needs dense matrices; a sparse model supports 'nelson' only")
     extra = {"step": float(fd_step)} if method == "fd" else {}
     if method == "nelson":

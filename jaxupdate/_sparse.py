@@ -38,7 +38,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 from jaxtyping import Array, Float, Int
 
-from ._affine import AffineModel, NamedLookups, make_affine, pad_coo
+from ._affine import AbstractAffineModel, AffineModel, make_affine, pad_coo
 from ._config import check_x64
 from ._errors import NumericalError
 from ._host import rayleigh_scale, sign_normalize
@@ -129,7 +129,7 @@ class SparseProblem:
         return out
 
 
-class SparseAffineModel(eqx.Module, NamedLookups):
+class SparseAffineModel(AbstractAffineModel):
     """Like `AffineModel`, with the nominal matrices as coordinate lists too.
 
     **Fields:**
@@ -156,7 +156,7 @@ class SparseAffineModel(eqx.Module, NamedLookups):
     massless: tuple[int, ...] = eqx.field(static=True, default=())
     expected_rigid: int | None = eqx.field(static=True, default=None)
 
-    is_sparse = True
+    dense = False
 
     def __check_init__(self):
         if len(self.dof_labels) != self.pattern.n:
@@ -169,9 +169,15 @@ class SparseAffineModel(eqx.Module, NamedLookups):
     def n_dof(self) -> int:
         return self.pattern.n
 
-    @property
-    def n_params(self) -> int:
-        return len(self.param_names)
+    def nominal_diagonals(self) -> tuple[np.ndarray, np.ndarray]:
+        r, c = np.asarray(self.rows0), np.asarray(self.cols0)
+        d = r == c
+        n = self.n_dof
+        return (np.bincount(r[d], np.asarray(self.k0)[d], minlength=n),
+                np.bincount(r[d], np.asarray(self.m0)[d], minlength=n))
+
+    def host_parts(self, p):
+        return self.host_arrays(p), self.host_problem
 
     def host_arrays(self, p):
         """Values of all entries of `K(p)`, `M(p)` (nominal, then `p_j` times each influence entry)."""

@@ -86,15 +86,18 @@ def test_jacobian_matches_finite_differences(spec, model):
     )
     th = np.concatenate([to_theta(np.array([-0.1, 5.0, 1e5]), codes, refs), np.zeros(pad)])
     r, J = (np.asarray(a) for a in _fit_jacobian(jnp.asarray(th), args))
+    def res(t):
+        return np.asarray(_fit_jacobian(jnp.asarray(t), args)[0])
+
     for k in range(len(names)):
         e = np.zeros_like(th)
-        # A step of 1e-4: the small eigenvalues of a frame with stiff axial modes
-        # carry about 1e-10 relative round-off, which a smaller step magnifies.
-        e[k] = 1e-4
-        rp, _ = _fit_jacobian(jnp.asarray(th + e), args)
-        rm, _ = _fit_jacobian(jnp.asarray(th - e), args)
-        fd = (np.asarray(rp) - np.asarray(rm)) / 2e-4
-        np.testing.assert_allclose(J[:, k], fd, atol=1e-4 * np.abs(fd).max())
+        # Five-point differences with a step of 1e-3 in theta: the eigenvectors of
+        # a frame with stiff axial modes carry about 1e-9 relative round-off
+        # (lambda_max / gap times machine precision), which a smaller step
+        # magnifies; the truncation error of this stencil is O(h^4).
+        e[k] = 1e-3
+        fd = (8.0 * (res(th + e) - res(th - e)) - (res(th + 2 * e) - res(th - 2 * e))) / 12e-3
+        np.testing.assert_allclose(J[:, k], fd, atol=2e-5 * np.abs(fd).max())
     assert np.all(J[:, len(names):] == 0.0)
 
 

@@ -1,0 +1,271 @@
+r"""The modes the residuals need, with the one derivative rule of the engine.
+
+`tracked_modes(model, p, phi_ref, use, window=, sensors=)` returns, for each
+test-mode slot, the eigenvalue and the sensor rows of the window mode that
+tracks the slot's reference shape: the eigenpairs of
+$K(p)\phi = \lambda M(p)\phi$ (host LAPACK subset solve on CPU, pure JAX on
+accelerators), each slot assigned one window mode by the largest mass-weighted
+overlap $|\phi_{ref}^T M(p) \phi|$, *one-to-one* (the Hungarian method,
+`scipy.optimize.linear_sum_assignment`; used slots first, so that an unused
+slot never takes a used slot's mode). A pair thus follows its mode through an
+eigenvalue crossing instead of its index.
+
+Its `jax.custom_jvp` rule is Nelson's method in the adjoint, sensor-row form
+(see `_nelson.py`, "Sensor rows only"), contracted with the tangent *before*
+any product with the influence matrices: for a direction $t$,
+$K_t = \sum_j t_j K_j$, $M_t = \sum_j t_j M_j$ and slot $i$ with mode
+$(\lambda_i, \phi_i)$, pinned matrix $A_i$ and adjoint solutions
+$W_i = A_i^{-1} P_i [E_s, M\phi_i]$ (one banded solve with $s + 1$ right sides
+per slot, computed once per point),
+
+- $\dot\lambda_i = \phi_i^T (K_t - \lambda_i M_t) \phi_i$ (Fox & Kapoor 1968),
+- $f_i = -(K_t - \lambda_i M_t - \dot\lambda_i M) \phi_i$,
+- $\dot z_i = W_i[:, :s]^T f_i + c_i \phi_i[s]$,
+  $c_i = -W_i[:, s]^T f_i - \tfrac12 \phi_i^T M_t \phi_i$ (Nelson 1976).
+
+$K_t \phi_i$ is one segment sum over the influence entries, so a tangent costs
+$O(\mathrm{nnz} + n s)$ per slot, whatever the number of parameters: a fit of
+$k$ parameters pays $k$ of them (under `jax.jacfwd`, a `vmap` over the basis
+tangents; the primal factorizations do not depend on the tangent and are
+computed once), a full sensitivity matrix one per parameter. The full-DOF
+eigenvector derivative is never formed here (`_nelson.mode_subset` gives it
+where something needs it).
+
+Clusters (close or repeated eigenvalues, `_nelson.cluster_flags`): a slot whose
+mode lies in a cluster gets the adjacent-basis eigenvalue derivative
+(per parameter, contracted with the tangent, as `mode_subset` does) and NaN
+sensor-row derivatives, flagged in the returned `flags`: a shape derivative
+does not exist for an arbitrary basis of the eigenspace, and no caller may
+use one silently.
+
+References: Nelson, AIAA J. 14(9), 1976; Fox & Kapoor, AIAA J. 6(12), 1968;
+Lee, Kim & Jung, "Adjoint method for eigenvector derivatives"; Kuhn, "The
+Hungarian method for the assignment problem", 1955.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.optimize
+
+from . import _host
+from ._nelson import (
+    CLUSTER_RTOL,
+    _cluster_eigenvalue_derivatives,
+    adjoint_products,
+    combine_sensor_rows,
+    _host_parts,
+    _pinned_jax,
+    _sds,
+    cluster_flags_of,
+    known_count,
+    known_modes,
+    mass_times,
+    resolve_solver,
+)
+
+RULES = ("directional", "products")
+
+
+def assign_slots(overlap: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """One window mode per slot, one-to-one, by the largest total overlap (Hungarian method).
+
+    **Arguments:** `overlap` `(slot, window)` (non-negative), `use` `(slot,)`
+    (non-zero for a used slot). Used slots are assigned first among all window
+    modes; unused ones then take the modes left, in order.
+
+    **Returns:** `(slot,)` window positions, all distinct.
+    """
+    overlap = np.asarray(overlap, dtype=np.float64)
+    n_slot, n_win = overlap.shape
+    if n_slot > n_win:
+        raise ValueError(f"{n_slot} slots cannot be tracked one-to-one in a window of {n_win} modes")
+    used = np.flatnonzero(np.asarray(use) != 0)
+    out = np.full(n_slot, -1, dtype=np.int32)
+    # NaN overlaps (a failed eigensolve) rank last, never first.
+    score = np.where(np.isfinite(overlap), overlap, -1.0)
+    if used.size:
+        r, c = scipy.optimize.linear_sum_assignment(score[used], maximize=True)
+        out[used[r]] = c
+    free = [j for j in range(n_win) if j not in set(out[out >= 0].tolist())]
+    rest = np.flatnonzero(out < 0)
+    out[rest] = free[: rest.size]
+    return out
+
+
+def _overlap(phi_ref, mphi_w):
+    return np.abs(np.asarray(phi_ref).T @ mphi_w)
+
+
+def _host_primal(problem, count, window, phi_ref, use):
+    lam, phi, scale = problem.eigs(count)
+    phi_w = phi[:, window]
+    slots = assign_slots(_overlap(phi_ref, problem.mass_times(phi_w)), use)
+    return lam, phi, np.float64(scale), slots
+
+
+def _host_rule(problem, count, window, sensors, phi_ref, use):
+    lam, phi, scale, slots = _host_primal(problem, count, window, phi_ref, use)
+    modes = window[slots]
+    pm = phi[:, modes]
+    pins = np.argmax(np.abs(pm), axis=0)
+    mphi = problem.mass_times(pm)
+    W = problem.solve_pinned(lam[modes], pins, _host.adjoint_rhs(mphi, sensors))
+    return lam, phi, scale, slots, W, mphi
+
+
+def _assign_callback(overlap, use):
+    def cb(o, u):
+        return assign_slots(np.asarray(o), np.asarray(u))
+
+    return jax.pure_callback(cb, jax.ShapeDtypeStruct(use.shape, jnp.int32), overlap, use, vmap_method="sequential")
+
+
+def _known_and_slots(model, p, phi_ref, use, window, solver, with_adjoint, sensors=()):
+    """The known modes, the slot assignment and (with `with_adjoint`) `W`, `M phi` of the slots' modes."""
+    count = known_count(model, window)
+    n, n_slot, ns = model.n_dof, phi_ref.shape[1], len(sensors)
+    win = np.asarray(window)
+    if solver == "jax":
+        lam_k, phi_k, scale = known_modes(model, p, window, "jax")
+        overlap = jnp.abs(phi_ref.T @ mass_times(model, p, phi_k[:, win]))
+        slots = _assign_callback(overlap, use)
+        if not with_adjoint:
+            return lam_k, phi_k, scale, slots, None
+        modes = jnp.asarray(win)[slots]
+        pm = phi_k[:, modes]
+        pins = jnp.argmax(jnp.abs(pm), axis=0)
+        mphi = mass_times(model, p, pm)
+        E = jnp.zeros((n, ns), p.dtype).at[jnp.asarray(sensors), jnp.arange(ns)].set(1.0)
+        rhs = jnp.concatenate([jnp.broadcast_to(E, (n_slot, n, ns)), mphi.T[:, :, None]], axis=2)
+        rhs = jnp.where((jnp.arange(n)[None, :] == pins[:, None])[:, :, None], 0.0, rhs)
+        K, M = model.matrices(p)
+        W = jnp.linalg.solve(_pinned_jax(K, M, lam_k[modes], pins), rhs)
+        return lam_k, phi_k, scale, slots, (W, mphi)
+    args, build = _host_parts(model, p)
+    sens = np.asarray(sensors, dtype=np.int64)
+    base = (_sds((count,), p), _sds((n, count), p), _sds((), p), jax.ShapeDtypeStruct((n_slot,), jnp.int32))
+    if with_adjoint:
+        def cb(ref, u, *a):
+            return _host_rule(build(*a), count, win, sens, np.asarray(ref), np.asarray(u))
+
+        shapes = base + (_sds((n_slot, n, ns + 1), p), _sds((n, n_slot), p))
+        lam_k, phi_k, scale, slots, W, mphi = jax.pure_callback(cb, shapes, phi_ref, use, *args,
+                                                                vmap_method="sequential")
+        return lam_k, phi_k, scale, slots, (W, mphi)
+
+    def cb(ref, u, *a):
+        return _host_primal(build(*a), count, win, np.asarray(ref), np.asarray(u))
+
+    lam_k, phi_k, scale, slots = jax.pure_callback(cb, base, phi_ref, use, *args, vmap_method="sequential")
+    return lam_k, phi_k, scale, slots, None
+
+
+def _outputs(lam_k, phi_k, scale, slots, window, sensors, cluster_rtol):
+    modes = jnp.asarray(np.asarray(window))[slots]
+    z = phi_k[jnp.asarray(sensors)][:, modes]
+    flags = cluster_flags_of(lam_k, modes, cluster_rtol, scale=scale)
+    return (lam_k[modes], z, slots, flags), modes
+
+
+@eqx.filter_custom_jvp
+def _tracked(model, p, phi_ref, use, *, window, sensors, cluster_rtol, solver, rule):
+    known = _known_and_slots(model, p, phi_ref, use, window, solver, with_adjoint=False)
+    return _outputs(*known[:4], window, sensors, cluster_rtol)[0]
+
+
+def directional_rows(model, t, lam, phi, z, W, mphi):
+    """`(dlam, dz)` of the slots' modes along the parameter direction `t` (module notes; simple modes).
+
+    `lam` `(slot,)`, `phi` `(dof, slot)`, `z` `(sensor, slot)`, `W` `(slot, dof, sensor + 1)`,
+    `mphi` `(dof, slot)`.
+    """
+    n, ns = model.n_dof, z.shape[0]
+    rows, cols = model.rows.ravel(), model.cols.ravel()
+    gathered = phi[cols]  # (entry, slot)
+    kt = (t[:, None] * model.k_vals).ravel()
+    mt = (t[:, None] * model.m_vals).ravel()
+    ktphi = jax.ops.segment_sum(kt[:, None] * gathered, rows, num_segments=n)
+    mtphi = jax.ops.segment_sum(mt[:, None] * gathered, rows, num_segments=n)
+    qk = jnp.sum(phi * ktphi, axis=0)
+    qm = jnp.sum(phi * mtphi, axis=0)
+    dlam = qk - lam * qm
+    f = -(ktphi - lam[None, :] * mtphi - dlam[None, :] * mphi)
+    wf = jnp.einsum("snr,ns->sr", W, f)  # (slot, sensor + 1)
+    c = -wf[:, ns] - 0.5 * qm
+    return dlam, wf[:, :ns].T + c[None, :] * z
+
+
+def product_rows(model, lam, phi, z, W, mphi):
+    """`(dlam, dz)` per parameter, `(slot, param)` and `(sensor, slot, param)`: the products
+    `W_i^T (K_j - lam_i M_j) phi_i` for every parameter once (simple modes)."""
+    wkp, wm, qk, qm = adjoint_products(model, phi, lam, W, mphi)
+    dlam = qk - lam[None, :] * qm  # (param, slot)
+    dz = combine_sensor_rows(wkp, wm, dlam, qm, z)  # (slot, param, sensor)
+    return dlam.T, jnp.transpose(dz, (2, 0, 1))
+
+
+@_tracked.def_jvp
+def _tracked_jvp(primals, tangents, *, window, sensors, cluster_rtol, solver, rule):
+    model, p, phi_ref, use = primals
+    t_model, t_p, t_ref, _ = tangents
+    if jax.tree_util.tree_leaves(t_model) or jax.tree_util.tree_leaves(t_ref):
+        raise ValueError("tracked_modes differentiates with respect to the parameters p only")
+    kw = dict(window=window, sensors=sensors, cluster_rtol=cluster_rtol, solver=solver, rule=rule)
+    if t_p is None:
+        return _tracked(model, p, phi_ref, use, **kw), (None, None, None, None)
+    lam_k, phi_k, scale, slots, (W, mphi) = _known_and_slots(model, p, phi_ref, use, window, solver, True, sensors)
+    out, modes = _outputs(lam_k, phi_k, scale, slots, window, sensors, cluster_rtol)
+    lam, z, _, flags = out
+    phi = phi_k[:, modes]
+    if rule == "directional":
+        dlam, dz = directional_rows(model, t_p, lam, phi, z, W, mphi)
+    else:
+        # Computed once for all parameters (they do not depend on the tangent), then contracted.
+        dlam_all, dz_all = product_rows(model, lam, phi, z, W, mphi)
+        dlam, dz = dlam_all @ t_p, dz_all @ t_p
+    dlam = jax.lax.cond(
+        jnp.any(flags),
+        lambda: jnp.where(
+            flags, t_p @ _cluster_eigenvalue_derivatives(model, lam_k, phi_k, modes, cluster_rtol, scale), dlam
+        ),
+        lambda: dlam,
+    )
+    dz = jnp.where(flags[None, :], jnp.nan, dz)
+    return out, (dlam, dz, None, None)
+
+
+def tracked_modes(model, p, phi_ref, use, *, window: tuple[int, ...], sensors: tuple[int, ...],
+                  cluster_rtol: float = CLUSTER_RTOL, solver: str = "auto", rule: str = "directional"):
+    r"""Eigenvalues and sensor rows of the window modes that track `phi_ref`, one per slot.
+
+    **Arguments:**
+
+    - `model`: a dense or sparse affine model (not differentiated); `p`: `(param,)` (differentiated).
+    - `phi_ref`: `(dof, slot)` reference shapes the slots track (not differentiated).
+    - `use`: `(slot,)`, non-zero for the slots that matter (assigned first).
+    - `window`: static model mode indices (rigid modes counted) the slots choose from.
+    - `sensors`: static DOF indices of the sensor rows.
+    - `cluster_rtol`, `solver`: as for `_nelson.mode_subset`.
+    - `rule`: `"directional"` (each tangent contracted before the influence
+      products: for fits of a few parameters) or `"products"` (the products
+      with every parameter formed once and contracted after: for the full
+      sensitivity matrix). Both are exact; they differ in cost only.
+
+    **Returns:** `(lam, z, slots, flags)`: `(slot,)` eigenvalues, `(sensor, slot)`
+    sensor rows of the mass-normalized shapes, `(slot,)` window positions
+    (distinct) and `(slot,)` cluster flags. Under `jax.jvp`/`jax.jacfwd` the
+    adjoint rule of the module notes gives the derivatives of `lam` and `z`.
+    """
+    solver = resolve_solver(model, solver)
+    window = tuple(int(i) for i in window)
+    sensors = tuple(int(s) for s in sensors)
+    if phi_ref.shape[1] > len(window):
+        raise ValueError(f"{phi_ref.shape[1]} slots cannot be tracked in a window of {len(window)} modes")
+    if rule not in RULES:
+        raise ValueError(f"rule must be one of {', '.join(RULES)}, got {rule!r}")
+    return _tracked(model, p, phi_ref, jnp.asarray(use), window=window, sensors=sensors,
+                    cluster_rtol=float(cluster_rtol), solver=solver, rule=rule)
