@@ -74,6 +74,11 @@ class MeasuredModes:
     - `shape_pct`: imprecision of each shape component, percent of the mode's
       largest component (default 10).
     - `source`: the file the data were read from, if any.
+    - `frequency_pct_per_mode`, `shape_pct_per_mode`: optional `(mode,)`
+      imprecisions of each mode, same meaning as the scalars, where the modes
+      differ (identified from FRFs: `jaxupdate identify`). `None` (the default)
+      means every mode has the scalar value; the scalars stay what the engine's
+      stopping rules read, so a file without per-mode values keeps its meaning.
     """
 
     sensors: tuple[tuple[int, str], ...]
@@ -82,6 +87,8 @@ class MeasuredModes:
     frequency_pct: float = DEFAULT_FREQUENCY_PCT
     shape_pct: float = DEFAULT_SHAPE_PCT
     source: str | None = None
+    frequency_pct_per_mode: np.ndarray | None = None
+    shape_pct_per_mode: np.ndarray | None = None
 
     def __post_init__(self):
         src = None if self.source is None else str(self.source)
@@ -157,6 +164,30 @@ class MeasuredModes:
             if not _is_number(value) or not math.isfinite(float(value)) or float(value) < 0.0:
                 fail(f"must be a finite number >= 0, got {value!r}", f"uncertainty.{name}")
             object.__setattr__(self, name, float(value))
+        for name in ("frequency_pct_per_mode", "shape_pct_per_mode"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            field = f"uncertainty.per_mode.{name.removesuffix('_per_mode')}"
+            arr = self._numeric(value, name, fail)
+            if arr.shape != (m,):
+                fail(f"needs one value per mode ({m}), got shape {arr.shape}", field)
+            bad = np.flatnonzero(~np.isfinite(arr) | (arr < 0.0))
+            if bad.size:
+                fail(f"mode {bad[0]}: must be a finite number >= 0, got {arr[bad[0]]}", field)
+            object.__setattr__(self, name, _frozen(arr))
+
+    def frequency_pct_of_modes(self) -> np.ndarray:
+        """`(mode,)` frequency imprecision of each mode, percent (the scalar where no per-mode values are given)."""
+        if self.frequency_pct_per_mode is not None:
+            return self.frequency_pct_per_mode
+        return np.full(self.n_modes, self.frequency_pct)
+
+    def shape_pct_of_modes(self) -> np.ndarray:
+        """`(mode,)` shape imprecision of each mode, percent (the scalar where no per-mode values are given)."""
+        if self.shape_pct_per_mode is not None:
+            return self.shape_pct_per_mode
+        return np.full(self.n_modes, self.shape_pct)
 
     @staticmethod
     def _numeric(x, name: str, fail: Callable) -> np.ndarray:
@@ -203,8 +234,13 @@ class MeasuredModes:
         if len(set(int(j) for j in idx)) != len(idx):
             raise InputError("a mode is selected twice", source="argument", field="modes")
         idx = [int(j) for j in idx]
+        per_mode = {
+            name: getattr(self, name)[idx]
+            for name in ("frequency_pct_per_mode", "shape_pct_per_mode")
+            if getattr(self, name) is not None
+        }
         return dataclasses.replace(
-            self, frequencies_hz=self.frequencies_hz[idx], shapes=self.shapes[:, idx]
+            self, frequencies_hz=self.frequencies_hz[idx], shapes=self.shapes[:, idx], **per_mode
         )
 
     def select_sensors(self, sensors: Sequence[tuple[int, str]]) -> "MeasuredModes":

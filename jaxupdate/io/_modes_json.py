@@ -18,9 +18,12 @@ from ._atomic import atomic_write_text, check_readable
 
 FORMAT = "jaxupdate.modes/1"
 
-_TOP_KEYS = ("format", "sensors", "modes", "uncertainty")
+# `identification` (written by `jaxupdate identify`: damping, complexity, the
+# stabilization rule) is information for the reader of the file, not input.
+_TOP_KEYS = ("format", "sensors", "modes", "uncertainty", "identification")
 _MODE_KEYS = ("frequency_hz", "shape")
-_UNCERTAINTY_KEYS = ("frequency_pct", "shape_pct")
+_UNCERTAINTY_KEYS = ("frequency_pct", "shape_pct", "per_mode")
+_PER_MODE_KEYS = ("frequency_pct", "shape_pct")
 
 
 def _warn_unknown(obj: dict, known: Sequence[str], source: str, where: str) -> None:
@@ -149,6 +152,8 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
         if not _is_number(value):
             fail(f"must be a number, got {json.dumps(value)}", f"uncertainty.{key}")
         pct[key] = value
+    if "per_mode" in unc:
+        pct.update(_per_mode(unc["per_mode"], freqs.size, src, fail))
 
     data = MeasuredModes(
         sensors=tuple(tuple(s) for s in raw_sensors),
@@ -160,7 +165,38 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
     return data if sensors is None else data.select_sensors(sensors)
 
 
-def _to_json(data: MeasuredModes) -> str:
+def _per_mode(rows, n_modes: int, src: str, fail) -> dict:
+    """`uncertainty.per_mode`: one object per mode, each key optional (the scalar where left out)."""
+    here = "uncertainty.per_mode"
+    if not isinstance(rows, list) or len(rows) != n_modes:
+        fail(f"must be a list of {n_modes} objects (one per mode), got {json.dumps(rows)[:80]}", here)
+    out = {}
+    for key in _PER_MODE_KEYS:
+        if not any(isinstance(r, dict) and key in r for r in rows):
+            continue
+        values = []
+        for j, r in enumerate(rows):
+            if not isinstance(r, dict) or key not in r:
+                fail(f"{key} is given for some modes, not for this one", f"{here}[{j}].{key}")
+            if not _is_number(r[key]):
+                fail(f"must be a number, got {json.dumps(r[key])}", f"{here}[{j}].{key}")
+            values.append(float(r[key]))
+        out[f"{key}_per_mode"] = np.array(values)
+    for j, r in enumerate(rows):
+        if isinstance(r, dict):
+            _warn_unknown(r, _PER_MODE_KEYS, src, f"{here}[{j}]")
+    return out
+
+
+def _uncertainty(data: MeasuredModes) -> dict:
+    unc = {"frequency_pct": data.frequency_pct, "shape_pct": data.shape_pct}
+    columns = [(k, getattr(data, f"{k}_per_mode")) for k in _PER_MODE_KEYS if getattr(data, f"{k}_per_mode") is not None]
+    if columns:
+        unc["per_mode"] = [{k: float(v[j]) for k, v in columns} for j in range(data.n_modes)]
+    return unc
+
+
+def _to_json(data: MeasuredModes, identification: dict | None = None) -> str:
     doc = {
         "format": FORMAT,
         "sensors": [[node, dof] for node, dof in data.sensors],
@@ -168,7 +204,7 @@ def _to_json(data: MeasuredModes) -> str:
             {"frequency_hz": float(data.frequencies_hz[j]), "shape": [float(v) for v in data.shapes[:, j]]}
             for j in range(data.n_modes)
         ],
-        "uncertainty": {"frequency_pct": data.frequency_pct, "shape_pct": data.shape_pct},
+        "uncertainty": _uncertainty(data),
     }
     # Compact rows (one mode per line) keep files of many sensors readable; Python
     # writes floats by their shortest repr, so reading back is exact.
@@ -179,13 +215,15 @@ def _to_json(data: MeasuredModes) -> str:
         '  "modes": [',
         ",\n".join(f"    {json.dumps(m, allow_nan=False)}" for m in doc["modes"]),
         "  ],",
-        f'  "uncertainty": {json.dumps(doc["uncertainty"], allow_nan=False)}',
-        "}",
+        f'  "uncertainty": {json.dumps(doc["uncertainty"], allow_nan=False)}' + ("," if identification else ""),
     ]
+    if identification:
+        lines.append(f'  "identification": {json.dumps(identification, indent=1, allow_nan=False)}')
+    lines.append("}")
     return "\n".join(lines) + "\n"
 
 
-def write_modes_json(data: MeasuredModes, path) -> None:
+def write_modes_json(data: MeasuredModes, path, identification: dict | None = None, inputs=()) -> None:
     """Write measured modes as a `jaxupdate.modes/1` JSON file, atomically.
 
     The file is written beside `path` under a temporary name and renamed over it,
@@ -196,10 +234,12 @@ def write_modes_json(data: MeasuredModes, path) -> None:
 
     - `data`: the measured modes.
     - `path`: the destination.
+    - `identification`: optional information block (`jaxupdate identify`).
+    - `inputs`: further files that must not be overwritten.
 
     **Raises:**
 
     `InputError` when `path` is the file `data` was read from (`data.source`), or
     when it cannot be written.
     """
-    atomic_write_text(path, _to_json(data), inputs=[data.source])
+    atomic_write_text(path, _to_json(data, identification), inputs=[data.source, *inputs])

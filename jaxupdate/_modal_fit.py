@@ -1,0 +1,210 @@
+r"""The pole-residue model of FRFs fitted by nonlinear least squares, with its covariance.
+
+Every FRF row $k$ (one sensor, one excitation) in the band is modelled as
+(Ewins, *Modal Testing*, 2000, sec. 4.3; the LSFD model of sdypy-EMA)
+
+$$H_k(\omega) = \sum_r \frac{A_{kr}}{i\omega - \lambda_r} + \frac{\bar A_{kr}}{i\omega - \bar\lambda_r}
+  - \frac{L_k}{\omega^2} + U_k,$$
+
+with poles $\lambda_r$ common to all rows, complex residues $A_{kr}$ and lower
+and upper residual terms $L_k, U_k$. The residues and residuals enter
+linearly, the poles nonlinearly: the fit is a variable projection
+Gauss-Newton (Golub & Pereyra, SIAM J. Numer. Anal. 10, 1973; Kaufman's
+Jacobian, BIT 15, 1975) started from the LSCF poles, so that the poles are the
+least-squares (for white noise, maximum-likelihood) estimates given the data.
+
+The covariance is the linearized one of a least-squares estimate,
+$s^2 (J^T J)^{-1}$, with the noise variance $s_k^2$ of each row estimated from
+its residual (rows are weighted by $1/s_k$, so that sensors of different
+noise levels count as they should); the poles' block is the Schur complement
+$\sum_k \tilde J_k^T \tilde J_k$ of the projected Jacobians (Pintelon,
+Guillaume & Schoukens, "Uncertainty calculation in (operational) modal
+analysis", MSSP 21, 2007). Where the FRFs come with coherence, each line is
+weighted by $|\gamma| / \sqrt{1 - \gamma^2}\,/\,|H|$, the inverse of the
+FRF's relative standard deviation (Bendat & Piersol, *Random Data*, 2010, eq. 9.73).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+#: Gauss-Newton steps on the poles at most, and the relative cost change that ends them.
+MAX_STEPS = 30
+STEP_TOL = 1e-10
+
+
+@dataclasses.dataclass(frozen=True)
+class PoleResidueFit:
+    """The fitted model and its uncertainty.
+
+    **Fields:**
+
+    - `poles`: `(mode,)` complex poles, rad/s.
+    - `residues`: `(row, mode)` complex residues.
+    - `pole_cov`: `(2 mode, 2 mode)` covariance of `[Re lambda, Im lambda]`.
+    - `residue_cov`: `(row, 2 mode, 2 mode)` covariance of each row's `[Re A, Im A]`
+      (pole uncertainty included, rows taken as independent).
+    - `noise_std`: `(row,)` estimated noise standard deviation of each row (m/N, unweighted rows).
+    - `reconstruction`: `(row, line)` the fitted FRFs.
+    - `steps`: Gauss-Newton steps taken.
+    """
+
+    poles: np.ndarray
+    residues: np.ndarray
+    pole_cov: np.ndarray
+    residue_cov: np.ndarray
+    noise_std: np.ndarray
+    reconstruction: np.ndarray
+    steps: int
+
+
+def _basis(poles, w):
+    """`(line, 2m + 4)` complex columns: Re A, Im A per mode, then L (re, im), U (re, im)."""
+    a = 1.0 / (1j * w[:, None] - poles[None, :])
+    b = 1.0 / (1j * w[:, None] - np.conj(poles)[None, :])
+    lo = -1.0 / w**2
+    one = np.ones_like(w)
+    return np.concatenate([a + b, 1j * (a - b), np.stack([lo, 1j * lo, one, 1j * one], axis=1)], axis=1), a, b
+
+
+def _real(z):
+    """Stack the real and imaginary parts of a complex `(line, ...)` array along the first axis."""
+    return np.concatenate([z.real, z.imag], axis=0)
+
+
+def _solve_rows(B, H, W):
+    """Linear least squares of each row on the basis, with line weights `W` `(row, line)`."""
+    rows, cols = H.shape[0], B.shape[1]
+    theta = np.empty((rows, cols))
+    qs = []
+    for k in range(rows):
+        Bk = _real(B * W[k][:, None])
+        q, r = np.linalg.qr(Bk)
+        y = _real(H[k] * W[k])
+        theta[k] = np.linalg.solve(r, q.T @ y)
+        qs.append((q, r))
+    return theta, qs
+
+
+def _pole_jacobian(theta_k, a, b, m):
+    """`(line, 2m)` complex derivatives of a row's model by `[Re lambda, Im lambda]`."""
+    A = theta_k[:m] + 1j * theta_k[m:2 * m]
+    da = A[None, :] * a**2
+    db = np.conj(A)[None, :] * b**2
+    return np.concatenate([da + db, 1j * (da - db)], axis=1)
+
+
+def _cost_and_parts(poles, w, H, W):
+    B, a, b = _basis(poles, w)
+    theta, qs = _solve_rows(B, H, W)
+    resid = H - theta @ B.T
+    cost = float(np.sum(np.abs(resid * W) ** 2))
+    return cost, B, a, b, theta, qs, resid
+
+
+def _reduced(poles, w, H, W):
+    """Cost, residual, projected pole Jacobians `(row, 2 line, 2m)` and the rows' parts."""
+    m = poles.size
+    cost, B, a, b, theta, qs, resid = _cost_and_parts(poles, w, H, W)
+    Jt, raw = [], []
+    for k, (q, _) in enumerate(qs):
+        Jk = _real(_pole_jacobian(theta[k], a, b, m) * W[k][:, None])
+        raw.append(Jk)
+        Jt.append(Jk - q @ (q.T @ Jk))
+    return cost, resid, np.array(Jt), raw, B, theta, qs
+
+
+def _gauss_newton(poles, w, H, W):
+    m = poles.size
+    lam = 1e-6
+    steps = 0
+    cost, resid, Jt, *_ = _reduced(poles, w, H, W)
+    for steps in range(1, MAX_STEPS + 1):
+        g = sum(Jt[k].T @ _real(resid[k] * W[k]) for k in range(H.shape[0]))
+        F = sum(Jt[k].T @ Jt[k] for k in range(H.shape[0]))
+        improved = False
+        for _ in range(12):
+            delta = np.linalg.solve(F + lam * np.diag(np.diag(F)), g)
+            trial = poles + delta[:m] + 1j * delta[m:]
+            if np.all(trial.imag > 0) and np.all(trial.real < 0):
+                c_new, r_new, J_new, *_ = _reduced(trial, w, H, W)
+                if c_new < cost:
+                    rel = (cost - c_new) / cost
+                    poles, cost, resid, Jt = trial, c_new, r_new, J_new
+                    lam = max(lam / 10, 1e-12)
+                    improved = True
+                    break
+            lam *= 10
+        if not improved or rel < STEP_TOL:
+            break
+    return poles, steps
+
+
+def fit_pole_residue(freq_hz, H, poles0, coherence=None) -> PoleResidueFit:
+    """Fit the pole-residue model to receptance rows and estimate its covariance.
+
+    **Arguments:**
+
+    - `freq_hz`: `(line,)` lines of the band, all > 0.
+    - `H`: `(row, line)` complex receptance.
+    - `poles0`: `(mode,)` starting poles (LSCF).
+    - `coherence`: optional `(row, line)` coherence, for line weights.
+
+    **Returns:**
+
+    A `PoleResidueFit`.
+    """
+    w = 2 * np.pi * np.asarray(freq_hz, dtype=float)
+    H = np.asarray(H, dtype=complex)
+    rows, n = H.shape
+    m = len(poles0)
+    if coherence is not None:
+        g2 = np.clip(np.asarray(coherence, dtype=float), 1e-6, 1 - 1e-6)
+        W = np.sqrt(g2 / (1 - g2)) / np.maximum(np.abs(H), 1e-300)
+    else:
+        W = np.ones((rows, n))
+    W = W / np.sqrt(np.mean(W**2, axis=1, keepdims=True))
+    poles = np.asarray(poles0, dtype=complex)
+    steps = 0
+    # Two passes: the second weights each row by its estimated noise level.
+    dof = 2 * n - (2 * m + 4)
+    for _ in range(2):
+        poles, s = _gauss_newton(poles, w, H, W)
+        steps += s
+        _, resid, *_ = _reduced(poles, w, H, W)
+        s_row = np.sqrt(np.sum(np.abs(resid * W) ** 2, axis=1) / dof)
+        W = W / np.maximum(s_row, 1e-300)[:, None]
+    cost, resid, Jt, raw, B, theta, qs = _reduced(poles, w, H, W)
+    s2 = cost / (rows * dof - 2 * m)
+    F = sum(Jt[k].T @ Jt[k] for k in range(rows))
+    pole_cov = s2 * np.linalg.pinv(F)
+    res_cov = np.empty((rows, 2 * m, 2 * m))
+    for k, (q, r) in enumerate(qs):
+        rinv = np.linalg.inv(r)
+        lin = s2 * (rinv @ rinv.T)
+        G = rinv @ (q.T @ raw[k])  # d theta_k / d poles, up to sign
+        full = lin + G @ pole_cov @ G.T
+        res_cov[k] = full[:2 * m, :2 * m]
+    noise = np.sqrt(np.sum(np.abs(resid) ** 2, axis=1) / dof) if coherence is None else \
+        np.sqrt(np.sum(np.abs(resid * W) ** 2, axis=1) / dof) / np.sqrt(np.mean(W**2, axis=1))
+    residues = theta[:, :m] + 1j * theta[:, m:2 * m]
+    return PoleResidueFit(poles, residues, pole_cov, res_cov, noise, theta @ B.T, steps)
+
+
+def frequency_and_damping(poles, cov):
+    """Natural frequencies (Hz), damping ratios and their standard deviations from poles and their covariance."""
+    x, y = poles.real, poles.imag
+    r = np.abs(poles)
+    m = poles.size
+    f = r / (2 * np.pi)
+    zeta = -x / r
+    sf, sz = np.empty(m), np.empty(m)
+    for j in range(m):
+        c = cov[np.ix_([j, m + j], [j, m + j])]
+        gf = np.array([x[j], y[j]]) / r[j] / (2 * np.pi)
+        gz = np.array([-(y[j] ** 2), x[j] * y[j]]) / r[j] ** 3
+        sf[j] = np.sqrt(max(gf @ c @ gf, 0.0))
+        sz[j] = np.sqrt(max(gz @ c @ gz, 0.0))
+    return f, zeta, sf, sz
