@@ -1,4 +1,4 @@
-"""The `jaxupdate` command: `modes`, `correlate`, `localize`, `update`, `example`.
+"""The `jaxupdate` command: `modes`, `identify`, `correlate`, `localize`, `update`, `example`.
 
 Runs outside `jit`, enables float64, and turns every refusal into one line on
 stderr (`jaxupdate: error: file: field: what is wrong`) with exit code 2 (3 for
@@ -115,15 +115,66 @@ def _print_correlation(corr, measured) -> None:
         )
 
 
+def _frequencies(text: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a comma list of frequencies in Hz, got {text!r}") from None
+    if not values or any(not np.isfinite(v) or v <= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive frequencies in Hz, got {text!r}")
+    return values
+
+
+def _read_measured(args):
+    """MEASURED as modes: a modes file, or FRFs identified first (`io._frf.read_measured`)."""
+    from ._frf_workflow import identification_table
+    from .io._frf import read_measured
+
+    loaded = read_measured(args.measured, band=getattr(args, "band", None), pick=getattr(args, "pick", None))
+    if loaded.identified is not None:
+        print(identification_table(loaded.identified))
+        for line in loaded.identified.warnings:
+            warnings.warn(line, UserWarning, stacklevel=2)
+        print()
+    return loaded
+
+
+def cmd_identify(args) -> int:
+    from ._frf_workflow import draw_stabilization
+    from .io._atomic import atomic_path
+    from .io._modes_json import write_modes_json
+
+    inputs = [args.frf]
+    if Path(args.out).suffix.lower() != ".json":
+        raise InputError("the modes file must end in .json", source=str(args.out), field="--out")
+    _check_output(args.out, inputs)
+    png = Path(args.out).with_suffix(".stabilization.png")
+    _check_output(png, inputs)
+    args.measured = args.frf
+    loaded = _read_measured(args)
+    if loaded.identified is None:
+        raise InputError("holds modes, not FRFs (dataset 58 or a jaxupdate.frf/1 .npz)", source=str(args.frf))
+    with atomic_path(png, inputs) as tmp:
+        draw_stabilization(tmp.with_suffix(".png"), loaded.identified, loaded.frf)
+        tmp.with_suffix(".png").replace(tmp)
+    try:
+        write_modes_json(loaded.modes, args.out, loaded.identified.identification_json(png.name), inputs)
+    except BaseException:
+        png.unlink(missing_ok=True)
+        raise
+    print(f"modes: {args.out}")
+    print(f"stabilization diagram: {png}")
+    return 0
+
+
 def cmd_correlate(args) -> int:
     from ._workflow import correlate
     from .io._load import load_model
-    from .io._modes import read_modes
 
     inputs = [args.model, args.measured]
     _check_output(args.json, inputs)
     model = load_model(args.model, params=[])
-    measured = read_modes(args.measured)
+    measured = _read_measured(args).modes
     corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes)
     _print_correlation(corr, measured)
     if args.json:
@@ -153,12 +204,11 @@ def _progress(msg: str) -> None:
 def cmd_localize(args) -> int:
     from ._localization import localize
     from .io._load import load_model
-    from .io._modes import read_modes
 
     inputs = [args.model, args.measured]
     _check_output(args.json, inputs)
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
-    measured = read_modes(args.measured)
+    measured = _read_measured(args).modes
     _progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
     result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold)
     print(result.format_table())
@@ -199,13 +249,13 @@ def cmd_update(args) -> int:
     from ._report import write_report
     from ._update import report_data, update
     from .io._load import load_model
-    from .io._modes import read_modes
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
     _check_output(args.json, inputs + [args.out])
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
-    measured = read_modes(args.measured)
+    loaded = _read_measured(args)
+    measured = loaded.modes
     result = update(
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
         max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress,
@@ -215,7 +265,12 @@ def cmd_update(args) -> int:
     try:
         if args.report:
             _progress("writing the report")
-            index = write_report(args.report, report_data(result, measured), inputs)
+            data = report_data(result, measured)
+            if loaded.frf is not None:
+                from ._frf_workflow import with_frf_report
+
+                data = with_frf_report(data, result, loaded.frf, loaded.identified)
+            index = write_report(args.report, data, inputs)
             written.append(index)
         _write_updated(result, args.out, inputs)
         written.append(Path(args.out))
@@ -301,9 +356,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write machine output here")
     p.set_defaults(func=cmd_modes)
 
+    def frf_options(p):
+        p.add_argument("--band", nargs=2, type=float, metavar=("FMIN", "FMAX"), help="FRF input: identify in this band, Hz (default: all lines)")
+        p.add_argument("--pick", type=_frequencies, metavar="F1,F2,..", help="FRF input: take the poles nearest these frequencies (default: the automatic rule)")
+
+    p = sub.add_parser("identify", help="identify modes from FRFs (LSCF/LSFD) with their uncertainty")
+    p.add_argument("frf", help="FRFs: Universal File dataset 58 (.uff/.unv) or jaxupdate.frf/1 (.npz)")
+    frf_options(p)
+    p.add_argument("--out", required=True, metavar="MODES", help="the modes file (.json); the stabilization diagram goes beside it")
+    p.set_defaults(func=cmd_identify)
+
     p = sub.add_parser("correlate", help="pair model and measured modes: frequency error and MAC per pair")
     p.add_argument("model")
-    p.add_argument("measured", help="modes file (.json) or Universal File (.uff/.unv, dataset 55)")
+    p.add_argument("measured", help="modes file (.json), Universal File (.uff/.unv, dataset 55 modes or 58 FRFs) or FRFs (.npz)")
+    frf_options(p)
     p.add_argument("--mac-threshold", type=_fraction, default=0.5, help="smallest MAC of a pair (default 0.5)")
     p.add_argument("--model-modes", type=_positive_int, default=None, help="model modes to pair from (default: test modes + 6)")
     p.add_argument("--json", metavar="FILE")
@@ -319,6 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--max-params", type=_positive_int, default=None)
         p.add_argument("--mac-threshold", type=_fraction, default=0.5)
         p.add_argument("--json", metavar="FILE")
+        frf_options(p)
 
     p = sub.add_parser("localize", help="rank correction parameters")
     common(p)

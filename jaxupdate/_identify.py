@@ -17,9 +17,13 @@ The chain (Peeters et al., "The PolyMAX frequency-domain method", Shock Vib.
    complexity by the modal phase collinearity MPC and the mean phase
    deviation MPD (Pappa, Elliott & Schenk, J. Guid. Control Dyn. 16, 1993);
 4. uncertainty: the frequency's standard deviation from the noise (the fit's
-   covariance) and from the scatter of the stable poles across model orders,
-   added in quadrature; the shape's from the residues' covariance, propagated
-   through step 3 by sampling.
+   covariance), and the shape's from the residues' covariance propagated
+   through step 3 by sampling. The scatter of the stable poles across model
+   orders is computed and reported beside it, not added: it measures how the
+   LSCF estimate moves with the order, not the error of the refined estimate,
+   and adding it made the intervals cover the truth more often than they say
+   (tests/test_identify.py, `test_stated_interval_covers_as_stated`: with the
+   noise part alone the coverage over 50 seeds is the nominal one).
 
 Uncertainties are written as the engine reads them (`_distance.py`: the stated
 imprecision is the half-width of a uniform interval): `frequency_pct` is
@@ -49,7 +53,7 @@ INTERVAL_COVERAGE = math.erf(HALF_WIDTH_SIGMAS / math.sqrt(2.0))
 #: A mode whose MPC is below this is reported as far from real.
 MPC_WARNING = 0.9
 DEFAULT_MAX_ORDER = 40
-_SHAPE_SAMPLES = 400
+_SHAPE_SAMPLES = 200
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,8 +67,9 @@ class IdentifiedModes:
     - `shapes`: `(sensor, mode)` real normal modes, largest component +1.
     - `complex_shapes`: `(sensor, mode)` the complex shapes they come from.
     - `mpc`, `mpd_deg`: `(mode,)` modal phase collinearity (1 = real) and mean phase deviation.
-    - `frequency_std_noise_hz`, `frequency_std_orders_hz`, `frequency_std_hz`: the two
-      parts of the frequency's standard deviation and their quadratic sum.
+    - `frequency_std_hz`: the frequency's standard deviation from the FRF noise
+      (the stated one); `frequency_std_orders_hz`: the scatter of its stable
+      poles across model orders (reported, not stated).
     - `damping_std`: `(mode,)` standard deviation of the damping ratios (noise).
     - `shape_std`: `(sensor, mode)` standard deviation of each shape component
       (relative to the largest component).
@@ -80,9 +85,8 @@ class IdentifiedModes:
     complex_shapes: np.ndarray
     mpc: np.ndarray
     mpd_deg: np.ndarray
-    frequency_std_noise_hz: np.ndarray
-    frequency_std_orders_hz: np.ndarray
     frequency_std_hz: np.ndarray
+    frequency_std_orders_hz: np.ndarray
     damping_std: np.ndarray
     shape_std: np.ndarray
     stabilization: Stabilization
@@ -122,7 +126,6 @@ class IdentifiedModes:
                 {
                     "frequency_hz": float(self.frequencies_hz[j]),
                     "frequency_std_hz": float(self.frequency_std_hz[j]),
-                    "frequency_std_noise_hz": float(self.frequency_std_noise_hz[j]),
                     "frequency_std_orders_hz": float(self.frequency_std_orders_hz[j]),
                     "damping_ratio": float(self.damping[j]),
                     "damping_std": float(self.damping_std[j]),
@@ -245,8 +248,7 @@ def identify(
     return IdentifiedModes(
         sensors=frf.sensors, frequencies_hz=f[order], damping=zeta[order], shapes=pick(shapes),
         complex_shapes=pick(complex_shapes), mpc=mpc[order], mpd_deg=mpd[order],
-        frequency_std_noise_hz=sf_noise[order], frequency_std_orders_hz=sf_orders[order],
-        frequency_std_hz=np.hypot(sf_noise, sf_orders)[order], damping_std=sz[order], shape_std=pick(shape_std),
+        frequency_std_hz=sf_noise[order], frequency_std_orders_hz=sf_orders[order], damping_std=sz[order], shape_std=pick(shape_std),
         stabilization=dataclasses.replace(stab, modes=[stab.modes[j] for j in order]),
         fit=dataclasses.replace(fit, poles=fit.poles[order], residues=fit.residues[:, order]),
         band_hz=(f_min, f_max), warnings=notes, source=frf.source,

@@ -74,18 +74,58 @@ def _real(z):
     return np.concatenate([z.real, z.imag], axis=0)
 
 
+class _LeastSquares:
+    """Least squares on a real basis `B` `(2 line, col)` by its column-scaled normal equations.
+
+    The basis is small (`2 mode + 4` columns) and tall; Cholesky of the scaled
+    Gram matrix is a hundred times cheaper than a QR here and accurate enough
+    once the columns have unit norm (their scales differ by decades).
+    """
+
+    def __init__(self, B):
+        import scipy.linalg
+
+        self.norms = np.linalg.norm(B, axis=0)
+        self.norms[self.norms == 0] = 1.0
+        self.Bs = B / self.norms
+        self.chol = scipy.linalg.cho_factor(self.Bs.T @ self.Bs)
+        self._solve = lambda x: scipy.linalg.cho_solve(self.chol, x)
+
+    def coefficients(self, Y):
+        """Coefficients of the columns of `Y` `(2 line, k)` (unscaled basis)."""
+        return self._solve(self.Bs.T @ Y) / self.norms[:, None]
+
+    def residual_of(self, J):
+        """`(I - P) J`, the part of `J` the basis cannot fit."""
+        return J - self.Bs @ self._solve(self.Bs.T @ J)
+
+    def gram_inverse(self):
+        """`(B^T B)^{-1}` of the unscaled basis."""
+        gi = self._solve(np.eye(self.Bs.shape[1]))
+        return gi / np.outer(self.norms, self.norms)
+
+
 def _solve_rows(B, H, W):
-    """Linear least squares of each row on the basis, with line weights `W` `(row, line)`."""
+    """Linear least squares of each row on the basis, with line weights `W` `(row, line)`.
+
+    Returns the coefficients and, per row, the solver of its weighted basis and
+    that row's weight factor. Rows whose weights differ only by a factor (no
+    coherence) share one solver.
+    """
     rows, cols = H.shape[0], B.shape[1]
+    scale = np.sqrt(np.mean(W**2, axis=1))
+    shape = W / scale[:, None]
+    if np.allclose(shape, shape[0], rtol=1e-12, atol=0):
+        ls = _LeastSquares(_real(B * shape[0][:, None]))
+        theta = ls.coefficients(_real((H * shape[0]).T)).T
+        return theta, [(ls, scale[k]) for k in range(rows)]
     theta = np.empty((rows, cols))
-    qs = []
+    out = []
     for k in range(rows):
-        Bk = _real(B * W[k][:, None])
-        q, r = np.linalg.qr(Bk)
-        y = _real(H[k] * W[k])
-        theta[k] = np.linalg.solve(r, q.T @ y)
-        qs.append((q, r))
-    return theta, qs
+        ls = _LeastSquares(_real(B * W[k][:, None]))
+        theta[k] = ls.coefficients(_real(H[k] * W[k])[:, None])[:, 0]
+        out.append((ls, 1.0))
+    return theta, out
 
 
 def _pole_jacobian(theta_k, a, b, m):
@@ -109,10 +149,10 @@ def _reduced(poles, w, H, W):
     m = poles.size
     cost, B, a, b, theta, qs, resid = _cost_and_parts(poles, w, H, W)
     Jt, raw = [], []
-    for k, (q, _) in enumerate(qs):
+    for k, (ls, c) in enumerate(qs):
         Jk = _real(_pole_jacobian(theta[k], a, b, m) * W[k][:, None])
         raw.append(Jk)
-        Jt.append(Jk - q @ (q.T @ Jk))
+        Jt.append(ls.residual_of(Jk / c) * c)
     return cost, resid, np.array(Jt), raw, B, theta, qs
 
 
@@ -181,10 +221,10 @@ def fit_pole_residue(freq_hz, H, poles0, coherence=None) -> PoleResidueFit:
     F = sum(Jt[k].T @ Jt[k] for k in range(rows))
     pole_cov = s2 * np.linalg.pinv(F)
     res_cov = np.empty((rows, 2 * m, 2 * m))
-    for k, (q, r) in enumerate(qs):
-        rinv = np.linalg.inv(r)
-        lin = s2 * (rinv @ rinv.T)
-        G = rinv @ (q.T @ raw[k])  # d theta_k / d poles, up to sign
+    for k, (ls, c) in enumerate(qs):
+        # Row k's weighted basis is c * ls's basis: (c B)^T (c B) = c^2 B^T B.
+        lin = s2 * ls.gram_inverse() / c**2
+        G = ls.coefficients(raw[k] / c)  # d theta_k / d poles, up to sign
         full = lin + G @ pole_cov @ G.T
         res_cov[k] = full[:2 * m, :2 * m]
     noise = np.sqrt(np.sum(np.abs(resid) ** 2, axis=1) / dof) if coherence is None else \

@@ -45,6 +45,8 @@ class ReportData:
     spec: object | None = None
     highlight: dict[str, str] = dataclasses.field(default_factory=dict)
     highlight_nodes: dict[int, str] = dataclasses.field(default_factory=dict)
+    #: Figures only some runs have (FRF input: `_frf_workflow`): `(file, heading, caption, draw(path))`.
+    extra_figures: list = dataclasses.field(default_factory=list)
 
 
 def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
@@ -115,6 +117,9 @@ def _figures(folder: Path, data: ReportData) -> list[tuple[str, str, str]]:
     if data.spec is not None:
         _plots.frame_drawing(folder / "frame.png", data.spec, data.highlight, data.highlight_nodes, "localized subdomains (red) and extensions (orange)")
         figs.append(("frame.png", "Where the model was changed", "Subdomains and model extensions selected by the localization."))
+    for file, heading, caption, draw in data.extra_figures:
+        draw(folder / file)
+        figs.append((file, heading, caption))
     return figs
 
 
