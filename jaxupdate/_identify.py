@@ -221,13 +221,18 @@ def identify(
     top = frf.frequencies_hz <= freq[-1] + 1e-9 * freq[-1]
     all_poles = lscf_poles(frf.frequencies_hz[top], frf.receptance()[:, :, top].reshape(n_out * n_in, -1), f_min, max_order)
     stab = stabilization(all_poles, f_min, f_max)
+    nuisance = []
     if pick_hz:
+        auto = stab.modes
         stab = pick_columns(stab, list(pick_hz), frf.source)
+        # The modes the automatic rule finds and the user left out stay in the
+        # fit, unreported: left out, they would pull the picked poles to them.
+        nuisance = [c for c in auto if c not in stab.modes]
     if not stab.modes:
         raise InputError(f"no stable pole in the band {f_min:g}-{f_max:g} Hz ({stab.rule})", source=frf.source, field="--band")
-    poles0 = np.array([stab.start_pole(c) for c in stab.modes])
+    poles0 = np.array([stab.start_pole(c) for c in stab.modes + nuisance])
 
-    fit = fit_pole_residue(freq, rows, poles0, coh)
+    fit = _reported(fit_pole_residue(freq, rows, poles0, coh), len(stab.modes))
     f, zeta, sf_noise, sz = frequency_and_damping(fit.poles, fit.pole_cov)
     sf_orders = np.array([np.std(np.abs(stab.column_poles(c)) / (2 * np.pi), ddof=1) for c in stab.modes])
     order = np.argsort(f)
@@ -252,6 +257,18 @@ def identify(
         stabilization=dataclasses.replace(stab, modes=[stab.modes[j] for j in order]),
         fit=dataclasses.replace(fit, poles=fit.poles[order], residues=fit.residues[:, order]),
         band_hz=(f_min, f_max), warnings=notes, source=frf.source,
+    )
+
+
+def _reported(fit: PoleResidueFit, m: int) -> PoleResidueFit:
+    """The fit restricted to its first `m` modes (the nuisance modes dropped)."""
+    if fit.poles.size == m:
+        return fit
+    n = fit.poles.size
+    idx = list(range(m)) + list(range(n, n + m))
+    return dataclasses.replace(
+        fit, poles=fit.poles[:m], residues=fit.residues[:, :m], pole_cov=fit.pole_cov[np.ix_(idx, idx)],
+        residue_cov=fit.residue_cov[:, idx][:, :, idx],
     )
 
 

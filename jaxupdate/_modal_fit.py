@@ -4,10 +4,10 @@ Every FRF row $k$ (one sensor, one excitation) in the band is modelled as
 (Ewins, *Modal Testing*, 2000, sec. 4.3; the LSFD model of sdypy-EMA)
 
 $$H_k(\omega) = \sum_r \frac{A_{kr}}{i\omega - \lambda_r} + \frac{\bar A_{kr}}{i\omega - \bar\lambda_r}
-  - \frac{L_k}{\omega^2} + U_k,$$
+  - \frac{L_k}{\omega^2} + U_k + V_k \omega^2,$$
 
 with poles $\lambda_r$ common to all rows, complex residues $A_{kr}$ and lower
-and upper residual terms $L_k, U_k$. The residues and residuals enter
+and residual terms $L_k, U_k, V_k$ for the modes below and above the band. The residues and residuals enter
 linearly, the poles nonlinearly: the fit is a variable projection
 Gauss-Newton (Golub & Pereyra, SIAM J. Numer. Anal. 10, 1973; Kaufman's
 Jacobian, BIT 15, 1975) started from the LSCF poles, so that the poles are the
@@ -60,13 +60,23 @@ class PoleResidueFit:
     steps: int
 
 
+N_RESIDUAL = 6
+
+
 def _basis(poles, w):
-    """`(line, 2m + 4)` complex columns: Re A, Im A per mode, then L (re, im), U (re, im)."""
+    r"""`(line, 2m + 6)` complex columns: Re A, Im A per mode, then L, U, V (re, im each).
+
+    $V\,\omega^2$ is the next term of the modes above the band,
+    $\phi\phi^T/\omega_r^2\,(1 + \omega^2/\omega_r^2 + \dots)$: with the constant $U$
+    alone a mode just above the band biases the highest poles.
+    """
     a = 1.0 / (1j * w[:, None] - poles[None, :])
     b = 1.0 / (1j * w[:, None] - np.conj(poles)[None, :])
     lo = -1.0 / w**2
     one = np.ones_like(w)
-    return np.concatenate([a + b, 1j * (a - b), np.stack([lo, 1j * lo, one, 1j * one], axis=1)], axis=1), a, b
+    sq = (w / w[-1]) ** 2
+    extra = np.stack([lo, 1j * lo, one, 1j * one, sq, 1j * sq], axis=1)
+    return np.concatenate([a + b, 1j * (a - b), extra], axis=1), a, b
 
 
 def _real(z):
@@ -77,7 +87,7 @@ def _real(z):
 class _LeastSquares:
     """Least squares on a real basis `B` `(2 line, col)` by its column-scaled normal equations.
 
-    The basis is small (`2 mode + 4` columns) and tall; Cholesky of the scaled
+    The basis is small (`2 mode + 6` columns) and tall; Cholesky of the scaled
     Gram matrix is a hundred times cheaper than a QR here and accurate enough
     once the columns have unit norm (their scales differ by decades).
     """
@@ -209,7 +219,7 @@ def fit_pole_residue(freq_hz, H, poles0, coherence=None) -> PoleResidueFit:
     poles = np.asarray(poles0, dtype=complex)
     steps = 0
     # Two passes: the second weights each row by its estimated noise level.
-    dof = 2 * n - (2 * m + 4)
+    dof = 2 * n - (2 * m + N_RESIDUAL)
     for _ in range(2):
         poles, s = _gauss_newton(poles, w, H, W)
         steps += s
