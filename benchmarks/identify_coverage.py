@@ -1,0 +1,76 @@
+"""Coverage of the stated frequency intervals of `jaxupdate identify` over noise seeds.
+
+Known modes (30, 62, 130 Hz; damping 1, 3, 5 %), 4 sensors, one excitation at
+a sensor, complex Gaussian noise of a given fraction of each FRF's peak. For
+each seed the modes are identified in 5-190 Hz and the true frequency is
+checked against the stated interval f (1 +- frequency_pct / 100), the
+half-width being sqrt(3) standard deviations (nominal coverage 0.917 for
+Gaussian errors). Baseline in the same run: the interval that adds the
+scatter of the stable poles across model orders in quadrature (what the
+issue suggested), to show why it is reported, not stated.
+
+Run: `OPENBLAS_NUM_THREADS=1 python benchmarks/identify_coverage.py [--seeds 100] [--json out.json]`
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+
+import numpy as np
+
+from jaxupdate._frf_data import MeasuredFRF
+from jaxupdate._identify import HALF_WIDTH_SIGMAS, INTERVAL_COVERAGE, identify
+
+
+def run(seeds: int, noise: float) -> dict:
+    fr = np.array([30.0, 62.0, 130.0])
+    zeta = np.array([0.01, 0.03, 0.05])
+    phi = np.random.default_rng(99).normal(size=(4, 3))
+    phi[0] = 1.0
+    f = np.linspace(0.0, 200.0, 601)
+    w, wr = 2 * np.pi * f[:, None], 2 * np.pi * fr
+    h0 = np.einsum("or,ir,fr->oif", phi, phi[:1], 1.0 / (wr**2 - w**2 + 2j * zeta * wr * w))
+    stated, with_orders, z, missed, t = [], [], [], 0, time.perf_counter()
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        h = h0 + noise * np.abs(h0).max(axis=2, keepdims=True) * (rng.normal(size=h0.shape) + 1j * rng.normal(size=h0.shape)) / math.sqrt(2)
+        ident = identify(MeasuredFRF(f, h, [(k + 1, "uy") for k in range(4)], [(1, "uy")]), (5.0, 190.0), max_order=24)
+        if ident.frequencies_hz.size != 3:
+            missed += 1
+            continue
+        err = np.abs(ident.frequencies_hz - fr)
+        stated.append(err <= HALF_WIDTH_SIGMAS * ident.frequency_std_hz)
+        with_orders.append(err <= HALF_WIDTH_SIGMAS * np.hypot(ident.frequency_std_hz, ident.frequency_std_orders_hz))
+        z.append((ident.frequencies_hz - fr) / ident.frequency_std_hz)
+    z = np.array(z)
+    return {
+        "noise": noise, "seeds": seeds, "runs_with_a_mode_missed": missed,
+        "nominal_coverage": INTERVAL_COVERAGE,
+        "coverage_stated_per_mode": np.mean(stated, axis=0).round(3).tolist(),
+        "coverage_with_order_scatter_per_mode": np.mean(with_orders, axis=0).round(3).tolist(),
+        "std_of_normalized_error_per_mode": z.std(axis=0).round(3).tolist(),
+        "mean_normalized_error_per_mode": z.mean(axis=0).round(3).tolist(),
+        "seconds_per_identification": (time.perf_counter() - t) / seeds,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    out = {"machine": f"{platform.machine()}, {platform.node()}", "load": open("/proc/loadavg").read().split()[:3],
+           "cases": [run(args.seeds, noise) for noise in (1e-3, 1e-2)]}
+    for c in out["cases"]:
+        print(json.dumps(c))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
