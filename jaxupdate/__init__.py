@@ -29,6 +29,10 @@ from ._eigen import generalized_eigh as generalized_eigh
 from ._errors import InputError as InputError
 from ._errors import NumericalError as NumericalError
 from ._frame import FrameSpec as FrameSpec
+from ._frac import frac as frac
+from ._frf_data import MeasuredFRF as MeasuredFRF
+from ._identify import identify as identify
+from ._identify import IdentifiedModes as IdentifiedModes
 from ._localization import localize as localize
 from ._measured import MeasuredModes as MeasuredModes
 from ._model import LoadedModel as LoadedModel

@@ -1,9 +1,12 @@
-"""File input and output: model files, matrix models, measured modes (JSON, Universal File 55).
+"""File input and output: model files, matrix models, measured modes (JSON, Universal File 55), FRFs (.npz, Universal File 58).
 
 Readers build the core types (`jaxupdate.LoadedModel`, `jaxupdate.MeasuredModes`);
 nothing outside `io` imports from here but the command line.
 """
 
+from ._frf import read_frf as read_frf
+from ._frf import read_measured as read_measured
+from ._frf import write_frf as write_frf
 from ._load import load_model as load_model
 from ._matrix_model import read_matrix_model as read_matrix_model
 from ._matrix_model import write_matrix_model as write_matrix_model
