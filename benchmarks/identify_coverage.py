@@ -5,7 +5,8 @@ a sensor, complex Gaussian noise of a given fraction of each FRF's peak. For
 each seed the modes are identified in 5-190 Hz and the true frequency is
 checked against the stated interval f (1 +- frequency_pct / 100), the
 half-width being sqrt(3) standard deviations (nominal coverage 0.917 for
-Gaussian errors). At 1 % noise the 5 %-damped 130 Hz mode (its peak 100
+Gaussian errors). Unkind cases: noise of 2 % of |H| on every line
+(largest at the peaks), without and with the coherence that says so. At 1 % noise the 5 %-damped 130 Hz mode (its peak 100
 times below the 30 Hz one) is lost in the noise and not reported. Baseline in the same run: the interval that adds the
 scatter of the stable poles across model orders in quadrature (what the
 issue suggested), to show why it is reported, not stated.
@@ -27,7 +28,7 @@ from jaxupdate._frf_data import MeasuredFRF
 from jaxupdate._identify import HALF_WIDTH_SIGMAS, INTERVAL_COVERAGE, identify
 
 
-def run(seeds: int, noise: float) -> dict:
+def run(seeds: int, noise: float, multiplicative: bool = False, coherence: bool = False) -> dict:
     fr = np.array([30.0, 62.0, 130.0])
     zeta = np.array([0.01, 0.03, 0.05])
     phi = np.random.default_rng(99).normal(size=(4, 3))
@@ -38,8 +39,12 @@ def run(seeds: int, noise: float) -> dict:
     stated, with_orders, z, missed, t = [], [], [], 0, time.perf_counter()
     for seed in range(seeds):
         rng = np.random.default_rng(seed)
-        h = h0 + noise * np.abs(h0).max(axis=2, keepdims=True) * (rng.normal(size=h0.shape) + 1j * rng.normal(size=h0.shape)) / math.sqrt(2)
-        ident = identify(MeasuredFRF(f, h, [(k + 1, "uy") for k in range(4)], [(1, "uy")]), (5.0, 190.0), max_order=24)
+        e = (rng.normal(size=h0.shape) + 1j * rng.normal(size=h0.shape)) / math.sqrt(2)
+        h = h0 * (1 + noise * e) if multiplicative else h0 + noise * np.abs(h0).max(axis=2, keepdims=True) * e
+        # The coherence that says so: |gamma| / sqrt(1 - gamma^2) = 1 / noise.
+        coh = np.full(h.shape, 1 / (1 + noise**2)) if coherence else None
+        data = MeasuredFRF(f, h, [(k + 1, "uy") for k in range(4)], [(1, "uy")], coherence=coh)
+        ident = identify(data, (5.0, 190.0), max_order=24)
         if ident.frequencies_hz.size != 3:
             missed += 1
             continue
@@ -49,7 +54,7 @@ def run(seeds: int, noise: float) -> dict:
         z.append((ident.frequencies_hz - fr) / ident.frequency_std_hz)
     z = np.array(z)
     return {
-        "noise": noise, "seeds": seeds, "runs_with_a_mode_missed": missed,
+        "noise": noise, "multiplicative": multiplicative, "coherence": coherence, "seeds": seeds, "runs_with_a_mode_missed": missed,
         "nominal_coverage": INTERVAL_COVERAGE,
         "coverage_stated_per_mode": np.mean(stated, axis=0).round(3).tolist(),
         "coverage_with_order_scatter_per_mode": np.mean(with_orders, axis=0).round(3).tolist(),
@@ -65,7 +70,8 @@ def main() -> None:
     ap.add_argument("--json")
     args = ap.parse_args()
     out = {"machine": f"{platform.machine()}, {platform.node()}", "load": open("/proc/loadavg").read().split()[:3],
-           "cases": [run(args.seeds, noise) for noise in (1e-3, 3e-3)]}
+           "cases": [run(args.seeds, noise) for noise in (1e-3, 3e-3)]
+           + [run(args.seeds, 0.02, True, False), run(args.seeds, 0.02, True, True)]}
     for c in out["cases"]:
         print(json.dumps(c))
     if args.json:

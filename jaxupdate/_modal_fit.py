@@ -13,11 +13,13 @@ Gauss-Newton (Golub & Pereyra, SIAM J. Numer. Anal. 10, 1973; Kaufman's
 Jacobian, BIT 15, 1975) started from the LSCF poles, so that the poles are the
 least-squares (for white noise, maximum-likelihood) estimates given the data.
 
-The covariance is the linearized one of a least-squares estimate,
-$s^2 (J^T J)^{-1}$, with the noise variance $s_k^2$ of each row estimated from
-its residual (rows are weighted by $1/s_k$, so that sensors of different
-noise levels count as they should); the poles' block is the Schur complement
-$\sum_k \tilde J_k^T \tilde J_k$ of the projected Jacobians (Pintelon,
+The covariance is the linearized one of a least-squares estimate in its
+sandwich form, $(J^T J)^{-1} J^T \mathrm{diag}(r^2) J (J^T J)^{-1}$ (White,
+Econometrica 48, 1980), which needs no model of how the noise varies along
+the lines; rows are first weighted by $1/s_k$, their noise level estimated
+from the residual, so that sensors of different noise levels count as they
+should. The poles' block uses the projected Jacobians $\tilde J_k$, whose
+$\sum_k \tilde J_k^T \tilde J_k$ is the Schur complement of the full one (Pintelon,
 Guillaume & Schoukens, "Uncertainty calculation in (operational) modal
 analysis", MSSP 21, 2007). Where the FRFs come with coherence, each line is
 weighted by $|\gamma| / \sqrt{1 - \gamma^2}\,/\,|H|$, the inverse of the
@@ -108,6 +110,12 @@ class _LeastSquares:
     def residual_of(self, J):
         """`(I - P) J`, the part of `J` the basis cannot fit."""
         return J - self.Bs @ self._solve(self.Bs.T @ J)
+
+    def sandwich(self, r):
+        """`(B^T B)^{-1} B^T diag(r^2) B (B^T B)^{-1}`: the coefficients' covariance for residuals `r` of any variances."""
+        X = self.Bs * r[:, None]
+        A = self._solve(X.T @ X)
+        return self._solve(A.T) / np.outer(self.norms, self.norms)
 
     def gram_inverse(self):
         """`(B^T B)^{-1}` of the unscaled basis."""
@@ -227,13 +235,19 @@ def fit_pole_residue(freq_hz, H, poles0, coherence=None) -> PoleResidueFit:
         s_row = np.sqrt(np.sum(np.abs(resid * W) ** 2, axis=1) / dof)
         W = W / np.maximum(s_row, 1e-300)[:, None]
     cost, resid, Jt, raw, B, theta, qs = _reduced(poles, w, H, W)
-    s2 = cost / (rows * dof - 2 * m)
-    F = sum(Jt[k].T @ Jt[k] for k in range(rows))
-    pole_cov = s2 * np.linalg.pinv(F)
+    # Sandwich (heteroscedasticity-consistent) covariance, White, Econometrica 48,
+    # 1980: it equals s^2 (J^T J)^{-1} for white noise, and stays honest when
+    # the noise varies along the lines (noise proportional to |H| at the peaks,
+    # no coherence to say so), where s^2 (J^T J)^{-1} was ten times too small.
+    r_w = [_real(resid[k] * W[k]) for k in range(rows)]
+    correction = rows * 2 * n / (rows * dof - 2 * m)
+    F_inv = np.linalg.pinv(sum(Jt[k].T @ Jt[k] for k in range(rows)))
+    meat = sum((Jt[k] * r_w[k][:, None]).T @ (Jt[k] * r_w[k][:, None]) for k in range(rows))
+    pole_cov = correction * F_inv @ meat @ F_inv
     res_cov = np.empty((rows, 2 * m, 2 * m))
     for k, (ls, c) in enumerate(qs):
-        # Row k's weighted basis is c * ls's basis: (c B)^T (c B) = c^2 B^T B.
-        lin = s2 * ls.gram_inverse() / c**2
+        # Row k's weighted basis is c times ls's basis.
+        lin = correction * ls.sandwich(r_w[k] / c)
         G = ls.coefficients(raw[k] / c)  # d theta_k / d poles, up to sign
         full = lin + G @ pole_cov @ G.T
         res_cov[k] = full[:2 * m, :2 * m]
