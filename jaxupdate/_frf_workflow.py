@@ -23,9 +23,9 @@ def identification_table(ident: IdentifiedModes) -> str:
     for j, f in enumerate(ident.frequencies_hz):
         c = ident.stabilization.modes[j]
         rows.append([
-            j + 1, f"{f:.4f}", f"{ident.frequency_std_hz[j]:.4f}", f"{ident.frequency_pct[j]:.3f}",
-            f"{100 * ident.damping[j]:.3f}", f"{100 * ident.damping_std[j]:.3f}", f"{ident.mpc[j]:.3f}",
-            f"{ident.mpd_deg[j]:.1f}", f"{ident.shape_pct[j]:.2f}", len(ident.stabilization.columns[c]),
+            j + 1, f"{f:.4f}", f"{ident.frequency_std_hz[j]:.2g}", f"{ident.frequency_pct[j]:.2g}",
+            f"{100 * ident.damping[j]:.3f}", f"{100 * ident.damping_std[j]:.2g}", f"{ident.mpc[j]:.3f}",
+            f"{ident.mpd_deg[j]:.1f}", f"{ident.shape_pct[j]:.2g}", len(ident.stabilization.columns[c]),
         ])
     title = (f"{len(rows)} modes identified in {ident.band_hz[0]:g}-{ident.band_hz[1]:g} Hz from {ident.source}; "
              f"+-frequency_pct is a {100 * INTERVAL_COVERAGE:.0f} % interval")
