@@ -14,8 +14,9 @@ Jacobian, BIT 15, 1975) started from the LSCF poles, so that the poles are the
 least-squares (for white noise, maximum-likelihood) estimates given the data.
 
 The covariance is the linearized one of a least-squares estimate in its
-sandwich form, $(J^T J)^{-1} J^T \mathrm{diag}(r^2) J (J^T J)^{-1}$ (White,
-Econometrica 48, 1980), which needs no model of how the noise varies along
+sandwich form, $(J^T J)^{-1} J^T \mathrm{diag}(r^2/(1-h)^2) J (J^T J)^{-1}$
+with the leverages $h$ (White, Econometrica 48, 1980; HC3 of MacKinnon &
+White, J. Econom. 29, 1985), which needs no model of how the noise varies along
 the lines; rows are first weighted by $1/s_k$, their noise level estimated
 from the residual, so that sensors of different noise levels count as they
 should. The poles' block uses the projected Jacobians $\tilde J_k$, whose
@@ -116,6 +117,10 @@ class _LeastSquares:
         X = self.Bs * r[:, None]
         A = self._solve(X.T @ X)
         return self._solve(A.T) / np.outer(self.norms, self.norms)
+
+    def leverage(self):
+        """`(2 line,)` diagonal of the hat matrix `B (B^T B)^{-1} B^T`."""
+        return np.einsum("ij,ji->i", self.Bs, self._solve(self.Bs.T))
 
     def gram_inverse(self):
         """`(B^T B)^{-1}` of the unscaled basis."""
@@ -235,19 +240,24 @@ def fit_pole_residue(freq_hz, H, poles0, coherence=None) -> PoleResidueFit:
         s_row = np.sqrt(np.sum(np.abs(resid * W) ** 2, axis=1) / dof)
         W = W / np.maximum(s_row, 1e-300)[:, None]
     cost, resid, Jt, raw, B, theta, qs = _reduced(poles, w, H, W)
-    # Sandwich (heteroscedasticity-consistent) covariance, White, Econometrica 48,
-    # 1980: it equals s^2 (J^T J)^{-1} for white noise, and stays honest when
-    # the noise varies along the lines (noise proportional to |H| at the peaks,
-    # no coherence to say so), where s^2 (J^T J)^{-1} was ten times too small.
-    r_w = [_real(resid[k] * W[k]) for k in range(rows)]
-    correction = rows * 2 * n / (rows * dof - 2 * m)
+    # Sandwich (heteroscedasticity-consistent) covariance with the HC3 leverage
+    # correction (White, Econometrica 48, 1980; MacKinnon & White, J. Econom.
+    # 29, 1985): it stays honest when the noise varies along the lines (noise
+    # proportional to |H|, no coherence to say so), where s^2 (J^T J)^{-1} was
+    # ten times too small; the leverage matters at a sharp peak, a few lines
+    # wide, that fixes a lightly damped pole. The hat matrix of [B, J] is
+    # P_B + P_Jt since Jt is orthogonal to B.
     F_inv = np.linalg.pinv(sum(Jt[k].T @ Jt[k] for k in range(rows)))
+    r_w = []
+    for k, (ls, _) in enumerate(qs):
+        h = ls.leverage() + np.einsum("ij,jk,ik->i", Jt[k], F_inv, Jt[k])
+        r_w.append(_real(resid[k] * W[k]) / np.maximum(1.0 - h, 0.05))
     meat = sum((Jt[k] * r_w[k][:, None]).T @ (Jt[k] * r_w[k][:, None]) for k in range(rows))
-    pole_cov = correction * F_inv @ meat @ F_inv
+    pole_cov = F_inv @ meat @ F_inv
     res_cov = np.empty((rows, 2 * m, 2 * m))
     for k, (ls, c) in enumerate(qs):
         # Row k's weighted basis is c times ls's basis.
-        lin = correction * ls.sandwich(r_w[k] / c)
+        lin = ls.sandwich(r_w[k] / c)
         G = ls.coefficients(raw[k] / c)  # d theta_k / d poles, up to sign
         full = lin + G @ pole_cov @ G.T
         res_cov[k] = full[:2 * m, :2 * m]

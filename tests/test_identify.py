@@ -171,3 +171,11 @@ def test_stated_interval_covers_as_stated():
     # 150 intervals: binomial standard deviation 0.023 around the nominal 0.917.
     assert abs(coverage - INTERVAL_COVERAGE) <= 0.09, coverage
     assert 0.7 <= float(np.std(z)) <= 1.3
+    # Unkind: noise of 2 % of |H| on every line (largest at the peaks), no coherence to say so.
+    z = []
+    for seed in range(20):
+        rng = np.random.default_rng(100 + seed)
+        h = h0 * (1 + 0.02 * (rng.normal(size=h0.shape) + 1j * rng.normal(size=h0.shape)) / np.sqrt(2))
+        ident = identify(MeasuredFRF(f, h, [(k + 1, "uy") for k in range(4)], [(1, "uy")]), (5.0, 190.0), max_order=24)
+        z.append((ident.frequencies_hz - fr) / ident.frequency_std_hz)
+    assert float(np.max(np.std(z, axis=0))) <= 1.6
