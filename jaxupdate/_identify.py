@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 
@@ -287,8 +286,3 @@ def _weak_excitation(frf: MeasuredFRF, fit: PoleResidueFit, f: np.ndarray, notes
         if dps and len(weak) == len(dps):
             notes.append(f"mode at {f[j]:.2f} Hz: driving-point residue within the noise (a node at the driving point?)")
 
-
-def check_identified(modes: IdentifiedModes) -> None:
-    """Raise the user's warnings as Python warnings (the CLI prints them)."""
-    for line in modes.warnings:
-        warnings.warn(line, UserWarning, stacklevel=2)

@@ -50,7 +50,7 @@ def test_frequencies_within_stated_interval_and_shapes_mac(portal_case):
     spec, frf, md, ident, damping = portal_case
     f_true = md.elastic_frequencies_hz[:4]  # 5.8, 22.7, 43.3, 49.6 Hz in 1-70 Hz; the next is 94 Hz
     assert ident.frequencies_hz.size == 4, ident.frequencies_hz
-    rows = [md_row for md_row in (spec_index(spec, s) for s in frf.sensors)]
+    rows = [spec_index(spec, s) for s in frf.sensors]
     for j, k in enumerate(_paired(ident, f_true)):
         assert k is not None
         half = ident.frequencies_hz[k] * ident.frequency_pct[k] / 100
