@@ -109,6 +109,10 @@ def test_mode_with_node_at_driving_point_is_missing_not_invented():
     found = _paired(ident, [f[0], f[2]], tol=0.01)
     assert None not in found
     assert ident.frequencies_hz.size == 2
+    assert not ident.warnings
+    # Asked for by name, the unseen mode is refused, not fitted to noise.
+    with pytest.raises(InputError, match=r"--pick\[0\]: no stable pole within 2 % of 288"):
+        identify(frf, (20.0, 900.0), max_order=24, pick_hz=[float(f[1])])
 
 
 def test_pick_takes_the_named_poles_and_refuses_where_none_is(portal_case):
