@@ -197,8 +197,12 @@ def _hold_out(text):
         raise argparse.ArgumentTypeError(f"expected a comma list of test mode numbers or 'none', got {text!r}") from None
 
 
+_QUIET = {"on": False}
+
+
 def _progress(msg: str) -> None:
-    print(f"jaxupdate: {msg} ...", file=sys.stderr, flush=True)
+    if not _QUIET["on"]:
+        print(f"jaxupdate: {msg} ...", file=sys.stderr, flush=True)
 
 
 def cmd_localize(args) -> int:
@@ -348,6 +352,7 @@ def cmd_example(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxupdate", description="Finite-element model updating in JAX.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    parser.add_argument("--quiet", action="store_true", help="no stage lines and no progress bar on stderr")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of a model")
@@ -411,10 +416,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from ._config import enable_x64
+    from ._config import enable_compilation_cache, enable_x64
+    from ._progress import show_progress
 
     enable_x64()
-    with warnings.catch_warnings(record=True) as caught:
+    enable_compilation_cache()
+    _QUIET["on"] = args.quiet
+    with warnings.catch_warnings(record=True) as caught, show_progress(not args.quiet):
         warnings.simplefilter("always")
         try:
             code = args.func(args)

@@ -49,6 +49,7 @@ import numpy as np
 import optimistix as optx
 
 from ._affine import AffineModel
+from ._progress import report_fit
 from ._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
 from ._model import LoadedModel
 from ._measured import MeasuredModes
@@ -312,6 +313,7 @@ def fit_parameters(
     if last_worse or outer == 0:  # (no pass at all: max_outer = 0)
         _, theta, p_now = best
         pairs, macs = problem.pair(p_now)
+    report_fit("fit", k)
     if last_worse:
         converged = False
         message += " (kept the best state: the last pass, after the modes re-paired, ended worse than an earlier state)"
@@ -379,6 +381,7 @@ def screening_fit(
     chi = float(np.sum(np.asarray(_fit_residual_jit(theta, args)) ** 2)) if np.all(np.isfinite(theta)) else np.inf
     if not (np.isfinite(chi) and chi <= chi0):
         theta, chi = theta0, chi0  # never worse than the start
+    report_fit("screening", slots.k)
     return chi, slots.p(theta)
 
 
