@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import InputError, NumericalError
+from ._output import fmt, json_safe
 from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
 from ._tables import table
 
@@ -44,7 +45,9 @@ def _fraction(text: str) -> float:
 def _write_json(path, data, inputs) -> None:
     from .io._atomic import atomic_write_text
 
-    atomic_write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n", inputs)
+    # A non-finite number that reached this far is written as null with the
+    # reason beside it (`_output.json_safe`), never the end of the run.
+    atomic_write_text(path, json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n", inputs)
 
 
 def _check_output(path, inputs) -> None:
@@ -89,12 +92,12 @@ def _print_correlation(corr, measured) -> None:
     rows = [
         [
             f"{r['test']}-{r['model']}",
-            f"{r['f_test_hz']:.2f}",
-            f"{r['f_model_hz']:.2f}",
-            f"{r['frequency_error_pct']:+.2f}",
-            f"{r['mac']:.4f}",
-            f"{r['shape_error_pct']:.2f}",
-            f"{r['shape_norm_error_pct']:.2f}",
+            fmt(r["f_test_hz"], ".2f"),
+            fmt(r["f_model_hz"], ".2f"),
+            fmt(r["frequency_error_pct"], "+.2f"),
+            fmt(r["mac"], ".4f"),
+            fmt(r["shape_error_pct"], ".2f"),
+            fmt(r["shape_norm_error_pct"], ".2f"),
         ]
         for r in corr.pairs
     ]
@@ -110,8 +113,8 @@ def _print_correlation(corr, measured) -> None:
     if corr.pairs:
         worst = max(corr.pairs, key=lambda r: abs(r["frequency_error_pct"]))
         print(
-            f"largest frequency error {abs(worst['frequency_error_pct']):.2f} % (pair {worst['test']}-{worst['model']}), "
-            f"smallest MAC {min(r['mac'] for r in corr.pairs):.4f}"
+            f"largest frequency error {fmt(abs(worst['frequency_error_pct']), '.2f')} % (pair {worst['test']}-{worst['model']}), "
+            f"smallest MAC {fmt(min(r['mac'] for r in corr.pairs), '.4f')}"
         )
 
 
@@ -236,10 +239,14 @@ def _print_update(result, measured) -> None:
     if loc is not None:
         print(loc.format_table())
         print()
-    rows = [[r["name"], f"{r['value']:.6g}", f"{r['std']:.3g}", r["unit"]] for r in result.selected()]
+    rows = [[r["name"], fmt(r["value"], ".6g"), fmt(r["std"], ".3g"), r["unit"]] for r in result.selected()]
     c = result.correction
     print(table(["parameter", "value", "std", "unit"], rows,
                 title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))
+    if c.rank is not None:
+        print(f"whitened Jacobian: rank {c.rank} of {len(c.names)}, condition number {fmt(c.condition, '.3g')}")
+    for w in c.warnings:
+        print(f"warning: {w}")
     print()
     before = {r["test"]: r for r in result.before.pairs}
     trows = []
@@ -248,9 +255,9 @@ def _print_update(result, measured) -> None:
         trows.append([
             f"{r['test']}-{r['model']}",
             "held out" if r["test"] in result.held_out else ("used" if r["test"] in result.used else "not in fit"),
-            f"{r['f_test_hz']:.2f}",
-            f"{b['frequency_error_pct']:+.2f}" if b else "-", f"{r['frequency_error_pct']:+.3f}",
-            f"{b['mac']:.4f}" if b else "-", f"{r['mac']:.4f}",
+            fmt(r["f_test_hz"], ".2f"),
+            fmt(b["frequency_error_pct"], "+.2f") if b else "-", fmt(r["frequency_error_pct"], "+.3f"),
+            fmt(b["mac"], ".4f") if b else "-", fmt(r["mac"], ".4f"),
         ])
     print(table(["test-model", "use", "f test Hz", "err before %", "err after %", "MAC before", "MAC after"], trows,
                 title="correlation before and after updating"))
@@ -260,9 +267,10 @@ def _print_update(result, measured) -> None:
     for group in ("used", "held_out"):
         a = g[f"after_{group}"]
         if a["n_pairs"]:
+            b = g["before_" + group]
             print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
-                  f"{g['before_' + group]['max_abs_frequency_error_pct']:.2f} % -> {a['max_abs_frequency_error_pct']:.3f} %, "
-                  f"smallest MAC {g['before_' + group]['min_mac']:.4f} -> {a['min_mac']:.4f}")
+                  f"{fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> {fmt(a['max_abs_frequency_error_pct'], '.3f')} %, "
+                  f"smallest MAC {fmt(b['min_mac'], '.4f')} -> {fmt(a['min_mac'], '.4f')}")
 
 
 def cmd_example(args) -> int:

@@ -28,7 +28,9 @@ mode swap during the correction is followed.
 **Uncertainty:** with whitened residuals `r(theta)` and `J = dr/dtheta` at
 the solution, `cov(theta) = (J^T J)^{-1}` and `cov(p) = D cov(theta) D`,
 `D = dp/dtheta` (Friswell & Mottershead 1995, ch. 7; the Gauss-Newton
-approximation of the inverse Hessian of `chi^2 / 2`).
+approximation of the inverse Hessian of `chi^2 / 2`), computed from the SVD
+of `J` (never `J^T J`), with its rank, its condition number and the
+combinations the data cannot see (`_uncertainty`).
 
 References: the reference paper's "Parametric updating" section; Levenberg
 (1944), Marquardt (1963); Friswell & Mottershead, *Finite Element Model
@@ -50,6 +52,8 @@ import optimistix as optx
 from ._affine import AffineModel
 from ._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
 from ._model import LoadedModel
+from ._output import finite_or_note
+from ._uncertainty import parameter_uncertainty
 from ._measured import MeasuredModes
 
 
@@ -135,17 +139,40 @@ class CorrectionResult:
     pairs: object
     pairs_index: np.ndarray
     time_s: float
+    rank: int | None = None
+    condition: float = float("nan")
+    unidentifiable: tuple[str, ...] = ()
+    std_reasons: tuple[str | None, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+    def selected(self) -> list[dict]:
+        """Per parameter: name, value, std; a std that is not determined is `None` with `std_note` saying why."""
+        reasons = self.std_reasons or (None,) * len(self.names)
+        return [
+            {"name": n, **finite_or_note("value", v), **finite_or_note("std", s, why)}
+            for n, v, s, why in zip(self.names, self.values, self.std, reasons)
+        ]
+
+    def identifiability(self) -> dict:
+        """Rank and condition of the whitened Jacobian, the combinations the data cannot see, the warnings."""
+        return {
+            "rank": self.rank,
+            "n_parameters": len(self.names),
+            **finite_or_note("condition", self.condition, "infinite: the Jacobian is rank deficient"
+                             if self.condition == np.inf else "not determined: the Jacobian is not finite"),
+            "unidentifiable": list(self.unidentifiable),
+            "warnings": list(self.warnings),
+        }
 
     def to_json(self) -> dict:
         return {
-            "selected": [
-                {"name": n, "value": float(v), "std": float(s)} for n, v, s in zip(self.names, self.values, self.std)
-            ],
-            "chi2": self.chi2,
-            "chi2_start": self.chi2_start,
+            "selected": self.selected(),
+            **finite_or_note("chi2", self.chi2, "not determined: the residual is not finite"),
+            **finite_or_note("chi2_start", self.chi2_start, "not determined: the residual is not finite"),
             "dof": self.dof,
             "iterations": self.iterations,
             "converged": self.converged,
+            "identifiability": self.identifiability(),
             "pairs": self.pairs.to_json(),
         }
 
@@ -269,21 +296,15 @@ def fit_parameters(
     J = J[:, :k]
     th = np.asarray(theta)[:k]
     D = np.where(codes == PLAIN, 1.0, np.where(codes == RELATIVE, np.exp(th), refs * np.exp(th)))
-    finite = bool(np.all(np.isfinite(J)))
-    if not finite:
-        # A paired mode in a cluster of close eigenvalues: its shape derivative
-        # does not exist; the covariance is then unknown, not a number.
-        cov_t = np.full((k, k), np.nan)
+    unc = parameter_uncertainty(J, D, names)
+    if unc.rank is None:
         converged = False
         message += " (Jacobian not finite at the solution: a paired mode is in a cluster)"
-    else:
-        cov_t = np.linalg.pinv(J.T @ J)
-    cov = D[:, None] * cov_t * D[None, :]
     return CorrectionResult(
         names=names,
         values=p_now[idx],
-        std=np.sqrt(np.abs(np.diag(cov))),
-        covariance=cov,
+        std=unc.std,
+        covariance=unc.covariance,
         p=p_now,
         chi2=float(r @ r),
         chi2_start=float(chi2_start),
@@ -295,6 +316,11 @@ def fit_parameters(
         pairs=pair_info(problem, pairs, macs),
         pairs_index=np.asarray(pairs),
         time_s=time.perf_counter() - t0,
+        rank=unc.rank,
+        condition=unc.condition,
+        unidentifiable=unc.unidentifiable,
+        std_reasons=unc.reasons,
+        warnings=unc.warnings,
     )
 
 

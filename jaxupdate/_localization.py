@@ -38,6 +38,7 @@ from ._errors import InputError
 from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
 from ._tables import table
 from ._model import LoadedModel
+from ._output import finite_or_note, fmt
 from ._measured import MeasuredModes
 
 METHODS = ("stepwise", "subspace", "fuzzy")
@@ -102,7 +103,8 @@ class LocalizationResult:
         for k, (n, v) in enumerate(zip(self.selected, self.values)):
             row = {"name": n, "value": float(v)}
             if self.std is not None:
-                row["std"] = float(self.std[k])
+                why = self.correction.std_reasons[k] if self.correction is not None and self.correction.std_reasons else None
+                row.update(finite_or_note("std", self.std[k], why))
             sel.append(row)
         out = {
             "selected": sel,
@@ -126,10 +128,10 @@ class LocalizationResult:
         rows = []
         for k, (n, v) in enumerate(zip(self.selected, self.values)):
             c = self.path[k + off] if k + off < len(self.path) else float("nan")
-            row = [k + 1, n, f"{v:.6g}"]
+            row = [k + 1, n, fmt(v, ".6g")]
             if self.std is not None:
-                row.append(f"{self.std[k]:.3g}")
-            row.append(f"{c:.6g}")
+                row.append(fmt(self.std[k], ".3g"))
+            row.append(fmt(c, ".6g"))
             rows.append(row)
         headers = ["step", "parameter", "value"] + (["std"] if self.std is not None else []) + [crit]
         lines = [table(headers, rows, title=f"localization ({self.method})")]
@@ -640,6 +642,8 @@ def localize(
         details.update({"rule_selected": rule["selected"], "rule_p": rule["p"]})
     if fit is not None and not fit.converged:
         warns.append(f"the final fit did not converge ({fit.result})")
+    if fit is not None:
+        warns += list(fit.warnings)  # rank deficiency, ill-conditioning of the final fit
     return LocalizationResult(
         method=method, selected=tuple(sel), values=fit.values if fit is not None else np.zeros(0),
         criterion="chi2", path=path, stop_reason=reason, warnings=tuple(warns), collinear_groups=groups,

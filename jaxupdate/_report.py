@@ -18,6 +18,7 @@ import numpy as np
 
 from . import _plots
 from ._errors import InputError
+from ._output import fmt as _fmt
 
 
 @dataclasses.dataclass
@@ -54,7 +55,11 @@ def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
         cells = []
         for key, _, fmt in columns:
             v = r.get(key, "")
-            cells.append(f"<td>{html.escape(format(v, fmt) if isinstance(v, (int, float)) and fmt else str(v))}</td>")
+            if fmt and (v is None or isinstance(v, (int, float))):
+                text = _fmt(v, fmt)  # None, NaN, inf: "not determined"
+            else:
+                text = str(v)
+            cells.append(f"<td>{html.escape(text)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
 
@@ -145,7 +150,8 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
         parts += [f"<p>{html.escape(line)}</p>" for line in data.summary]
         if data.selected:
             parts.append("<h2>Identified parameters</h2>")
-            parts.append(_table(data.selected, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"), ("unit", "unit", "")]))
+            parts.append(_table(data.selected, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"), ("unit", "unit", ""),
+                                                 ("std_note", "note", "")]))
         parts.append("<h2>Correlation before updating</h2>" + _table(_pairs(data.before_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         parts.append("<h2>Correlation after updating</h2>" + _table(_pairs(data.after_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         for file, heading, caption in figs:

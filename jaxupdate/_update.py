@@ -25,6 +25,7 @@ from ._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
 from ._workflow import Correlation, correlate
 from ._model import LoadedModel
+from ._output import fmt, is_finite_number
 from ._measured import MeasuredModes
 
 
@@ -51,11 +52,7 @@ class UpdateResult:
     time_s: float
 
     def selected(self) -> list[dict]:
-        c = self.correction
-        return [
-            {"name": n, "value": float(v), "std": float(s), "unit": unit_of(n)}
-            for n, v, s in zip(c.names, c.values, c.std)
-        ]
+        return [{**r, "unit": unit_of(r["name"])} for r in self.correction.selected()]
 
     def gain(self) -> dict:
         """Largest |frequency error| and smallest MAC, before and after, on used and held-out modes."""
@@ -63,10 +60,14 @@ class UpdateResult:
         for when, corr in (("before", self.before), ("after", self.after)):
             for group, modes in (("used", self.used), ("held_out", self.held_out)):
                 rows = [r for r in corr.pairs if r["test"] in modes]
+                errs = [abs(r["frequency_error_pct"]) for r in rows]
+                macs = [r["mac"] for r in rows]
+                # A NaN in max/min would depend on its place in the list: any
+                # non-finite entry makes the summary not determined.
                 out[f"{when}_{group}"] = {
                     "n_pairs": len(rows),
-                    "max_abs_frequency_error_pct": max((abs(r["frequency_error_pct"]) for r in rows), default=None),
-                    "min_mac": min((r["mac"] for r in rows), default=None),
+                    "max_abs_frequency_error_pct": max(errs) if errs and all(map(is_finite_number, errs)) else None,
+                    "min_mac": min(macs) if macs and all(map(is_finite_number, macs)) else None,
                 }
         return out
 
@@ -236,12 +237,18 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     if loc is not None:
         summary.append(f"Selection stopped: {loc.stop_reason}.")
         summary += [f"Warning: {w}" for w in loc.warnings]
+    c = result.correction
+    if c.rank is not None:
+        summary.append(f"Identifiability: the whitened Jacobian has rank {c.rank} of {len(c.names)}, "
+                       f"condition number {fmt(c.condition, '.3g')}.")
+    summary += [f"Warning: {w}" for w in c.warnings]
     for group in ("used", "held_out"):
         b, a = g[f"before_{group}"], g[f"after_{group}"]
         if b["n_pairs"] and a["n_pairs"]:
             summary.append(
-                f"{group.replace('_', ' ')} modes: largest frequency error {b['max_abs_frequency_error_pct']:.2f} % -> "
-                f"{a['max_abs_frequency_error_pct']:.2f} %, smallest MAC {b['min_mac']:.4f} -> {a['min_mac']:.4f}."
+                f"{group.replace('_', ' ')} modes: largest frequency error {fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> "
+                f"{fmt(a['max_abs_frequency_error_pct'], '.2f')} %, smallest MAC {fmt(b['min_mac'], '.4f')} -> "
+                f"{fmt(a['min_mac'], '.4f')}."
             )
     return ReportData(
         title=f"jaxupdate: {result.model.source}",
