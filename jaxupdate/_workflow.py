@@ -7,13 +7,14 @@ import warnings
 
 import numpy as np
 
-from ._checks import looks_like_rad_per_s, rad_per_s_message
+from ._checks import unit_slip_message
+from ._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._correlation import comac, correlation_table, mac, pair_modes
 from ._modal import Modes, modal_analysis
 from ._model import LoadedModel, sensor_rows
 from ._measured import MeasuredModes
 
-DEFAULT_MAC_THRESHOLD = 0.5
+DEFAULT_MAC_THRESHOLD = MAC_THRESHOLD
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,16 +55,17 @@ def correlate(
 ) -> Correlation:
     """Pair the model's elastic modes with the measured ones and compute the correlation.
 
-    By default the model gives `n_test + 6` elastic modes to pair from (all when
+    By default the model gives `n_test + EXTRA_MODES` (6) elastic modes to pair from (all when
     it has fewer), so that swapped and missing modes find their partner.
     """
     rows = sensor_rows(model.affine, measured.sensors, measured.source, model.source)
-    count = measured.n_modes + 6 if n_model_modes is None else int(n_model_modes)
+    count = measured.n_modes + EXTRA_MODES if n_model_modes is None else int(n_model_modes)
     modes = modal_analysis(model.affine, p, count=count)
     phi_model = modes.elastic_shapes[rows]
     f_model = modes.elastic_frequencies_hz
-    if looks_like_rad_per_s(measured.frequencies_hz, f_model):
-        warnings.warn(rad_per_s_message(measured.source), UserWarning, stacklevel=2)
+    slip = unit_slip_message(measured.frequencies_hz, f_model, measured.source)
+    if slip:
+        warnings.warn(slip, UserWarning, stacklevel=2)
     pairing = pair_modes(measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold)
     pairs = correlation_table(measured.shapes, phi_model, measured.frequencies_hz, f_model, pairing)
     if pairing.n_pairs:

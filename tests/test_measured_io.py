@@ -327,13 +327,13 @@ def test_uff_translations_only_and_sensor_selection(tmp_path):
         read_modes(p, sensors=[(8, "uy")])
 
 
-def _pyuff_normal_modes(path, node_lists, freqs, shapes, data_ch=2, analysis_type=2):
+def _pyuff_normal_modes(path, node_lists, freqs, shapes, data_ch=2, analysis_type=2, spec_data_type=8):
     """Write dataset 55 records with pyuff directly, as other tools would."""
     uff = pyuff.UFF(str(path))
     for j, (nodes, f, s) in enumerate(zip(node_lists, freqs, shapes)):
         kw = {f"r{c + 1}": np.asarray(s[c], dtype=float) for c in range(len(s))}
         dset = pyuff.prepare_55(
-            model_type=1, analysis_type=analysis_type, data_ch=data_ch, spec_data_type=8, data_type=2,
+            model_type=1, analysis_type=analysis_type, data_ch=data_ch, spec_data_type=spec_data_type, data_type=2,
             n_data_per_node=len(s), node_nums=np.asarray(nodes), load_case=1, mode_n=j + 1,
             modal_m=0, freq=float(f), modal_damp_vis=0.0, modal_damp_his=0.0, **kw,
         )
@@ -435,3 +435,24 @@ def test_uff_write_refuses_dofs_it_cannot_hold(tmp_path):
     with pytest.raises(InputError, match=r"m.uff: sensors\[0\]: .*only ux, uy, uz, rx, ry, rz"):
         write_modes_uff(d, tmp_path / "m.uff")
     assert _files(tmp_path) == []
+
+
+@pytest.mark.parametrize("spec_type, outcome", [(2, "stress"), (3, "strain"), (5, "temperature"), (8, None),
+                                                (12, None), (0, "warn")])
+def test_uff_of_a_non_displacement_data_type_is_refused(tmp_path, spec_type, outcome):
+    # Dataset 55 record 6: a stress or strain field at the nodes is no mode shape;
+    # velocity and acceleration of a normal mode are (up to scale and sign).
+    p = tmp_path / f"type{spec_type}.uff"
+    r = ([1.0, 0.5], [0.0, 0.2], [0.0, 0.0])
+    _pyuff_normal_modes(p, [[1, 2], [1, 2]], [1.0, 2.0], [r, r], spec_data_type=spec_type)
+    if outcome in (None, "warn"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            d = read_modes_uff(p)
+        np.testing.assert_allclose(d.shapes[:, 0], [1.0, 0.5, 0.2])
+        said = [str(w.message) for w in caught if "read as displacement" in str(w.message)]
+        assert len(said) == (1 if outcome == "warn" else 0)
+        assert not said or p.name in said[0]
+    else:
+        with pytest.raises(InputError, match=rf"{p.name}: dataset\[0\].spec_data_type: .*{outcome}.* is not a mode shape"):
+            read_modes_uff(p)

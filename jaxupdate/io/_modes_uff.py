@@ -27,6 +27,20 @@ from ._modes_json import FORMAT
 #: Dataset 55 components r1..r6 and the DOF names they carry.
 UFF_DOFS: tuple[str, ...] = ("ux", "uy", "uz", "rx", "ry", "rz")
 
+#: Dataset 55 record 6, specific data type: the ones whose values at the
+#: nodes are a normal mode's shape up to a scale and a sign (velocity and
+#: acceleration of a normal mode are its displacement times i omega and
+#: -omega^2); "unknown" and "general" are read as displacement with a warning;
+#: every other type (stress, strain, force, temperature, ...) is refused.
+SHAPE_SPEC_TYPES = (8, 11, 12)
+UNKNOWN_SPEC_TYPES = (0, 1)
+SPEC_TYPE_NAMES = {
+    0: "unknown", 1: "general", 2: "stress", 3: "strain", 4: "element force", 5: "temperature", 6: "heat flux",
+    7: "strain energy", 8: "displacement", 9: "reaction force", 10: "kinetic energy", 11: "velocity",
+    12: "acceleration", 13: "strain energy density", 14: "kinetic energy density", 15: "hydrostatic pressure",
+    16: "heat gradient", 17: "code check value", 18: "coefficient of pressure",
+}
+
 _UNC_LINE = re.compile(r"uncertainty\s+frequency_pct=(\S+)\s+shape_pct=(\S+)")
 
 
@@ -126,6 +140,7 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
     freqs: list[float] = []
     columns: list[np.ndarray] = []
     unc = {}
+    assumed = False
     for i, d in zip(where, dsets):
         here = f"dataset[{i}]"
         try:
@@ -139,6 +154,25 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
             fail(f"dataset 55 of analysis type {analysis}; only normal modes (analysis type 2) are read", here)
         if data_type != 2:
             fail("complex mode shapes (data type 5); only real normal modes are read", here)
+        try:
+            spec_type = int(d.get("spec_data_type", 8))
+        except (TypeError, ValueError, OverflowError):
+            fail(f"specific data type is not an integer: {str(d.get('spec_data_type'))[:40]!r}", f"{here}.spec_data_type")
+        if spec_type in UNKNOWN_SPEC_TYPES:
+            if not assumed:
+                warnings.warn(
+                    f"{src}: {here}.spec_data_type: specific data type {spec_type} ({SPEC_TYPE_NAMES[spec_type]}); "
+                    "the values are read as displacement mode shapes",
+                    UserWarning,
+                    stacklevel=2,
+                )
+            assumed = True
+        elif spec_type not in SHAPE_SPEC_TYPES:
+            fail(
+                f"specific data type {spec_type} ({SPEC_TYPE_NAMES.get(spec_type, 'not a known type')}) is not a mode "
+                "shape; expected displacement (8), velocity (11) or acceleration (12)",
+                f"{here}.spec_data_type",
+            )
         if len(set(node_nums)) != len(node_nums):
             fail("a node appears twice", f"{here}.node_nums")
         if any(n <= 0 for n in node_nums):
