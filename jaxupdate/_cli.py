@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._errors import InputError, NumericalError
 from ._output import fmt, json_safe
 from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
@@ -42,6 +43,26 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _open_fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text[:60]!r}") from None
+    if not 0.0 < value < 1.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text[:60]!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text[:60]!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text[:60]!r}")
+    return value
+
+
 def _write_json(path, data, inputs) -> None:
     from .io._atomic import atomic_write_text
 
@@ -50,16 +71,19 @@ def _write_json(path, data, inputs) -> None:
     atomic_write_text(path, json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n", inputs)
 
 
-def _check_output(path, inputs) -> None:
-    """Refuse a bad output path before any work is done."""
+def _check_output(path, inputs, option: str = "--json") -> None:
+    """Refuse a bad output path before any work is done (the refusal names `option`)."""
     if path is None:
         return
     from .io._atomic import check_not_input
 
-    check_not_input(path, inputs)
+    try:
+        check_not_input(path, inputs)
+    except InputError as exc:
+        raise InputError(exc.message, source=exc.source, field=option) from None
     folder = Path(path).parent
     if str(folder) and not folder.is_dir():
-        raise InputError("folder does not exist", source=str(path), field="--json")
+        raise InputError(f"folder {folder} does not exist", source=str(path), field=option)
 
 
 def cmd_modes(args) -> int:
@@ -135,7 +159,14 @@ def cmd_correlate(args) -> int:
 
 
 def _kinds(text):
-    return None if text is None else [k.strip() for k in text.split(",") if k.strip()]
+    if text is None:
+        return None
+    kinds = [k.strip() for k in text.split(",") if k.strip()]
+    if not kinds:
+        # An empty list is no request for the defaults: say so instead of guessing.
+        raise InputError(f"expected a comma list of parameter kinds, got {text[:60]!r}", source="argument",
+                         field="--params")
+    return kinds
 
 
 def _hold_out(text):
@@ -171,7 +202,7 @@ def cmd_localize(args) -> int:
 
 
 def _check_updated_path(path, model_path, inputs) -> None:
-    _check_output(path, inputs)
+    _check_output(path, inputs, "--out")
     frame = Path(model_path).suffix.lower() in (".toml", ".json")
     ok = (".toml", ".json") if frame else (".npz", ".mat")
     if Path(path).suffix.lower() not in ok:
@@ -312,8 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("correlate", help="pair model and measured modes: frequency error and MAC per pair")
     p.add_argument("model")
     p.add_argument("measured", help="modes file (.json) or Universal File (.uff/.unv, dataset 55)")
-    p.add_argument("--mac-threshold", type=_fraction, default=0.5, help="smallest MAC of a pair (default 0.5)")
-    p.add_argument("--model-modes", type=_positive_int, default=None, help="model modes to pair from (default: test modes + 6)")
+    p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD, help=f"smallest MAC of a pair (default {MAC_THRESHOLD:g})")
+    p.add_argument("--model-modes", type=_positive_int, default=None, help=f"model modes to pair from (default: test modes + {EXTRA_MODES})")
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=cmd_correlate)
 
@@ -323,9 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--method", choices=["stepwise", "subspace", "fuzzy"], default="stepwise",
                        help="stepwise (default: nonlinear refits, chi-square stop), subspace (the paper's traditional), fuzzy (the paper's)")
         p.add_argument("--params", metavar="KINDS", help="candidate kinds: comma list of EA, EI, rhoA, A, mass, spring (default EA,EI,rhoA,mass,spring)")
-        p.add_argument("--tol", type=float, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
+        p.add_argument("--tol", type=_open_fraction, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
         p.add_argument("--max-params", type=_positive_int, default=None)
-        p.add_argument("--mac-threshold", type=_fraction, default=0.5)
+        p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD)
         p.add_argument("--json", metavar="FILE")
 
     p = sub.add_parser("localize", help="rank correction parameters")
@@ -344,7 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("example", help="write a bundled example's model and measured files")
     p.add_argument("name", choices=["garteur"])
     p.add_argument("dir")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_example)
     return parser
 
@@ -362,7 +393,8 @@ def main(argv=None) -> int:
         except InputError as exc:
             code = _fail(exc.one_line(), 2)
         except NumericalError as exc:
-            code = _fail(str(exc), 3)
+            model = getattr(args, "model", None)  # the model the numerics could not treat
+            code = _fail(f"{model}: {exc}" if model and not str(exc).startswith(str(model)) else str(exc), 3)
         except KeyboardInterrupt:
             code = _fail("interrupted", 130)
         except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback unless asked

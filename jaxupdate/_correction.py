@@ -50,6 +50,8 @@ import numpy as np
 import optimistix as optx
 
 from ._affine import AffineModel
+from ._arguments import count, fraction
+from ._constants import MAC_THRESHOLD
 from ._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
 from ._model import LoadedModel
 from ._output import finite_or_note
@@ -412,7 +414,7 @@ def correct(
     start=None,
     weighting: str = "uncertainty",
     bounds: bool = True,
-    mac_threshold: float = 0.5,
+    mac_threshold: float = MAC_THRESHOLD,
     max_steps: int = 100,
     max_outer: int = 5,
 ) -> CorrectionResult:
@@ -434,6 +436,8 @@ def correct(
 
     **Returns:** a `CorrectionResult`.
     """
+    mac_threshold = fraction(mac_threshold, "mac_threshold")
+    max_steps, max_outer = count(max_steps, "max_steps"), count(max_outer, "max_outer")
     affine = model.affine if isinstance(model, LoadedModel) else model
     source = model.source if isinstance(model, LoadedModel) else None
     problem = ModalProblem(affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source)

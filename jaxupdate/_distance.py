@@ -44,7 +44,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._affine import AffineModel
+from ._arguments import count, fraction
 from ._config import check_x64
+from ._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._correlation import modal_scale_factor, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
@@ -210,12 +212,14 @@ class ModalProblem:
         measured: MeasuredModes,
         *,
         weighting: str = "uncertainty",
-        mac_threshold: float = 0.5,
-        n_extra: int = 6,
+        mac_threshold: float = MAC_THRESHOLD,
+        n_extra: int = EXTRA_MODES,
         p0=None,
         model_source: str | None = None,
     ):
         check_x64("ModalProblem")
+        mac_threshold = fraction(mac_threshold, "mac_threshold")
+        n_extra = count(n_extra, "n_extra", minimum=0)
         self.model = model
         self.measured = measured
         self.weighting = weighting

@@ -40,3 +40,14 @@ class InputError(ValueError):
 
 class NumericalError(RuntimeError):
     """A model the numerics cannot treat: a mechanism, a non-positive-definite mass."""
+
+
+#: Longest quotation of a user's value in a refusal: enough to recognize it,
+#: short enough that the message stays one readable line.
+EXCERPT_CHARS = 60
+
+
+def excerpt(value, limit: int = EXCERPT_CHARS) -> str:
+    """`repr(value)`, cut to `limit` characters with `...` (a refusal quotes a value, not a whole document)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

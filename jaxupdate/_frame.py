@@ -13,7 +13,7 @@ import numbers
 from collections.abc import Mapping
 
 from ._dofs import FRAME2D_DOFS
-from ._errors import InputError
+from ._errors import InputError, excerpt
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,9 +73,9 @@ def _positive(value, source, field) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError, OverflowError):
-        raise InputError(f"expected a number, got {value!r}", source=source, field=field) from None
+        raise InputError(f"expected a number, got {excerpt(value)}", source=source, field=field) from None
     if isinstance(value, bool) or not math.isfinite(x):
-        raise InputError(f"expected a finite number, got {value!r}", source=source, field=field)
+        raise InputError(f"expected a finite number, got {excerpt(value)}", source=source, field=field)
     if x <= 0.0:
         raise InputError(f"must be positive, got {x:g}", source=source, field=field)
     return x
@@ -84,7 +84,7 @@ def _positive(value, source, field) -> float:
 def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
     """Check ranges and references; raise `InputError` naming the first bad field."""
     if spec.mass not in ("consistent", "lumped"):
-        raise InputError(f"must be 'consistent' or 'lumped', got {spec.mass!r}", source=source, field="mass")
+        raise InputError(f"must be 'consistent' or 'lumped', got {excerpt(spec.mass)}", source=source, field="mass")
     for name, mat in spec.materials.items():
         for key in ("E", "rho"):
             if key not in mat:
@@ -110,7 +110,7 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
     for k, (nid, x, y) in enumerate(spec.nodes):
         for c in (x, y):
             if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(c):
-                raise InputError(f"coordinate {c!r} is not a finite number", source=source, field=f"nodes[{k}]")
+                raise InputError(f"coordinate {excerpt(c)} is not a finite number", source=source, field=f"nodes[{k}]")
             if abs(c) > MAX_COORDINATE:
                 raise InputError(
                     f"coordinate {c:g} m is implausibly large (more than {MAX_COORDINATE:g} m; SI units are m)",

@@ -32,12 +32,14 @@ import numpy as np
 import scipy.stats
 
 from ._affine import AffineModel
+from ._arguments import count, fraction, open_fraction
 from ._correction import CorrectionResult, fit_parameters, screening_fit
 from ._distance import ModalProblem, param_kind
 from ._errors import InputError
 from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
 from ._tables import table
 from ._model import LoadedModel
+from ._constants import MAC_THRESHOLD
 from ._output import finite_or_note, fmt
 from ._measured import MeasuredModes
 
@@ -533,7 +535,7 @@ def localize(
     max_params: int | None = None,
     stop: bool = True,
     weighting: str | None = None,
-    mac_threshold: float = 0.5,
+    mac_threshold: float = MAC_THRESHOLD,
     n_alpha: int = 11,
     fuzzy_solver: str = "hull",
     fuzzy_variant: str = "symmetric",
@@ -569,7 +571,10 @@ def localize(
     t0 = time.perf_counter()
     if method not in METHODS:
         raise InputError(f"unknown method {method!r} (expected {', '.join(METHODS)})", source="argument", field="--method")
-    tol = DEFAULT_TOL[method] if tol is None else float(tol)
+    tol = DEFAULT_TOL[method] if tol is None else open_fraction(tol, "tol")
+    mac_threshold = fraction(mac_threshold, "mac_threshold")
+    max_params = None if max_params is None else count(max_params, "max_params")
+    shortlist, n_alpha = count(shortlist, "shortlist"), count(n_alpha, "n_alpha", minimum=2)
     affine, source = candidate_model(model, kinds)
     if affine.n_params == 0:
         raise InputError("the model has no correction parameters", source=source, field="--params")

@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ._dofs import FRAME2D_DOFS, dof_label
-from ._errors import InputError
+from ._errors import InputError, excerpt
 
 __all__ = ["MeasuredModes", "DEFAULT_FREQUENCY_PCT", "DEFAULT_SHAPE_PCT"]
 
@@ -102,14 +102,14 @@ class MeasuredModes:
         for k, entry in enumerate(sensors):
             field = f"sensors[{k}]"
             if isinstance(entry, (str, bytes)) or not hasattr(entry, "__len__") or len(entry) != 2:
-                fail(f"a sensor is a [node, dof] pair, got {entry!r}", field)
+                fail(f"a sensor is a [node, dof] pair, got {excerpt(entry)}", field)
             node, dof = entry[0], entry[1]
             if not _is_int(node) or int(node) <= 0:
-                fail(f"node must be a positive integer, got {node!r}", field)
+                fail(f"node must be a positive integer, got {excerpt(node)}", field)
             if not isinstance(dof, str) or not _DOF_NAME.match(dof):
                 fail(
                     f"dof must be a name of letters, digits and underscores "
-                    f"(e.g. {', '.join(FRAME2D_DOFS)}), got {dof!r}",
+                    f"(e.g. {', '.join(FRAME2D_DOFS)}), got {excerpt(dof)}",
                     field,
                 )
             key = (int(node), dof)
@@ -155,7 +155,7 @@ class MeasuredModes:
         for name in ("frequency_pct", "shape_pct"):
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(float(value)) or float(value) < 0.0:
-                fail(f"must be a finite number >= 0, got {value!r}", f"uncertainty.{name}")
+                fail(f"must be a finite number >= 0, got {excerpt(value)}", f"uncertainty.{name}")
             object.__setattr__(self, name, float(value))
 
     @staticmethod
@@ -224,7 +224,7 @@ class MeasuredModes:
             try:
                 key = (int(entry[0]), str(entry[1]))
             except (TypeError, ValueError, IndexError):
-                raise InputError(f"a sensor is a (node, dof) pair, got {entry!r}", source="argument",
+                raise InputError(f"a sensor is a (node, dof) pair, got {excerpt(entry)}", source="argument",
                                  field=f"sensors[{k}]") from None
             if key not in where:
                 raise InputError(f"sensor {list(key)!r} is not in the measured data", source=self.source,

@@ -20,6 +20,8 @@ import time
 
 import numpy as np
 
+from ._arguments import count, fraction, open_fraction
+from ._constants import MAC_THRESHOLD
 from ._correction import CorrectionResult, correct
 from ._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
@@ -132,7 +134,7 @@ def update(
     hold_out=None,
     tol: float | None = None,
     max_params: int | None = None,
-    mac_threshold: float = 0.5,
+    mac_threshold: float = MAC_THRESHOLD,
     progress=None,
 ) -> UpdateResult:
     """Localize and correct `model` against `measured`; correlate before and after.
@@ -151,6 +153,9 @@ def update(
     """
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
+    mac_threshold = fraction(mac_threshold, "mac_threshold")
+    tol = None if tol is None else open_fraction(tol, "tol")
+    max_params = None if max_params is None else count(max_params, "max_params")
     if select not in ("auto", "all"):
         raise InputError(f"expected 'auto' or 'all', got {select!r}", source="argument", field="--select")
     affine, _ = candidate_model(model, kinds)

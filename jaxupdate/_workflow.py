@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 
+from ._arguments import count, fraction
 from ._checks import unit_slip_message
 from ._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._correlation import comac, correlation_table, mac, pair_modes
@@ -55,12 +56,14 @@ def correlate(
 ) -> Correlation:
     """Pair the model's elastic modes with the measured ones and compute the correlation.
 
-    By default the model gives `n_test + EXTRA_MODES` (6) elastic modes to pair from (all when
-    it has fewer), so that swapped and missing modes find their partner.
+    By default the model gives `n_test + EXTRA_MODES` (6) elastic modes to pair
+    from (all when it has fewer), so that swapped and missing modes find their partner.
     """
+    mac_threshold = fraction(mac_threshold, "mac_threshold")
+    n_model_modes = None if n_model_modes is None else count(n_model_modes, "n_model_modes")
     rows = sensor_rows(model.affine, measured.sensors, measured.source, model.source)
-    count = measured.n_modes + EXTRA_MODES if n_model_modes is None else int(n_model_modes)
-    modes = modal_analysis(model.affine, p, count=count)
+    n_modes = measured.n_modes + EXTRA_MODES if n_model_modes is None else int(n_model_modes)
+    modes = modal_analysis(model.affine, p, count=n_modes)
     phi_model = modes.elastic_shapes[rows]
     f_model = modes.elastic_frequencies_hz
     slip = unit_slip_message(measured.frequencies_hz, f_model, measured.source)

@@ -16,7 +16,7 @@ from pathlib import Path
 import tomli_w
 
 from .._dofs import FRAME2D_DOFS
-from .._errors import InputError
+from .._errors import InputError, excerpt
 from .._frame import FrameSpec, validate
 from ._atomic import atomic_write_text
 
@@ -66,7 +66,7 @@ def _no_duplicates(pairs, src) -> dict:
 
 def _int_id(value, src, field) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-        raise InputError(f"expected a positive integer id, got {value!r}", source=src, field=field)
+        raise InputError(f"expected a positive integer id, got {excerpt(value)}", source=src, field=field)
     return int(value)
 
 
@@ -83,7 +83,7 @@ def _number(value, src, field) -> float:
 
 def _str(value, src, field) -> str:
     if not isinstance(value, str) or not value:
-        raise InputError(f"expected a non-empty string, got {value!r}", source=src, field=field)
+        raise InputError(f"expected a non-empty string, got {excerpt(value)}", source=src, field=field)
     return value
 
 
@@ -93,7 +93,7 @@ def _rows(data, key, width, src) -> list:
         raise InputError("expected a list", source=src, field=key)
     for k, row in enumerate(rows):
         if not isinstance(row, list) or len(row) != width:
-            raise InputError(f"expected a list of {width} entries, got {row!r}", source=src, field=f"{key}[{k}]")
+            raise InputError(f"expected a list of {width} entries, got {excerpt(row)}", source=src, field=f"{key}[{k}]")
     return rows
 
 
@@ -122,7 +122,7 @@ def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
     src = source
     fmt = data.get("format")
     if fmt != FORMAT:
-        raise InputError(f"expected {FORMAT!r}, got {fmt!r}", source=src, field="format")
+        raise InputError(f"expected {FORMAT!r}, got {excerpt(fmt)}", source=src, field="format")
     unknown = sorted(set(data) - _KNOWN)
     if unknown:
         warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)}", stacklevel=3)

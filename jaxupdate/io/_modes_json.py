@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._errors import InputError
+from .._errors import InputError, excerpt
 from .._measured import DEFAULT_FREQUENCY_PCT, DEFAULT_SHAPE_PCT, MeasuredModes, _is_number
 from ._atomic import atomic_write_text, check_readable
 
@@ -92,7 +92,7 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
     if "format" not in doc:
         fail(f"missing key; expected \"format\": \"{FORMAT}\"", "format")
     if doc["format"] != FORMAT:
-        fail(f"expected {FORMAT!r}, got {doc['format']!r}", "format")
+        fail(f"expected {FORMAT!r}, got {excerpt(doc['format'])}", "format")
     _warn_unknown(doc, _TOP_KEYS, src, "top level")
 
     # Sensors.

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import InputError
+from .._errors import InputError, excerpt
 from .._measured import MeasuredModes
 from ._atomic import atomic_path, check_readable
 from ._modes_json import FORMAT
@@ -228,7 +228,7 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
             try:
                 key = (int(entry[0]), str(entry[1]))
             except (TypeError, ValueError, IndexError):
-                raise InputError(f"a sensor is a (node, dof) pair, got {entry!r}", source="argument",
+                raise InputError(f"a sensor is a (node, dof) pair, got {excerpt(entry)}", source="argument",
                                  field=f"sensors[{k}]") from None
             if key[1] not in UFF_DOFS:
                 raise InputError(f"{key[1]!r} is not a Universal File component; expected one of "
