@@ -149,3 +149,33 @@ def test_update_select_all_marks_undetermined_std_in_table_json_and_report(porta
     assert doc["correction"]["identifiability"]["rank"] < len(doc["selected"])
     page = (tmp_path / "rep" / "index.html").read_text()
     assert NOT_DETERMINED in page and "cannot see" in page
+
+
+@pytest.mark.slow
+def test_coverage_of_the_95_percent_interval(tmp_path):
+    """100 noise seeds of a hidden-effect case (benchmarks/coverage.py, noise as stated): the 95 %
+    intervals hold the truth in a fraction inside the binomial 99 % band around 0.95.
+
+    A standard deviation off by a factor of 2 gives 0.68 or 0.9999 and fails.
+    Run as a subprocess with one BLAS thread (each fit is tiny; BLAS threads
+    waiting for a core on a loaded machine make it a hundred times slower):
+    about 20 s of CPU, 0.1-0.3 s per fit after one compilation.
+    """
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "coverage.json"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(root)}
+    proc = subprocess.run([sys.executable, str(root / "benchmarks" / "coverage.py"), "--seeds", "100", "--json", str(out)],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    doc = json.loads(out.read_text())
+    lo, hi = doc["band_99"]
+    assert doc["n_seeds"] == 100 and doc["noise"] == "gaussian"
+    for name, c in doc["coverage"].items():
+        assert lo <= c <= hi, (name, c, (lo, hi))
+    # the whitening itself: the mean chi-square near its degrees of freedom
+    assert abs(doc["mean_chi2"] - doc["dof"]) < 4 * np.sqrt(2 * doc["dof"] / 100)
