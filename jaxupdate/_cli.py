@@ -237,6 +237,10 @@ def cmd_update(args) -> int:
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
+    if args.report:
+        from ._report import check_report_folder
+
+        check_report_folder(args.report)  # before any work: a user's own folder is refused at once
     _check_output(args.json, inputs + [args.out])
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
     measured = read_modes(args.measured)

@@ -128,8 +128,49 @@ table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;
 th{background:#eee}img{max-width:100%;border:1px solid #ddd}h2{margin-top:1.6em}"""
 
 
+#: The file that marks a folder as written by `write_report`: a report is
+#: written only into a new or empty folder or one that holds this marker, so a
+#: user's own `index.html` is never overwritten. It lists the files of the
+#: report, so that a new report removes the figures of the last one.
+MARKER = ".jaxupdate-report"
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)  # read by setting it; set straight back
+    os.umask(mask)
+    return mask
+
+
+def check_report_folder(folder) -> list[str]:
+    """Refuse a report folder that is not new, empty or marked; the files of the last report there."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError("exists and is not a folder", source=str(folder), field="--report")
+    parent = folder.resolve().parent
+    if not parent.is_dir():
+        raise InputError("parent folder does not exist", source=str(folder), field="--report")
+    if not folder.exists():
+        return []
+    marker = folder / MARKER
+    if marker.is_file():
+        return [line for line in marker.read_text(encoding="utf-8").splitlines() if line and "/" not in line]
+    if any(folder.iterdir()):
+        raise InputError(
+            f"the folder holds files not written by jaxupdate (no {MARKER} marker); write the report into a new "
+            "or empty folder",
+            source=str(folder),
+            field="--report",
+        )
+    return []
+
+
 def write_report(folder, data: ReportData, inputs=()) -> Path:
-    """Write `index.html` and its PNG figures into `folder` (created; files in it replaced).
+    """Write `index.html` and its PNG figures into `folder`.
+
+    The folder must be new, empty, or one `write_report` wrote before (it
+    holds the `MARKER` file); the files of that earlier report are replaced
+    and its figures that the new one lacks removed. Files and folder get the
+    modes the user's umask asks for.
 
     **Returns:** the path of `index.html`.
     """
@@ -137,11 +178,8 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
     for src in inputs:
         if src is not None and Path(src).resolve().parent == folder.resolve() and Path(src).name == "index.html":
             raise InputError("refusing to overwrite an input file", source=str(folder), field="--report")
-    if folder.exists() and not folder.is_dir():
-        raise InputError("exists and is not a folder", source=str(folder), field="--report")
+    previous = check_report_folder(folder)
     parent = folder.resolve().parent
-    if not parent.is_dir():
-        raise InputError("parent folder does not exist", source=str(folder), field="--report")
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=parent))
     try:
         figs = _figures(tmp, data)
@@ -158,9 +196,15 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
             parts.append(f"<h2>{html.escape(heading)}</h2><p>{html.escape(caption)}</p><img src='{file}' alt='{html.escape(heading)}'>")
         parts.append("</body></html>")
         (tmp / "index.html").write_text("\n".join(parts), encoding="utf-8")
+        names = sorted(f.name for f in tmp.iterdir())
+        (tmp / MARKER).write_text("\n".join(names) + "\n", encoding="utf-8")
+        mode = 0o666 & ~_umask()
         folder.mkdir(exist_ok=True)
         for f in tmp.iterdir():
+            os.chmod(f, mode)
             os.replace(f, folder / f.name)
+        for name in set(previous) - set(names) - {MARKER}:
+            (folder / name).unlink(missing_ok=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return folder / "index.html"

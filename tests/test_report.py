@@ -45,3 +45,61 @@ def test_report_files(tmp_path):
     assert "C1.EI" in text and "held out" in text
     # nothing left behind but the report folder
     assert [p.name for p in tmp_path.iterdir()] == ["report"]
+
+
+def _small_data(**kw):
+    pairs = [{"test": 1, "model": 1, "f_test_hz": 10.0, "f_model_hz": 11.0, "frequency_error_pct": 10.0, "mac": 0.9,
+              "shape_error_pct": 30.0}]
+    base = dict(title="t", summary=["s"], selected=[], before_pairs=pairs, after_pairs=pairs,
+                mac_before=np.eye(1), mac_after=np.eye(1))
+    return ReportData(**{**base, **kw})
+
+
+def test_report_refuses_a_folder_of_the_users_and_rewrites_its_own(tmp_path):
+    import pytest
+
+    from jaxupdate._errors import InputError
+    from jaxupdate._report import MARKER
+
+    mine = tmp_path / "site"
+    mine.mkdir()
+    (mine / "index.html").write_text("<p>my own page</p>")
+    with pytest.raises(InputError, match=r"site: --report: the folder holds files not written by jaxupdate"):
+        write_report(mine, _small_data())
+    assert (mine / "index.html").read_text() == "<p>my own page</p>" and sorted(p.name for p in mine.iterdir()) == ["index.html"]
+    # a report folder: written, marked, rewritten; a figure the new report lacks is removed
+    rep = tmp_path / "rep"
+    write_report(rep, _small_data(path_names=["a"], path_values=np.array([1.0])))
+    assert (rep / MARKER).is_file() and (rep / "selection.png").is_file()
+    write_report(rep, _small_data())
+    assert not (rep / "selection.png").exists() and (rep / "index.html").is_file()
+    # an empty folder is fine
+    (tmp_path / "empty").mkdir()
+    write_report(tmp_path / "empty", _small_data())
+
+
+def test_report_marks_what_is_not_determined(tmp_path):
+    data = _small_data(selected=[{"name": "C1.A", "value": 0.1, "std": None, "std_note": "not determined: the data cannot see X",
+                                  "unit": "relative change"}],
+                       after_pairs=[{"test": 1, "model": 1, "f_test_hz": 10.0, "f_model_hz": float("nan"),
+                                     "frequency_error_pct": float("nan"), "mac": float("nan"), "shape_error_pct": 1.0}])
+    text = write_report(tmp_path / "r", data).read_text()
+    assert text.count("not determined") >= 4 and ">nan<" not in text.lower()
+
+
+def test_outputs_follow_the_umask(tmp_path):
+    import os
+    import stat
+
+    from jaxupdate.io._atomic import atomic_write_text
+
+    old = os.umask(0o027)
+    try:
+        atomic_write_text(tmp_path / "out.json", "{}\n")
+        write_report(tmp_path / "rep", _small_data())
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "out.json").stat().st_mode) == 0o640
+    for f in (tmp_path / "rep").iterdir():
+        assert stat.S_IMODE(f.stat().st_mode) == 0o640, f.name
+    assert stat.S_IMODE((tmp_path / "rep").stat().st_mode) == 0o750
