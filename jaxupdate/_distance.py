@@ -37,6 +37,7 @@ per model size.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import equinox as eqx
 import jax
@@ -277,7 +278,17 @@ class ModalProblem:
         lam_w, phi_w = (np.asarray(a) for a in _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window))
         z_w = phi_w[self.rows]
         if not np.all(np.isfinite(z_w)):
-            return self._pairs0.copy(), np.zeros(self.n_slots)
+            # No MAC exists for a shape that is not finite: the nominal pairs
+            # are kept, said so, and their MACs are not determined (NaN), not 0.
+            warnings.warn(
+                "the model's mode shapes are not finite at these parameters (modes in a cluster of close "
+                "eigenvalues?): the test modes keep their nominal pairs, MACs not determined",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            macs = np.zeros(self.n_slots)
+            macs[self.test] = np.nan
+            return self._pairs0.copy(), macs
         pr = pair_modes(self.z_test[:, self.test], z_w, None, None, mac_threshold=0.0)
         out = np.zeros(self.n_slots, dtype=np.int64)
         macs = np.zeros(self.n_slots)

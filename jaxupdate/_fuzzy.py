@@ -47,6 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._constants import FUZZY_DEAD_COLUMN_RTOL
 from ._interval import alpha_cuts, alpha_levels, fuzzy_area, fuzzy_lstsq
 
 VARIANTS = ("symmetric", "paper")
@@ -109,7 +110,7 @@ def fuzzy_selection(
     n_par = S.shape[1]
     max_params = min(n_par, S.shape[0] - 1) if max_params is None else min(int(max_params), n_par)
     norms = np.linalg.norm(S, axis=0)
-    alive = norms > 1e-10 * max(float(norms.max(initial=0.0)), np.finfo(float).tiny)
+    alive = norms > FUZZY_DEAD_COLUMN_RTOL * max(float(norms.max(initial=0.0)), np.finfo(float).tiny)
     selected: list[int] = []
     path: list[float] = []
     areas: list[float] = []

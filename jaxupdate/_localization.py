@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -39,7 +40,7 @@ from ._errors import InputError
 from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
 from ._tables import table
 from ._model import LoadedModel
-from ._constants import MAC_THRESHOLD
+from ._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
 from ._output import finite_or_note, fmt
 from ._measured import MeasuredModes
 
@@ -49,8 +50,6 @@ DEFAULT_METHOD = "stepwise"
 #: 1 %), the fraction of the first surface (fuzzy, the paper's 25 %), and the
 #: significance level of the statistical tests (stepwise).
 DEFAULT_TOL = {"subspace": 0.01, "fuzzy": 0.25, "stepwise": 0.01}
-#: |cos| between sensitivity columns above which candidates count as collinear.
-COLLINEAR_COS = 0.995
 #: Tolerances of the stepwise method's fits between steps (the final fit uses
 #: `fit_parameters`' own, 1e-7): parameters to 1e-5 relative are far inside
 #: their standard deviations, and the chi-square they reach agrees to about
@@ -171,13 +170,14 @@ def collinear_groups(S, names, cos_tol: float = COLLINEAR_COS) -> tuple[tuple[tu
 
     Two candidates are linked when `|cos|` of their columns is at least
     `cos_tol`; groups are the connected components with two or more members.
-    A column whose norm is below `1e-12` times the largest has no effect.
+    A column whose norm is below `DEAD_COLUMN_RTOL` (1e-12) times the largest has no effect.
 
     **Returns:** `(groups, insensitive)` as names.
     """
     S = np.asarray(S, dtype=np.float64)
+    S = S[np.all(np.isfinite(S), axis=1)]  # rows without a derivative (clustered modes) tell nothing
     norms = np.linalg.norm(S, axis=0)
-    dead = norms <= 1e-12 * max(float(norms.max(initial=0.0)), np.finfo(float).tiny)
+    dead = norms <= DEAD_COLUMN_RTOL * max(float(norms.max(initial=0.0)), np.finfo(float).tiny)
     U = S / np.where(dead, 1.0, norms)
     C = np.abs(U.T @ U)
     C[dead, :] = 0.0
@@ -241,7 +241,7 @@ def best_subspace(S, b, *, tol: float = 0.01, max_params: int | None = None, sto
     nb = float(np.linalg.norm(b))
     max_params = min(n_par, n_row) if max_params is None else min(int(max_params), n_par, n_row)
     norms = np.linalg.norm(S, axis=0)
-    alive = norms > 1e-12 * max(float(norms.max(initial=0.0)), np.finfo(float).tiny)
+    alive = norms > DEAD_COLUMN_RTOL * max(float(norms.max(initial=0.0)), np.finfo(float).tiny)
     Q = np.zeros((n_row, 0))
     r = b.copy()
     order: list[int] = []
@@ -250,7 +250,7 @@ def best_subspace(S, b, *, tol: float = 0.01, max_params: int | None = None, sto
     while len(order) < max_params:
         Sp = S - Q @ (Q.T @ S)
         pn = np.linalg.norm(Sp, axis=0)
-        ok = alive & (pn > 1e-8 * norms)
+        ok = alive & (pn > SPAN_RTOL * norms)
         ok[order] = False
         if not np.any(ok):
             break
@@ -375,7 +375,11 @@ def stepwise_selection(
         if not np.all(np.isfinite(S)):
             bad = ~np.all(np.isfinite(S), axis=0)
             S = np.where(np.isfinite(S), S, 0.0)
-            steps.append({"warning": f"non-finite sensitivities for {int(bad.sum())} candidates (modes in a cluster)"})
+            # Said, not only logged: the linear scores of these candidates leave those rows out.
+            msg = (f"non-finite sensitivities for {int(bad.sum())} candidates (modes in a cluster of close "
+                   "eigenvalues): their linear screening scores leave those rows out")
+            steps.append({"warning": msg})
+            warnings.warn(msg, RuntimeWarning, stacklevel=2)
         norms = np.linalg.norm(S, axis=0)
         if selected:
             Q, _ = np.linalg.qr(S[:, selected])
@@ -383,7 +387,7 @@ def stepwise_selection(
         else:
             Sp = S
         pn = np.linalg.norm(Sp, axis=0)
-        ok = (pn > 1e-8 * np.maximum(norms, np.finfo(float).tiny)) & (norms > 0)
+        ok = (pn > SPAN_RTOL * np.maximum(norms, np.finfo(float).tiny)) & (norms > 0)
         ok[selected] = False
         if not np.any(ok):
             stop_reason = "no candidate left that changes the distance"
@@ -588,8 +592,19 @@ def localize(
     pairs0 = problem.nominal_pairs
     b0, S0 = problem.distance_and_sensitivity(p0, pairs0) if method == "stepwise" else (None, None)
     S_pap, b_pap, _, _ = problem.paper_system(p0, pairs0)
+    half_widths = problem.row_half_widths()
+    finite_rows = np.all(np.isfinite(S_pap), axis=1) & np.isfinite(b_pap)
+    if not np.all(finite_rows):
+        # Shape rows of a mode in a cluster of close eigenvalues have no
+        # derivative: those rows are left out of the paper's system, and said so.
+        msg = (f"{int(np.sum(~finite_rows))} of {finite_rows.size} rows of the sensitivity system are not finite "
+               "(shape derivatives of modes in a cluster of close eigenvalues) and are left out")
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        S_pap, b_pap, half_widths = S_pap[finite_rows], b_pap[finite_rows], half_widths[finite_rows]
     groups, dead = collinear_groups(S0 if S0 is not None else S_pap, names)
     warns = _identifiability_warnings(groups, dead)
+    if not np.all(finite_rows):
+        warns.append(msg)
     unused = [int(t) + 1 for t in problem.nominal_pairing.unpaired_test]
     details: dict = {
         "n_candidates": len(names),
@@ -626,7 +641,7 @@ def localize(
         from ._fuzzy import fuzzy_selection
 
         out = fuzzy_selection(
-            S_pap, b_pap, problem.row_half_widths(), names, problem.refs, tol=tol, max_params=max_params, stop=stop,
+            S_pap, b_pap, half_widths, names, problem.refs, tol=tol, max_params=max_params, stop=stop,
             n_alpha=n_alpha, solver=fuzzy_solver, variant=fuzzy_variant,
         )
         sel = out["selected"]

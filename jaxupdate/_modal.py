@@ -142,10 +142,15 @@ def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigi
     return Modes(eigenvalues=lam[:stop], shapes=phi[:, :stop], n_rigid=n_rigid, dof_labels=model.dof_labels)
 
 
-#: Sparse path: only the lowest modes are known, so rigid-body modes are those
-#: below `SPARSE_RIGID_RTOL` times the highest computed eigenvalue (shift-invert
-#: Lanczos resolves eigenvalues near the shift to round-off of the factorization).
-SPARSE_RIGID_RTOL = 1e-8
+#: Sparse path: only the lowest modes are known, so `lambda_max` is not; the
+#: rigid-body test is the dense path's, `RIGID_RTOL` times a lower bound of
+#: `lambda_max` that needs no eigensolve, `max_i k_ii / m_ii` (the Rayleigh
+#: quotient of a unit vector, `_host.rayleigh_scale`). Shift-invert Lanczos
+#: resolves eigenvalues near its shift to the round-off of the factorization
+#: of `K - sigma M`, about `eps * ||K|| / ||M||`: the same floor as the dense
+#: solve's, so one tolerance serves both (it was 1e-8 of the highest computed
+#: eigenvalue here, which would call a low elastic mode rigid when few modes
+#: are asked for and they are close together).
 SPARSE_DEFAULT_COUNT = 20
 
 
@@ -158,8 +163,11 @@ def _sparse_modal_analysis(model, p, count) -> Modes:
     lam, phi = (np.asarray(a) for a in sparse_eigenpairs(model, p, count=want))
     if not np.all(np.isfinite(lam)):
         raise NumericalError("the eigensolution is not finite (ill-conditioned K or M)")
-    scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
-    n_rigid = int(np.sum(lam < SPARSE_RIGID_RTOL * scale))
+    from ._host import rayleigh_scale
+
+    K, M = model.matrices_sparse(np.zeros(model.n_params) if p is None else np.asarray(p, dtype=np.float64))
+    scale = max(rayleigh_scale(K.diagonal(), M.diagonal()), float(np.max(np.abs(lam))), np.finfo(float).tiny)
+    n_rigid = int(np.sum(lam < RIGID_RTOL * scale))
     if model.expected_rigid is not None and n_rigid > model.expected_rigid:
         worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]
         raise NumericalError(

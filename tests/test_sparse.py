@@ -193,3 +193,15 @@ def test_sign_convention_ties_agree_across_solvers(portal_pair):
         np.testing.assert_allclose(r.shapes, ref.shapes, atol=1e-9 * np.abs(ref.shapes).max())
         ok = ~np.isnan(r.S).any(axis=1)
         assert rel(r.S[ok], ref.S[ok]) < TOL
+
+
+def test_sparse_and_dense_modal_analysis_count_rigid_modes_by_one_rule(garteur):
+    # One rigid-body tolerance (RIGID_RTOL) on both paths; the sparse one against
+    # a lower bound of lambda_max that needs no eigensolve.
+    from jaxupdate._modal import modal_analysis
+
+    sm = sparse_from_dense(garteur)
+    for count in (1, 6):
+        s, d = modal_analysis(sm, count=count), modal_analysis(garteur, count=count)
+        assert s.n_rigid == d.n_rigid == 3
+        np.testing.assert_allclose(s.elastic_eigenvalues, d.elastic_eigenvalues, rtol=1e-8)
