@@ -298,6 +298,106 @@ def damaged_bytes(draw, good: bytes):
     return draw(st.binary(min_size=0, max_size=600))
 
 
+# ---------------------------------------------------------------- what must be refused
+#
+# An independent judgement of structural damage: where it finds some, the
+# reader must refuse (an accepted file there is a failure, not a tally entry).
+# It judges only what is certainly wrong whatever the reader's rules: a
+# required key gone, a number of the valid file replaced by a non-number or a
+# non-finite one, bytes that the format's own parser cannot read.
+
+#: How many inputs the judgement found damaged (True) or left to the reader (False).
+JUDGED: collections.Counter = collections.Counter()
+
+REQUIRED = {"model": ("format", "nodes", "elements", "materials", "sections"), "modes": ("format", "sensors", "modes")}
+
+
+def _numeric_paths(obj, prefix=()):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _numeric_paths(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _numeric_paths(v, prefix + (i,))
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        yield prefix
+
+
+def structural_damage(doc, base, kind) -> str | None:
+    """Why `doc` (an edit of the valid `base`) is certainly invalid, or `None` when it may be valid."""
+    if not isinstance(doc, dict):
+        return "the top level is not an object"
+    for key in REQUIRED[kind]:
+        if key not in doc:
+            return f"required key {key!r} deleted"
+    for path in _numeric_paths(base):
+        node = doc
+        for key in path:
+            if isinstance(node, dict) and key in node or isinstance(node, list) and isinstance(key, int) and key < len(node):
+                node = node[key]
+            else:
+                node = None  # moved or deleted with its container: not judged
+                break
+        else:
+            if isinstance(node, bool) or not isinstance(node, (int, float)):
+                return f"{'.'.join(map(str, path))}: number replaced by {node!r}"
+            if isinstance(node, float) and not np.isfinite(node):
+                return f"{'.'.join(map(str, path))}: {node}"
+    return None
+
+
+def unparsable(content: bytes, suffix: str) -> str | None:
+    """Why `content` is not even a JSON or TOML document, by the standard library's parsers, or `None`."""
+    try:
+        text = content.decode("utf-8")
+        doc = tomllib.loads(text) if suffix == ".toml" else json.loads(text)
+    except (UnicodeDecodeError, ValueError) as exc:  # TOMLDecodeError and JSONDecodeError are ValueErrors
+        return f"{suffix} parser: {type(exc).__name__}"
+    return None if isinstance(doc, dict) else "the top level is not an object"
+
+
+def unclosed_uff(content: bytes) -> str | None:
+    """A Universal File whose last dataset is not closed by its `-1` line (cut short), or `None`."""
+    lines = [l.strip() for l in content.splitlines() if l.strip()]
+    return None if lines and lines[-1] == b"-1" else "the last dataset is not closed (file cut short)"
+
+
+def unreadable_arrays(path) -> str | None:
+    """Why numpy or scipy themselves cannot read every array of an `.npz` / `.mat`, or `None`."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if path.suffix == ".npz":
+                with np.load(path, allow_pickle=False) as z:
+                    for k in z.files:
+                        np.asarray(z[k])
+            else:
+                scipy.io.loadmat(path)
+    except Exception as exc:  # noqa: BLE001 - any failure of the format's own reader is damage
+        return f"{path.suffix} reader: {type(exc).__name__}"
+    return None
+
+
+def matrix_damage(data: dict) -> str | None:
+    """A matrix model certainly invalid: `K0`, `M0` or `dof_labels` gone, a matrix not finite or complex."""
+    for key in ("K0", "M0", "dof_labels"):
+        if key not in data:
+            return f"{key} deleted"
+    for key in ("K0", "M0", "Kj", "Mj"):
+        a = data.get(key)
+        if a is not None and a.dtype.kind in "fc" and a.size:
+            if a.dtype.kind == "c" and np.any(a.imag != 0):
+                return f"{key} complex"
+            if not np.all(np.isfinite(a)):
+                return f"{key} not finite"
+    return None
+
+
+def must_refuse(why, outcome, content):
+    JUDGED[bool(why)] += 1
+    assert not (why and outcome == "accepted"), f"accepted a damaged file ({why}): {content[:200]!r}"
+
+
 def _dump(doc, suffix) -> bytes | None:
     try:
         if suffix == ".toml":
@@ -323,13 +423,17 @@ def _solve_model(path):
 
 
 @FUZZ
-@given(st.sampled_from(sorted(MODEL_BASES)).flatmap(lambda k: mutated(MODEL_BASES[k])), st.sampled_from([".toml", ".json"]))
-def test_corrupted_model_files_are_refused_cleanly(work, doc, suffix):
+@given(st.sampled_from(sorted(MODEL_BASES)).flatmap(lambda k: st.tuples(st.just(k), mutated(MODEL_BASES[k]))),
+       st.sampled_from([".toml", ".json"]))
+def test_corrupted_model_files_are_refused_cleanly(work, case, suffix):
+    base, doc = case
     content = _dump(doc, suffix) or _dump(doc, ".json")
     suffix = suffix if _dump(doc, suffix) else ".json"
     path = work / f"model{suffix}"
     path.write_bytes(content)
-    _record("model file (edited)", content, outcome_of(lambda: _solve_model(path), path))
+    outcome = outcome_of(lambda: _solve_model(path), path)
+    _record("model file (edited)", content, outcome)
+    must_refuse(structural_damage(doc, MODEL_BASES[base], "model"), outcome, content)
 
 
 @FUZZ
@@ -339,7 +443,9 @@ def test_damaged_model_file_bytes_are_refused_cleanly(work, case):
     suffix, content = case
     path = work / f"model_bytes{suffix}"
     path.write_bytes(content)
-    _record("model file (bytes)", content, outcome_of(lambda: _solve_model(path), path))
+    outcome = outcome_of(lambda: _solve_model(path), path)
+    _record("model file (bytes)", content, outcome)
+    must_refuse(unparsable(content, suffix), outcome, content)
 
 
 # ---------------------------------------------------------------- matrix models
@@ -394,7 +500,9 @@ def test_corrupted_matrix_models_are_refused_cleanly(work, data, suffix):
                 scipy.io.savemat(path, {k: (np.array(list(v), dtype=object) if v.dtype.kind == "U" else v) for k, v in data.items()})
         except Exception:  # noqa: BLE001 - what the writer itself cannot store is no test of the reader
             return
-    _record("matrix model (edited)", path.read_bytes(), outcome_of(lambda: _solve_matrix(path), path))
+    outcome = outcome_of(lambda: _solve_matrix(path), path)
+    _record("matrix model (edited)", path.read_bytes(), outcome)
+    must_refuse(matrix_damage(data), outcome, repr(sorted(data)).encode())
 
 
 @pytest.fixture(scope="module")
@@ -413,7 +521,9 @@ def test_damaged_matrix_model_bytes_are_refused_cleanly(work, matrix_files, suff
     content = data.draw(damaged_bytes(matrix_files[suffix]))
     path = work / f"matrices_bytes{suffix}"
     path.write_bytes(content)
-    _record("matrix model (bytes)", content, outcome_of(lambda: _solve_matrix(path), path))
+    outcome = outcome_of(lambda: _solve_matrix(path), path)
+    _record("matrix model (bytes)", content, outcome)
+    must_refuse(unreadable_arrays(path), outcome, content)
 
 
 # ---------------------------------------------------------------- measured modes
@@ -451,7 +561,9 @@ def test_corrupted_modes_json_is_refused_cleanly(work, frame_case, data):
     content = _dump(bad, ".json")
     path = work / "modes.json"
     path.write_bytes(content)
-    _record("modes JSON (edited)", content, outcome_of(lambda: _read_and_correlate(model, path), path))
+    outcome = outcome_of(lambda: _read_and_correlate(model, path), path)
+    _record("modes JSON (edited)", content, outcome)
+    must_refuse(structural_damage(bad, doc, "modes"), outcome, content)
 
 
 @FUZZ
@@ -461,7 +573,9 @@ def test_damaged_modes_json_bytes_are_refused_cleanly(work, frame_case, data):
     content = data.draw(damaged_bytes(good))
     path = work / "modes_bytes.json"
     path.write_bytes(content)
-    _record("modes JSON (bytes)", content, outcome_of(lambda: _read_and_correlate(model, path), path))
+    outcome = outcome_of(lambda: _read_and_correlate(model, path), path)
+    _record("modes JSON (bytes)", content, outcome)
+    must_refuse(unparsable(content, ".json"), outcome, content)
 
 
 @FUZZ
@@ -471,7 +585,9 @@ def test_damaged_universal_files_are_refused_cleanly(work, frame_case, data):
     content = data.draw(damaged_bytes(good))
     path = work / "modes.uff"
     path.write_bytes(content)
-    _record("UFF 55 (bytes)", content, outcome_of(lambda: _read_and_correlate(model, path), path))
+    outcome = outcome_of(lambda: _read_and_correlate(model, path), path)
+    _record("UFF 55 (bytes)", content, outcome)
+    must_refuse(unclosed_uff(content), outcome, content)
 
 
 # ---------------------------------------------------------------- the CLI on corrupted files

@@ -1,6 +1,7 @@
 """The bundled reconstruction of the paper's frame meets the counts and frequencies of the reference note."""
 
 import numpy as np
+import pytest
 
 from jaxupdate import modal_analysis
 from jaxupdate.examples import garteur_measured, garteur_nominal, garteur_perturbation, garteur_sensors
@@ -55,15 +56,28 @@ def test_perturbed_parameters_and_the_truth_model():
                                rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_oracle_detects_the_strong_perturbations_and_fits_to_the_noise():
-    # Noise-free data: the oracle's fit leaves only the model-form error
-    # (sub-beams vs subdomains); the first mode's big inertia losses are detectable.
+    # The oracle's fit leaves only the model-form error (sub-beams vs
+    # subdomains); the drop test refits without each perturbed subdomain in
+    # turn. Dropping parameters of a nested fit can only raise the chi-square,
+    # and most of the perturbed subdomains (the big losses of the lowest modes
+    # among them: D11_1, V10_2) carry far more evidence than chi2(1)'s 99 %
+    # quantile (6.6). About 2 min on a loaded 2-core machine.
+    import scipy.stats
+
     from jaxupdate.examples import garteur_oracle, perturbed_parameters
     from jaxupdate.examples.garteur import garteur_model
 
     pert = DEFAULT_PERTURBATION
     measured = garteur_measured(seed=0, perturbation=pert)
-    out = garteur_oracle(garteur_model(), measured, pert, drop_test=False)
-    assert out["fit"].names == tuple(perturbed_parameters(pert))
-    assert out["fit"].chi2 < 0.2 * out["fit"].chi2_start
-    assert out["drop"] == {} and out["detectable"] == []
+    out = garteur_oracle(garteur_model(), measured, pert, drop_test=True)
+    fit = out["fit"]
+    assert fit.names == tuple(perturbed_parameters(pert))
+    assert fit.chi2 < 0.2 * fit.chi2_start
+    assert fit.rank == len(fit.names) and np.all(np.isfinite(fit.std))  # the true set is identifiable
+    assert set(out["drop"]) == set(perturbed_subdomains(pert))
+    assert all(d > -1e-6 * fit.chi2 for d in out["drop"].values()), out["drop"]
+    q = scipy.stats.chi2.ppf(0.99, 1)
+    assert {"D11_1", "V10_2"} <= set(out["detectable"]) and len(out["detectable"]) >= 6, out["drop"]
+    assert all(out["drop"][sd] > q for sd in out["detectable"])
