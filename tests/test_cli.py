@@ -108,7 +108,7 @@ def test_mechanism_exits_3(tmp_path, capsys):
     path.write_text(GOOD.replace('supports = [[1, "ux uy rz"], [4, "ux uy"]]', 'supports = [[1, "ux uy"]]').replace(
         'springs = [[4, "rz", 1.0e6]]', ""))
     line = refused(capsys, ["modes", path], code=3)
-    assert "mechanism" in line
+    assert "mechanism" in line and str(path) in line  # the refusal names the file
 
 
 def test_matrix_model_and_bad_arguments(tmp_path, capsys):
@@ -187,3 +187,48 @@ def test_large_frame_takes_the_sparse_path(tmp_path, capsys):
     K, M = (np.asarray(a) for a in frame_affine_model(spec, params=[]).matrices())
     lam = scipy.linalg.eigh(K, M, subset_by_index=[0, 3], eigvals_only=True)
     np.testing.assert_allclose(f, np.sqrt(lam) / (2 * np.pi), rtol=1e-8)
+
+
+def test_arguments_are_checked_before_any_work(tmp_path, example, capsys):
+    model, meas = example / "garteur_model.toml", example / "garteur_measured.json"
+    out = tmp_path / "u.toml"
+    # an empty --params is no request for the defaults
+    line = refused(capsys, ["localize", model, meas, "--params", ""])
+    assert "--params" in line and "comma list" in line
+    # a tolerance of 1 (NaN quantile) or 0 (infinite one), a negative seed: argparse's refusal, exit 2
+    for argv in (["localize", model, meas, "--tol", "1"], ["localize", model, meas, "--tol", "0"],
+                 ["localize", model, meas, "--tol", "nan"], ["example", "garteur", str(tmp_path / "x"), "--seed", "-1"]):
+        with pytest.raises(SystemExit) as info:
+            main([str(a) for a in argv])
+        assert info.value.code == 2
+        assert "strictly between 0 and 1" in capsys.readouterr().err or argv[0] == "example"
+    # a missing --out folder is reported under --out, not --json
+    line = refused(capsys, ["update", model, meas, "--out", tmp_path / "nowhere" / "u.toml"])
+    assert ": --out: folder" in line and "does not exist" in line
+    # a user's folder with its own index.html is refused before any work
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "index.html").write_text("mine")
+    line = refused(capsys, ["update", model, meas, "--out", out, "--report", site])
+    assert "--report" in line and (site / "index.html").read_text() == "mine" and not out.exists()
+
+
+def test_library_arguments_are_checked():
+    from jaxupdate._errors import InputError
+    from jaxupdate._localization import localize
+    from jaxupdate._update import update
+
+    for kw, field in (({"tol": 1.0}, "tol"), ({"tol": 0.0}, "tol"), ({"mac_threshold": 1.5}, "mac_threshold"),
+                      ({"max_params": 0}, "max_params")):
+        with pytest.raises(InputError, match=rf"argument: {field}: expected"):
+            localize(None, None, "subspace", **kw)
+        with pytest.raises(InputError, match=rf"argument: {field}: expected"):
+            update(None, None, **kw)
+
+
+def test_refusal_quotes_a_short_excerpt(tmp_path, capsys):
+    bad = tmp_path / "long.json"
+    doc = {"format": "x" * 600}
+    bad.write_text(json.dumps(doc))
+    line = refused(capsys, ["modes", bad])
+    assert str(bad) in line and len(line) < 200 and "..." in line

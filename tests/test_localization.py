@@ -174,14 +174,25 @@ def test_undetectable_axial_loss_is_not_invented(spec, model):
     # Halving a column's EA barely moves the 8 lowest (bending) modes: the data
     # are within their stated uncertainty, and the default method says so
     # rather than naming a parameter the data do not support.
+    # The premise is checked independently: the nominal model's chi-square
+    # against the 99 % quantile of chi2(dof). Where it holds, nothing may be
+    # selected; where the data do see the loss, C00.EA alone (the truth
+    # followed by invented parameters fails).
+    import scipy.stats
+
     truth = {"C00.EA": -0.5}
     for seed in SEEDS[:2]:
-        res = localize(model, simulate(spec, truth, seed))
-        assert res.selected == () or res.selected[0] == "C00.EA", res.selected
-        if res.selected == ():
+        measured = simulate(spec, truth, seed)
+        prob = ModalProblem(model.affine, measured)
+        unseen = prob.chi2(np.zeros(len(prob.names)), prob.nominal_pairs) <= scipy.stats.chi2.ppf(0.99, prob.dof(0))
+        res = localize(model, measured)
+        if unseen:
+            assert res.selected == (), res.selected
             assert "within the stated measurement uncertainty" in res.stop_reason
+        else:
+            assert res.selected == ("C00.EA",), res.selected
         print(f"\naxial loss, seed {seed}: default {res.selected}, subspace",
-              localize(model, simulate(spec, truth, seed), "subspace").selected[:3])
+              localize(model, measured, "subspace").selected[:3])
 
 
 @pytest.mark.slow
@@ -399,6 +410,33 @@ def test_problem_rows_and_dof(ei_case, model):
     measured, _ = ei_case
     prob = ModalProblem(model.affine, measured)
     assert prob.n_rows == prob.n_pairs * (measured.n_sensors + 1)
-    assert prob.dof(2) == prob.n_rows - prob.n_pairs - 2
     S, b, _, _ = prob.paper_system(np.zeros(model.affine.n_params), prob.nominal_pairs)
     assert S.shape == (prob.n_rows, model.affine.n_params) and b.shape == (prob.n_rows,)
+
+
+@pytest.mark.slow
+def test_chi_square_at_the_truth_has_its_degrees_of_freedom(model, spec):
+    # The degrees of freedom, measured rather than restated: at the true model,
+    # with noise of the stated standard deviation, the mean chi-square over
+    # seeds is one per row, less one per mode for the modal scale factor the
+    # residual fits, each shape row shrunk by |z|^2 / (|z|^2 + E|n|^2) (the
+    # noisy test shape is the one scaled, and its norm carries the noise: 3 %
+    # here). A count off by the MSF (8 modes) is about 4 standard errors away.
+    # 40 seeds, about 20 s of CPU.
+    truth = {"C10.EI": -0.3}
+    m0 = simulate(spec, truth, 0)
+    prob = ModalProblem(model.affine, m0)
+    p_true = np.zeros(len(prob.names))
+    p_true[prob.names.index("C10.EI")] = -0.3
+    z = modal_analysis(model.affine, p_true, count=m0.n_modes).elastic_shapes[prob.rows][:, prob.test]
+    zz = np.sum(z**2, axis=0)
+    nn = prob.n_sensors * (m0.shape_pct / 100.0 * np.max(np.abs(z), axis=0)) ** 2 / 3.0
+    expected = float(np.sum((prob.n_sensors - 1) * zz / (zz + nn)) + prob.n_pairs)
+    chi2 = []
+    for seed in range(40):
+        pr = ModalProblem(model.affine, simulate(spec, truth, 100 + seed))
+        chi2.append(pr.chi2(p_true, pr.pair(p_true)[0]))
+    se = np.std(chi2, ddof=1) / np.sqrt(len(chi2))
+    assert abs(np.mean(chi2) - expected) < 3.0 * se, (np.mean(chi2), expected, se)
+    assert abs(expected - prob.dof(0)) < 0.05 * prob.dof(0)  # dof(0) is the count this corrects
+    assert prob.dof(2) == prob.dof(0) - 2
