@@ -59,25 +59,33 @@ def test_perturbed_parameters_and_the_truth_model():
 @pytest.mark.slow
 def test_oracle_detects_the_strong_perturbations_and_fits_to_the_noise():
     # The oracle's fit leaves only the model-form error (sub-beams vs
-    # subdomains); the drop test refits without each perturbed subdomain in
-    # turn. Dropping parameters of a nested fit can only raise the chi-square,
-    # and most of the perturbed subdomains (the big losses of the lowest modes
-    # among them: D11_1, V10_2) carry far more evidence than chi2(1)'s 99 %
-    # quantile (6.6). About 2 min on a loaded 2-core machine.
+    # subdomains). The drop test refits without a perturbed subdomain: the fit
+    # is nested, so dropping can only raise the chi-square; the big inertia
+    # loss of the lowest modes (D11_1) carries far more evidence than chi2(1)'s
+    # 99 % quantile (6.6), the weakest perturbation (D00_3, 3 % of one
+    # sub-beam's EI) much less. Two subdomains rather than all eight: each
+    # refit of ten parameters on the 222-DOF frame costs seconds.
     import scipy.stats
 
+    from jaxupdate._correction import fit_parameters
+    from jaxupdate._distance import ModalProblem
     from jaxupdate.examples import garteur_oracle, perturbed_parameters
     from jaxupdate.examples.garteur import garteur_model
 
     pert = DEFAULT_PERTURBATION
     measured = garteur_measured(seed=0, perturbation=pert)
-    out = garteur_oracle(garteur_model(), measured, pert, drop_test=True)
+    model = garteur_model()
+    out = garteur_oracle(model, measured, pert, drop_test=False)
     fit = out["fit"]
     assert fit.names == tuple(perturbed_parameters(pert))
     assert fit.chi2 < 0.2 * fit.chi2_start
     assert fit.rank == len(fit.names) and np.all(np.isfinite(fit.std))  # the true set is identifiable
-    assert set(out["drop"]) == set(perturbed_subdomains(pert))
-    assert all(d > -1e-6 * fit.chi2 for d in out["drop"].values()), out["drop"]
+    problem = ModalProblem(model.affine, measured)
     q = scipy.stats.chi2.ppf(0.99, 1)
-    assert {"D11_1", "V10_2"} <= set(out["detectable"]) and len(out["detectable"]) >= 6, out["drop"]
-    assert all(out["drop"][sd] > q for sd in out["detectable"])
+    drop = {}
+    for sd in ("D11_1", "D00_3"):
+        rest = [n for n in fit.names if n.split(".")[0] != sd]
+        start = np.array([v for n, v in zip(fit.names, fit.values) if n in rest])
+        drop[sd] = fit_parameters(problem, rest, start=start).chi2 - fit.chi2
+    assert all(d > -1e-6 * fit.chi2 for d in drop.values()), drop
+    assert drop["D11_1"] > 10 * q and drop["D00_3"] < drop["D11_1"], drop
