@@ -98,17 +98,10 @@ def test_jacobian_matches_finite_differences(spec, model):
     assert np.all(J[:, len(names):] == 0.0)
 
 
-@pytest.mark.slow
-def test_covariance_matches_the_scatter_over_noise_seeds(spec, model):
-    truth = {"C10.EI": -0.3}
-    values, stds = [], []
-    for seed in range(8):
-        res = correct(model, simulate(spec, truth, seed), list(truth))
-        values.append(res.values[0])
-        stds.append(res.std[0])
-    spread = np.std(values, ddof=1)
-    assert 0.4 < spread / np.mean(stds) < 2.5
-    assert abs(np.mean(values) - truth["C10.EI"]) < 4 * np.mean(stds)
+# The covariance against the scatter over noise seeds: see
+# tests/test_uncertainty.py::test_coverage_of_the_95_percent_interval (100
+# seeds, the coverage inside the binomial 99 % band; the test that stood here
+# accepted a spread of 0.4 to 2.5 standard deviations over 8 seeds).
 
 
 def test_screening_fit_agrees_with_the_full_fit(spec, model):

@@ -26,8 +26,8 @@ from jaxupdate._frame import FrameSpec, validate
 from jaxupdate._modal import modal_analysis
 from jaxupdate._structure import frame_affine_model
 from jaxupdate._workflow import correlate
+from jaxupdate import MeasuredModes
 from jaxupdate.io import (
-    MeasuredModes,
     load_model,
     read_matrix_model,
     read_modes,
