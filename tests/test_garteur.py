@@ -80,7 +80,7 @@ def test_oracle_detects_the_strong_perturbations_and_fits_to_the_noise():
     assert fit.names == tuple(perturbed_parameters(pert))
     assert fit.chi2 < 0.2 * fit.chi2_start
     assert fit.rank == len(fit.names) and np.all(np.isfinite(fit.std))  # the true set is identifiable
-    problem = ModalProblem(model.affine, measured)
+    problem = ModalProblem(model, measured)  # garteur_model() is the AffineModel
     q = scipy.stats.chi2.ppf(0.99, 1)
     drop = {}
     for sd in ("D11_1", "D00_3"):
