@@ -3,7 +3,11 @@ random corruptions of valid files must be refused cleanly.
 
 "Cleanly" means an `InputError` (the CLI's exit 2) naming the file, or for a
 model that reads but cannot be solved a `NumericalError` (exit 3); never another
-exception type, never a hang (every reader call runs under an alarm). Every
+exception type, never a hang (every reader call runs under an alarm). Where an
+independent judgement finds the file structurally damaged (a required key
+gone, a number replaced by a non-number or a non-finite one, bytes the
+format's own parser cannot read, a cut-short Universal File, a non-finite
+matrix), it must be refused: accepting it fails the test. Every
 setting is derandomized, so CI sees the same examples on every run.
 
 With `JAXUPDATE_TALLY=FILE` in the environment, each module appends one JSON
