@@ -281,7 +281,8 @@ def _print_update(result, measured) -> None:
     if c.rank is not None:
         print(f"whitened Jacobian: rank {c.rank} of {len(c.names)}, condition number {fmt(c.condition, '.3g')}")
     for w in c.warnings:
-        print(f"warning: {w}")
+        if loc is None or w not in loc.warnings:  # the localization's table already said it
+            print(f"warning: {w}")
     print()
     before = {r["test"]: r for r in result.before.pairs}
     trows = []

@@ -246,7 +246,7 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     if c.rank is not None:
         summary.append(f"Identifiability: the whitened Jacobian has rank {c.rank} of {len(c.names)}, "
                        f"condition number {fmt(c.condition, '.3g')}.")
-    summary += [f"Warning: {w}" for w in c.warnings]
+    summary += [f"Warning: {w}" for w in c.warnings if loc is None or w not in loc.warnings]
     for group in ("used", "held_out"):
         b, a = g[f"before_{group}"], g[f"after_{group}"]
         if b["n_pairs"] and a["n_pairs"]:
