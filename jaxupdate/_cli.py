@@ -16,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._errors import InputError, NumericalError
+from ._output import fmt, json_safe
 from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
 from ._tables import table
 
@@ -41,22 +43,47 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _open_fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text[:60]!r}") from None
+    if not 0.0 < value < 1.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text[:60]!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text[:60]!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text[:60]!r}")
+    return value
+
+
 def _write_json(path, data, inputs) -> None:
     from .io._atomic import atomic_write_text
 
-    atomic_write_text(path, json.dumps(data, indent=1, allow_nan=False) + "\n", inputs)
+    # A non-finite number that reached this far is written as null with the
+    # reason beside it (`_output.json_safe`), never the end of the run.
+    atomic_write_text(path, json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n", inputs)
 
 
-def _check_output(path, inputs) -> None:
-    """Refuse a bad output path before any work is done."""
+def _check_output(path, inputs, option: str = "--json") -> None:
+    """Refuse a bad output path before any work is done (the refusal names `option`)."""
     if path is None:
         return
     from .io._atomic import check_not_input
 
-    check_not_input(path, inputs)
+    try:
+        check_not_input(path, inputs)
+    except InputError as exc:
+        raise InputError(exc.message, source=exc.source, field=option) from None
     folder = Path(path).parent
     if str(folder) and not folder.is_dir():
-        raise InputError("folder does not exist", source=str(path), field="--json")
+        raise InputError(f"folder {folder} does not exist", source=str(path), field=option)
 
 
 def cmd_modes(args) -> int:
@@ -89,12 +116,12 @@ def _print_correlation(corr, measured) -> None:
     rows = [
         [
             f"{r['test']}-{r['model']}",
-            f"{r['f_test_hz']:.2f}",
-            f"{r['f_model_hz']:.2f}",
-            f"{r['frequency_error_pct']:+.2f}",
-            f"{r['mac']:.4f}",
-            f"{r['shape_error_pct']:.2f}",
-            f"{r['shape_norm_error_pct']:.2f}",
+            fmt(r["f_test_hz"], ".2f"),
+            fmt(r["f_model_hz"], ".2f"),
+            fmt(r["frequency_error_pct"], "+.2f"),
+            fmt(r["mac"], ".4f"),
+            fmt(r["shape_error_pct"], ".2f"),
+            fmt(r["shape_norm_error_pct"], ".2f"),
         ]
         for r in corr.pairs
     ]
@@ -110,8 +137,8 @@ def _print_correlation(corr, measured) -> None:
     if corr.pairs:
         worst = max(corr.pairs, key=lambda r: abs(r["frequency_error_pct"]))
         print(
-            f"largest frequency error {abs(worst['frequency_error_pct']):.2f} % (pair {worst['test']}-{worst['model']}), "
-            f"smallest MAC {min(r['mac'] for r in corr.pairs):.4f}"
+            f"largest frequency error {fmt(abs(worst['frequency_error_pct']), '.2f')} % (pair {worst['test']}-{worst['model']}), "
+            f"smallest MAC {fmt(min(r['mac'] for r in corr.pairs), '.4f')}"
         )
 
 
@@ -183,7 +210,14 @@ def cmd_correlate(args) -> int:
 
 
 def _kinds(text):
-    return None if text is None else [k.strip() for k in text.split(",") if k.strip()]
+    if text is None:
+        return None
+    kinds = [k.strip() for k in text.split(",") if k.strip()]
+    if not kinds:
+        # An empty list is no request for the defaults: say so instead of guessing.
+        raise InputError(f"expected a comma list of parameter kinds, got {text[:60]!r}", source="argument",
+                         field="--params")
+    return kinds
 
 
 def _hold_out(text):
@@ -222,7 +256,7 @@ def cmd_localize(args) -> int:
 
 
 def _check_updated_path(path, model_path, inputs) -> None:
-    _check_output(path, inputs)
+    _check_output(path, inputs, "--out")
     frame = Path(model_path).suffix.lower() in (".toml", ".json")
     ok = (".toml", ".json") if frame else (".npz", ".mat")
     if Path(path).suffix.lower() not in ok:
@@ -256,6 +290,10 @@ def cmd_update(args) -> int:
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
+    if args.report:
+        from ._report import check_report_folder
+
+        check_report_folder(args.report)  # before any work: a user's own folder is refused at once
     _check_output(args.json, inputs + [args.out])
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
     loaded = _read_measured(args)
@@ -295,10 +333,15 @@ def _print_update(result, measured) -> None:
     if loc is not None:
         print(loc.format_table())
         print()
-    rows = [[r["name"], f"{r['value']:.6g}", f"{r['std']:.3g}", r["unit"]] for r in result.selected()]
+    rows = [[r["name"], fmt(r["value"], ".6g"), fmt(r["std"], ".3g"), r["unit"]] for r in result.selected()]
     c = result.correction
     print(table(["parameter", "value", "std", "unit"], rows,
                 title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))
+    if c.rank is not None:
+        print(f"whitened Jacobian: rank {c.rank} of {len(c.names)}, condition number {fmt(c.condition, '.3g')}")
+    for w in c.warnings:
+        if loc is None or w not in loc.warnings:  # the localization's table already said it
+            print(f"warning: {w}")
     print()
     before = {r["test"]: r for r in result.before.pairs}
     trows = []
@@ -307,9 +350,9 @@ def _print_update(result, measured) -> None:
         trows.append([
             f"{r['test']}-{r['model']}",
             "held out" if r["test"] in result.held_out else ("used" if r["test"] in result.used else "not in fit"),
-            f"{r['f_test_hz']:.2f}",
-            f"{b['frequency_error_pct']:+.2f}" if b else "-", f"{r['frequency_error_pct']:+.3f}",
-            f"{b['mac']:.4f}" if b else "-", f"{r['mac']:.4f}",
+            fmt(r["f_test_hz"], ".2f"),
+            fmt(b["frequency_error_pct"], "+.2f") if b else "-", fmt(r["frequency_error_pct"], "+.3f"),
+            fmt(b["mac"], ".4f") if b else "-", fmt(r["mac"], ".4f"),
         ])
     print(table(["test-model", "use", "f test Hz", "err before %", "err after %", "MAC before", "MAC after"], trows,
                 title="correlation before and after updating"))
@@ -319,9 +362,10 @@ def _print_update(result, measured) -> None:
     for group in ("used", "held_out"):
         a = g[f"after_{group}"]
         if a["n_pairs"]:
+            b = g["before_" + group]
             print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
-                  f"{g['before_' + group]['max_abs_frequency_error_pct']:.2f} % -> {a['max_abs_frequency_error_pct']:.3f} %, "
-                  f"smallest MAC {g['before_' + group]['min_mac']:.4f} -> {a['min_mac']:.4f}")
+                  f"{fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> {fmt(a['max_abs_frequency_error_pct'], '.3f')} %, "
+                  f"smallest MAC {fmt(b['min_mac'], '.4f')} -> {fmt(a['min_mac'], '.4f')}")
 
 
 def cmd_example(args) -> int:
@@ -375,8 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model")
     p.add_argument("measured", help="modes file (.json), Universal File (.uff/.unv, dataset 55 modes or 58 FRFs) or FRFs (.npz)")
     frf_options(p)
-    p.add_argument("--mac-threshold", type=_fraction, default=0.5, help="smallest MAC of a pair (default 0.5)")
-    p.add_argument("--model-modes", type=_positive_int, default=None, help="model modes to pair from (default: test modes + 6)")
+    p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD, help=f"smallest MAC of a pair (default {MAC_THRESHOLD:g})")
+    p.add_argument("--model-modes", type=_positive_int, default=None, help=f"model modes to pair from (default: test modes + {EXTRA_MODES})")
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=cmd_correlate)
 
@@ -386,9 +430,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--method", choices=["stepwise", "subspace", "fuzzy"], default="stepwise",
                        help="stepwise (default: nonlinear refits, chi-square stop), subspace (the paper's traditional), fuzzy (the paper's)")
         p.add_argument("--params", metavar="KINDS", help="candidate kinds: comma list of EA, EI, rhoA, A, mass, spring (default EA,EI,rhoA,mass,spring)")
-        p.add_argument("--tol", type=float, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
+        p.add_argument("--tol", type=_open_fraction, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
         p.add_argument("--max-params", type=_positive_int, default=None)
-        p.add_argument("--mac-threshold", type=_fraction, default=0.5)
+        p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD)
         p.add_argument("--json", metavar="FILE")
         frf_options(p)
 
@@ -408,7 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("example", help="write a bundled example's model and measured files")
     p.add_argument("name", choices=["garteur"])
     p.add_argument("dir")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_example)
     return parser
 
@@ -429,7 +473,8 @@ def main(argv=None) -> int:
         except InputError as exc:
             code = _fail(exc.one_line(), 2)
         except NumericalError as exc:
-            code = _fail(str(exc), 3)
+            model = getattr(args, "model", None)  # the model the numerics could not treat
+            code = _fail(f"{model}: {exc}" if model and not str(exc).startswith(str(model)) else str(exc), 3)
         except KeyboardInterrupt:
             code = _fail("interrupted", 130)
         except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback unless asked
