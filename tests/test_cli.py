@@ -180,7 +180,7 @@ def test_large_frame_takes_the_sparse_path(tmp_path, capsys):
     spec = grid_frame()
     path = tmp_path / "grid.toml"
     write_model_file(spec, path)
-    assert getattr(load_model(path, params=[]).affine, "is_sparse", False)
+    assert not load_model(path, params=[]).affine.dense
     out = tmp_path / "modes.json"
     assert main(["modes", str(path), "--count", "4", "--json", str(out)]) == 0
     f = [m["frequency_hz"] for m in json.loads(out.read_text())["modes"]]

@@ -221,7 +221,7 @@ def test_large_sparse_mat_stays_sparse(tmp_path):
     scipy.io.savemat(path, {"K0": K0, "M0": M0, "Kj": cells, "param_names": np.array(["base.k"], dtype=object),
                             "dof_labels": np.array([f"{j + 1}:ux" for j in range(n)], dtype=object)})
     model = read_matrix_model(path)
-    assert getattr(model, "is_sparse", False) and model.param_names == ("base.k",)
+    assert not model.dense and model.param_names == ("base.k",)
     f = modal_analysis(model, np.array([0.5]), count=3).elastic_frequencies_hz
     lam = scipy.linalg.eigh((K0 + 0.5 * K1).toarray(), M0.toarray(), subset_by_index=[0, 2], eigvals_only=True)
     np.testing.assert_allclose(f, np.sqrt(lam) / (2 * np.pi), rtol=1e-8)

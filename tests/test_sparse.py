@@ -177,8 +177,8 @@ def test_batched_sensitivity_and_fit(portal_pair):
 
 def test_select_model_threshold():
     spec = portal(4)
-    assert not getattr(select_model(spec, kinds=("EI",)), "is_sparse", False)
-    assert select_model(spec, kinds=("EI",), threshold=10).is_sparse
+    assert select_model(spec, kinds=("EI",)).dense
+    assert not select_model(spec, kinds=("EI",), threshold=10).dense
 
 
 def test_sign_convention_ties_agree_across_solvers(portal_pair):
