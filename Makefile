@@ -5,14 +5,16 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEMO   := demo_out
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench lock clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): pyproject.toml | $(BIN)/python
+# The exact versions of constraints.txt (the ones the suite passed with), within
+# the ranges of pyproject.toml; either file changing reinstalls.
+$(STAMP): pyproject.toml constraints.txt | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -27,6 +29,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sensitivity.py
+
+# Refresh constraints.txt from the ranges (fresh venv, install, freeze); rerun
+# after adding a dependency, then `make test` installs and tests the new set.
+lock:
+	PYTHON=$(PYTHON) tools/lock.sh
 
 clean:
 	rm -rf $(DEMO) .pytest_cache
