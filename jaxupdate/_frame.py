@@ -14,6 +14,7 @@ from collections.abc import Mapping
 
 from ._dofs import FRAME2D_DOFS
 from ._errors import InputError
+from ._units import MAX_COORDINATE_M, check_coordinate, check_density, check_modulus, unit_system
 
 
 @dataclasses.dataclass(frozen=True)
@@ -23,7 +24,8 @@ class FrameSpec:
     Ids are positive integers chosen by the user; materials and sections are
     named. `supports` maps a node id to the fixed DOF names, `springs` are
     `(node, dof, stiffness)`, `point_masses` are `(node, kg)` (translational,
-    both directions) and `subdomains` map a name to element ids.
+    both directions) and `subdomains` map a name to element ids. `units` is
+    the model file's system of units (`jaxupdate._units.UNIT_SYSTEMS`).
     """
 
     name: str
@@ -37,6 +39,7 @@ class FrameSpec:
     point_masses: tuple[tuple[int, float], ...] = ()
     subdomains: Mapping[str, tuple[int, ...]] = dataclasses.field(default_factory=dict)
     candidates: tuple[str, ...] = ()
+    units: str = "SI"
 
     # ---- derived views -------------------------------------------------
     @property
@@ -63,8 +66,8 @@ class FrameSpec:
         return dataclasses.replace(self, **changes)
 
 
-#: Largest accepted |coordinate|, m: beyond it a length is a unit slip or garbage.
-MAX_COORDINATE = 1.0e9
+#: Largest accepted |coordinate|, m (in SI; scaled to the model's units, see `_units`).
+MAX_COORDINATE = MAX_COORDINATE_M
 #: Shortest accepted element, relative to the frame's size.
 MIN_RELATIVE_LENGTH = 1.0e-8
 
@@ -85,17 +88,14 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
     """Check ranges and references; raise `InputError` naming the first bad field."""
     if spec.mass not in ("consistent", "lumped"):
         raise InputError(f"must be 'consistent' or 'lumped', got {spec.mass!r}", source=source, field="mass")
+    system = unit_system(spec.units, source)
     for name, mat in spec.materials.items():
         for key in ("E", "rho"):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
             _positive(mat[key], source, f"materials.{name}.{key}")
-        if float(mat["E"]) < 1.0e6:
-            raise InputError(
-                f"E = {float(mat['E']):g} Pa is implausibly small (given in MPa or GPa? SI units are Pa)",
-                source=source,
-                field=f"materials.{name}.E",
-            )
+        check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
+        check_density(float(mat["rho"]), system, source, f"materials.{name}.rho")
     for name, sec in spec.sections.items():
         for key in ("A", "I"):
             if key not in sec:
@@ -111,12 +111,7 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
         for c in (x, y):
             if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(c):
                 raise InputError(f"coordinate {c!r} is not a finite number", source=source, field=f"nodes[{k}]")
-            if abs(c) > MAX_COORDINATE:
-                raise InputError(
-                    f"coordinate {c:g} m is implausibly large (more than {MAX_COORDINATE:g} m; SI units are m)",
-                    source=source,
-                    field=f"nodes[{k}]",
-                )
+            check_coordinate(c, system, source, f"nodes[{k}]")
         if nid in seen:
             raise InputError(f"duplicate node id {nid}", source=source, field=f"nodes[{k}]")
         seen[nid] = k
@@ -223,13 +218,14 @@ def _check_lengths(spec: FrameSpec, source: str | None) -> None:
     xs = [x for _, x, _ in spec.nodes]
     ys = [y for _, _, y in spec.nodes]
     size = max(max(xs) - min(xs), max(ys) - min(ys))
+    unit = unit_system(spec.units).length
     for k, (eid, ni, nj, _, _) in enumerate(spec.elements):
         (xi, yi), (xj, yj) = xy[ni], xy[nj]
         length = math.hypot(xj - xi, yj - yi)
         if length < MIN_RELATIVE_LENGTH * size:
             raise InputError(
-                f"element {eid} is {length:.3g} m long, less than {MIN_RELATIVE_LENGTH:g} of the frame's size "
-                f"{size:.3g} m (nodes {ni} and {nj} nearly coincide)",
+                f"element {eid} is {length:.3g} {unit} long, less than {MIN_RELATIVE_LENGTH:g} of the frame's size "
+                f"{size:.3g} {unit} (nodes {ni} and {nj} nearly coincide)",
                 source=source,
                 field=f"elements[{k}]",
             )

@@ -25,6 +25,7 @@ from ._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
 from ._workflow import Correlation, correlate
 from ._model import LoadedModel
+from ._units import unit_of, units_of_model
 from ._measured import MeasuredModes
 
 
@@ -52,8 +53,9 @@ class UpdateResult:
 
     def selected(self) -> list[dict]:
         c = self.correction
+        units = units_of_model(self.model)
         return [
-            {"name": n, "value": float(v), "std": float(s), "unit": unit_of(n)}
+            {"name": n, "value": float(v), "std": float(s), "unit": unit_of(n, units)}
             for n, v, s in zip(c.names, c.values, c.std)
         ]
 
@@ -76,6 +78,7 @@ class UpdateResult:
             "before": self.before.to_json(sensors),
             "after": self.after.to_json(sensors),
             "method": self.method,
+            "units": units_of_model(self.model).name,
             "used_test_modes": self.used,
             "held_out_test_modes": self.held_out,
             "not_in_fit_test_modes": self.not_in_fit,
@@ -88,15 +91,6 @@ class UpdateResult:
         if self.localization is not None:
             out["localization"] = self.localization.to_json()
         return out
-
-
-def unit_of(name: str) -> str:
-    kind = name.split(".", 1)[0]
-    if kind == "mass":
-        return "kg"
-    if kind == "spring":
-        return "N m/rad" if name.endswith(".rz") else "N/m"
-    return "relative change"
 
 
 def default_hold_out(paired_tests: list[int]) -> list[int]:

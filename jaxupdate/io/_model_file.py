@@ -18,12 +18,13 @@ import tomli_w
 from .._dofs import FRAME2D_DOFS
 from .._errors import InputError
 from .._frame import FrameSpec, validate
+from .._units import unit_system
 from ._atomic import atomic_write_text
 
 FORMAT = "jaxupdate.model/1"
 _KNOWN = {
     "format", "name", "kind", "mass", "materials", "sections", "nodes", "elements", "supports",
-    "springs", "point_masses", "subdomains", "candidates", "description",
+    "springs", "point_masses", "subdomains", "candidates", "description", "units",
 }
 
 
@@ -180,6 +181,7 @@ def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
         point_masses=point_masses,
         subdomains=subdomains,
         candidates=tuple(_str(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
+        units=unit_system(data.get("units", "SI"), src).name,
     )
     return validate(spec, src)
 
@@ -193,6 +195,8 @@ def read_model_file(path) -> FrameSpec:
 def spec_to_dict(spec: FrameSpec) -> dict:
     """The keys of a model file for `spec` (TOML- and JSON-ready)."""
     out: dict = {"format": FORMAT, "name": spec.name, "kind": "frame2d", "mass": spec.mass}
+    if spec.units != "SI":
+        out["units"] = spec.units
     out["materials"] = {k: {"E": v["E"], "rho": v["rho"]} for k, v in spec.materials.items()}
     out["sections"] = {k: {"A": v["A"], "I": v["I"]} for k, v in spec.sections.items()}
     out["nodes"] = [[i, x, y] for i, x, y in spec.nodes]
