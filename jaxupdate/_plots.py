@@ -5,44 +5,67 @@ from __future__ import annotations
 import numpy as np
 
 
+#: Figure width, inches: at `DPI` it fills the report's 960 px column without scaling the text.
+PAGE_WIDTH = 8.6
+DPI = 110
+#: One style for every figure of the report (readable at the page's width).
+STYLE = {
+    "font.size": 9.5,
+    "axes.titlesize": 10,
+    "axes.labelsize": 9.5,
+    "xtick.labelsize": 8.5,
+    "ytick.labelsize": 8.5,
+    "legend.fontsize": 8.5,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": False,
+    "figure.dpi": DPI,
+}
+
+
 def _plt():
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    plt.rcParams.update(STYLE)
     return plt
 
 
 def _save(fig, path) -> None:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     _plt().close(fig)
 
 
 def mac_matrices(path, matrices: dict[str, np.ndarray]) -> None:
     """Heat maps of MAC matrices (test rows, model columns), side by side."""
     plt = _plt()
-    fig, axes = plt.subplots(1, len(matrices), figsize=(4.2 * len(matrices), 3.8), squeeze=False)
+    n = len(matrices)
+    rows, cols = next(iter(matrices.values())).shape
+    # as wide as the page; tall enough for square cells
+    height = min(max(2.6, (PAGE_WIDTH / n - 1.0) * rows / max(cols, 1) + 1.0), 6.5)
+    fig, axes = plt.subplots(1, n, figsize=(PAGE_WIDTH if n > 1 else PAGE_WIDTH * 0.6, height), squeeze=False, layout="constrained")
     for ax, (title, m) in zip(axes[0], matrices.items()):
         im = ax.imshow(m, vmin=0.0, vmax=1.0, cmap="viridis", origin="upper")
         ax.set_title(title)
         ax.set_xlabel("model mode")
         ax.set_ylabel("test mode")
-        ax.set_xticks(range(m.shape[1]), [str(k + 1) for k in range(m.shape[1])], fontsize=7)
-        ax.set_yticks(range(m.shape[0]), [str(k + 1) for k in range(m.shape[0])], fontsize=7)
+        ax.set_xticks(range(m.shape[1]), [str(k + 1) for k in range(m.shape[1])], fontsize=8)
+        ax.set_yticks(range(m.shape[0]), [str(k + 1) for k in range(m.shape[0])], fontsize=8)
         for (i, j), v in np.ndenumerate(m):
             if v >= 0.3:
-                ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=6, color="w" if v < 0.7 else "k")
-    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="MAC")
-    fig.savefig(path, dpi=110)
+                ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7 if max(m.shape) < 14 else 5.5, color="w" if v < 0.7 else "k")
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9, label="MAC")
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
 def frequency_errors(path, labels: list[str], series: dict[str, np.ndarray], held_out: set[str] = frozenset()) -> None:
     """Bar chart of |frequency error| per pair, one bar group per series (before / after)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     x = np.arange(len(labels))
     w = 0.8 / max(len(series), 1)
     for k, (name, values) in enumerate(series.items()):
@@ -56,15 +79,15 @@ def frequency_errors(path, labels: list[str], series: dict[str, np.ndarray], hel
     _save(fig, path)
 
 
-def frf_overlay(path, f_hz: np.ndarray, curves: dict[str, np.ndarray], title: str) -> None:
-    """Receptance magnitude (dB re 1 m/N) of several models at one sensor."""
+def frf_overlay(path, f_hz: np.ndarray, curves: dict[str, np.ndarray], title: str, unit: str = "m/N") -> None:
+    """Receptance magnitude (dB re 1 `unit`, the model's length per force) of several models at one sensor."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     styles = ["k-", "C3--", "C0-", "C2-."]
     for k, (name, h) in enumerate(curves.items()):
         ax.plot(f_hz, 20 * np.log10(np.maximum(np.abs(h), 1e-300)), styles[k % len(styles)], lw=1.1, label=name)
     ax.set_xlabel("frequency Hz")
-    ax.set_ylabel("|H| dB re 1 m/N")
+    ax.set_ylabel(f"|H| dB re 1 {unit}")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
@@ -74,7 +97,7 @@ def frf_overlay(path, f_hz: np.ndarray, curves: dict[str, np.ndarray], title: st
 def selection_path(path, names: list[str], values: np.ndarray, ylabel: str, marked: set[str] = frozenset()) -> None:
     """Criterion after each selection step; names of truly changed parameters (if known) in red."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     x = np.arange(1, len(values) + 1)
     ax.plot(x, values, "o-", color="C0")
     ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
@@ -96,7 +119,7 @@ def membership_triangles(path, cuts: dict[str, np.ndarray], alphas: np.ndarray) 
     n = len(cuts)
     cols = min(n, 4)
     rows = int(np.ceil(n / cols)) if n else 1
-    fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols, 2.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(PAGE_WIDTH, 2.3 * rows), squeeze=False)
     for ax in axes.ravel():
         ax.set_visible(False)
     for ax, (name, iv) in zip(axes.ravel(), cuts.items()):
@@ -144,7 +167,7 @@ def frame_drawing(path, spec, highlight: dict[str, str], nodes: dict[int, str], 
 def per_mode_comparison(path, labels: list[str], one_minus_mac, freq_err, shape_err, title: str) -> None:
     """The paper's Figs. 11-12: per mode, 1 - MAC, |frequency error| and shape error."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 3.4))
+    fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     x = np.arange(len(labels))
     w = 0.27
     ax.bar(x - w, 100 * np.asarray(one_minus_mac), w, label="(1 - MAC) x 100")
@@ -156,3 +179,113 @@ def per_mode_comparison(path, labels: list[str], one_minus_mac, freq_err, shape_
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7)
     _save(fig, path)
+
+
+def frame_changes(
+    path,
+    spec,
+    changes: dict[str, tuple[float, str]],
+    extensions: dict[int, list[tuple[str, str]]],
+    alternatives: set[str] = frozenset(),
+    title: str = "",
+) -> None:
+    """The frame with each changed subdomain coloured by its identified relative change.
+
+    **Arguments:**
+
+    - `changes`: subdomain -> `(value, label)`: the relative change that
+      colours it (diverging scale, red softer or lighter, blue stiffer or
+      heavier, symmetric about zero, with a colour bar) and its label.
+    - `extensions`: node -> `[(kind, label), ...]` with kind `mass`,
+      `spring` or `joint`: drawn as symbols (circle, diamond, star).
+    - `alternatives`: subdomains the data cannot tell from a selected one,
+      drawn dashed.
+    """
+    plt = _plt()
+    from matplotlib import colors, lines
+
+    xy = {nid: (x, y) for nid, x, y in spec.nodes}
+    owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
+    xs = [x for x, _ in xy.values()]
+    ys = [y for _, y in xy.values()]
+    span_x, span_y = max(xs) - min(xs), max(ys) - min(ys)
+    height = min(max(3.2, PAGE_WIDTH * 0.8 * span_y / max(span_x, 1e-30)), 7.5)
+    fig, ax = plt.subplots(figsize=(PAGE_WIDTH, height), layout="constrained")
+    vmax = max([abs(v) for v, _ in changes.values()] + [1e-3])
+    norm = colors.TwoSlopeNorm(vcenter=0.0, vmin=-vmax, vmax=vmax)
+    cmap = plt.get_cmap("RdBu")
+    for eid, a, b, _, _ in spec.elements:
+        (x0, y0), (x1, y1) = xy[a], xy[b]
+        sd = owner.get(eid)
+        if sd in changes:
+            ax.plot([x0, x1], [y0, y1], "-", color=cmap(norm(changes[sd][0])), lw=5, zorder=2, solid_capstyle="butt")
+        elif sd in alternatives:
+            ax.plot([x0, x1], [y0, y1], "--", color="C4", lw=2.5, zorder=1.5)
+        else:
+            ax.plot([x0, x1], [y0, y1], "-", color="0.7", lw=1.4, zorder=1)
+    ends = {eid: (a, b) for eid, a, b, _, _ in spec.elements}
+    for sd, (_, label) in changes.items():
+        pts = np.array([xy[n] for e in spec.subdomains.get(sd, ()) for n in ends[e]])
+        if len(pts):
+            cx, cy = pts.mean(axis=0)
+            ax.annotate(label, (cx, cy), fontsize=8, xytext=(5, 5), textcoords="offset points",
+                        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.8", "alpha": 0.85}, zorder=4)
+    marker = {"mass": ("o", "C1"), "spring": ("D", "C2"), "joint": ("*", "C5")}
+    for nid, items in extensions.items():
+        if nid not in xy:
+            continue
+        for k, (kind, label) in enumerate(items):
+            m, c = marker.get(kind, ("s", "C1"))
+            ax.plot(*xy[nid], m, color=c, ms=11 if m == "*" else 9, mec="k", zorder=5)
+            ax.annotate(label, xy[nid], fontsize=8, color="k", xytext=(7, -12 - 11 * k), textcoords="offset points", zorder=5)
+    for nid, _ in spec.supports:
+        ax.plot(*xy[nid], "^", color="k", ms=9, zorder=3)
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(sm, ax=ax, shrink=0.8, label="identified relative change (red: less, blue: more)", format="{x:+.0%}")
+    handles = [lines.Line2D([], [], marker=m, color=c, ls="", mec="k", label=f"{kind} added") for kind, (m, c) in marker.items()
+               if any(kind == k for items in extensions.values() for k, _ in items)]
+    if alternatives:
+        handles.append(lines.Line2D([], [], ls="--", color="C4", lw=2.5, label="alternative the data cannot rule out"))
+    handles.append(lines.Line2D([], [], marker="^", color="k", ls="", label="support"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.02), ncol=4, frameon=False)
+    ax.set_aspect("equal")
+    ax.set_title(title)
+    ax.axis("off")
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+def mode_shapes(path, panels: list[tuple[str, np.ndarray, np.ndarray | None, np.ndarray | None]], sensor_labels: list[str]) -> None:
+    """Paired mode shapes at the sensors, test over model before and after updating.
+
+    `panels` are `(title, test, model_before, model_after)`, each shape a
+    `(sensor,)` vector already scaled to the test's (MSF); `None` where a
+    mode had no partner.
+    """
+    plt = _plt()
+    n = len(panels)
+    cols = min(n, 3)
+    rows = int(np.ceil(n / cols)) if n else 1
+    fig, axes = plt.subplots(rows, cols, figsize=(PAGE_WIDTH, 2.2 * rows + 0.4), squeeze=False, sharex=True, layout="constrained")
+    for ax in axes.ravel():
+        ax.set_visible(False)
+    x = np.arange(len(sensor_labels))
+    for ax, (title, test, before, after) in zip(axes.ravel(), panels):
+        ax.set_visible(True)
+        ax.axhline(0.0, color="0.85", lw=0.8)
+        ax.plot(x, test, "o", color="k", ms=3.5, label="test")
+        if before is not None:
+            ax.plot(x, before, "--", color="C3", lw=1.2, label="model before")
+        if after is not None:
+            ax.plot(x, after, "-", color="C0", lw=1.2, label="model after")
+        ax.set_title(title, fontsize=9)
+        ax.tick_params(labelsize=7.5)
+    for ax in axes[-1]:
+        if ax.get_visible():
+            ax.set_xlabel("sensor (in file order)")
+    for r in range(rows):
+        axes[r, 0].set_ylabel("component")
+    if n:
+        axes.ravel()[0].legend(loc="best", fontsize=7.5)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)

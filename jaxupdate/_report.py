@@ -45,6 +45,21 @@ class ReportData:
     spec: object | None = None
     highlight: dict[str, str] = dataclasses.field(default_factory=dict)
     highlight_nodes: dict[int, str] = dataclasses.field(default_factory=dict)
+    #: The opening block: `(heading, sentence)`; `None` shows `summary` there instead.
+    story: list[tuple[str, str]] | None = None
+    #: Identified values flagged as implausible: `{"name", "value", "why"}` (`_story.implausible`).
+    flags: list[dict] = dataclasses.field(default_factory=list)
+    #: Warnings by kind (`_story.group_warnings`); "collinear candidates" holds name lists.
+    warning_groups: list[tuple[str, list[str]]] = dataclasses.field(default_factory=list)
+    #: Frame drawing of the changes: subdomain -> (relative change, label); node -> [(kind, label)].
+    changes: dict[str, tuple[float, str]] | None = None
+    extensions: dict[int, list[tuple[str, str]]] = dataclasses.field(default_factory=dict)
+    alternatives: set[str] = dataclasses.field(default_factory=set)
+    #: Paired mode shapes at the sensors: `(title, test, model before, model after)`.
+    mode_panels: list[tuple] | None = None
+    sensor_labels: list[str] = dataclasses.field(default_factory=list)
+    #: The receptance's unit (length per force of the model's units).
+    frf_unit: str = "m/N"
 
 
 def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
@@ -56,7 +71,7 @@ def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
             v = r.get(key, "")
             cells.append(f"<td>{html.escape(format(v, fmt) if isinstance(v, (int, float)) and fmt else str(v))}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
-    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+    return f"<div class='wide'><table><tr>{head}</tr>{''.join(body)}</table></div>"
 
 
 _PAIR_COLUMNS = [
@@ -77,9 +92,44 @@ def _pairs(rows, held_out, not_in_fit=()):
     return [{**r, "pair": f"{r['test']}-{r['model']}", "use": use(r["test"])} for r in rows]
 
 
+def _opening(data: ReportData) -> list[str]:
+    """The summary block, the flags, the run's facts and the warnings grouped by kind (folded)."""
+    esc = html.escape
+    story = data.story if data.story is not None else [("", line) for line in data.summary]
+    out = ["<div id='summary'><dl>"]
+    out += [(f"<dt>{esc(h)}</dt>" if h else "") + f"<dd>{esc(s)}</dd>" for h, s in story]
+    out.append("</dl></div>")
+    if data.flags:
+        out.append("<h2>Implausible identified values</h2>")
+        out.append(_table(data.flags, [("name", "parameter", ""), ("value", "value", ".4g"), ("why", "why it is flagged", "")])
+                   .replace("<tr><td>", "<tr class='flag'><td>"))
+    if data.story is not None and data.summary:
+        out.append("<details><summary>How the run went</summary>" + "".join(f"<p>{esc(s)}</p>" for s in data.summary) + "</details>")
+    for kind, messages in data.warning_groups:
+        head = f"Warnings: {kind} ({len(messages)})"
+        if kind == "collinear candidates":
+            body = _table([{"k": k + 1, "names": m} for k, m in enumerate(messages)],
+                          [("k", "group", ""), ("names", "candidates the data cannot tell apart (a selection of one stands for its group)", "")])
+        else:
+            body = "<ul>" + "".join(f"<li>{esc(m)}</li>" for m in messages) + "</ul>"
+        out.append(f"<details><summary>{esc(head)}</summary>{body}</details>")
+    return out
+
+
 def _figures(folder: Path, data: ReportData) -> list[tuple[str, str, str]]:
     """Draw every figure the data allow; returns `(file, heading, caption)`."""
     figs = []
+    if data.spec is not None and data.changes is not None:
+        _plots.frame_changes(folder / "changes.png", data.spec, data.changes, data.extensions, data.alternatives,
+                             "identified changes")
+        figs.append(("changes.png", "Where the model was changed",
+                     "Subdomains coloured by the identified relative change (scale beside); model extensions as symbols; "
+                     "dashed: alternatives the data cannot rule out."))
+    if data.mode_panels:
+        _plots.mode_shapes(folder / "shapes.png", data.mode_panels, data.sensor_labels)
+        figs.append(("shapes.png", "Mode shapes of the paired modes",
+                     "Test (dots) over the model before (dashed) and after (solid) updating, at the sensors, each model "
+                     "shape scaled to the test's."))
     _plots.mac_matrices(folder / "mac.png", {"MAC before": data.mac_before, "MAC after": data.mac_after})
     figs.append(("mac.png", "MAC matrices", "Test modes (rows) against model modes (columns), before and after updating."))
     keys = sorted({r["test"] for r in data.before_pairs} | {r["test"] for r in data.after_pairs})
@@ -104,7 +154,7 @@ def _figures(folder: Path, data: ReportData) -> list[tuple[str, str, str]]:
         )
         figs.append(("per_mode.png", "Per-mode comparison", "1 - MAC, frequency error and shape error per pair after updating (the paper's Figs. 11-12)."))
     if data.frf_curves:
-        _plots.frf_overlay(folder / "frf.png", data.frf_hz, data.frf_curves, data.frf_title)
+        _plots.frf_overlay(folder / "frf.png", data.frf_hz, data.frf_curves, data.frf_title, data.frf_unit)
         figs.append(("frf.png", "Frequency response", f"{data.frf_title}, modal superposition with 1 % damping."))
     if data.path_values is not None and len(data.path_values):
         _plots.selection_path(folder / "selection.png", data.path_names, np.asarray(data.path_values), data.path_label, data.true_names)
@@ -112,15 +162,20 @@ def _figures(folder: Path, data: ReportData) -> list[tuple[str, str, str]]:
     if data.fuzzy_cuts:
         _plots.membership_triangles(folder / "fuzzy.png", data.fuzzy_cuts, np.asarray(data.alphas))
         figs.append(("fuzzy.png", "Fuzzy corrections", "Membership functions of the selected corrections (alpha-cuts)."))
-    if data.spec is not None:
+    if data.spec is not None and data.changes is None:
         _plots.frame_drawing(folder / "frame.png", data.spec, data.highlight, data.highlight_nodes, "localized subdomains (red) and extensions (orange)")
         figs.append(("frame.png", "Where the model was changed", "Subdomains and model extensions selected by the localization."))
     return figs
 
 
-_CSS = """body{font-family:sans-serif;max-width:960px;margin:2em auto;color:#222}
-table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}
-th{background:#eee}img{max-width:100%;border:1px solid #ddd}h2{margin-top:1.6em}"""
+_CSS = """body{font-family:system-ui,sans-serif;max-width:960px;margin:1.5em auto;padding:0 12px;color:#222;line-height:1.4}
+h1{font-size:1.5em;overflow-wrap:anywhere}h2{margin-top:1.6em;font-size:1.2em}
+.wide{overflow-x:auto;max-width:100%}table{border-collapse:collapse;margin:0.5em 0 1.2em}
+td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}td.l,th.l{text-align:left}
+img{max-width:100%;height:auto;border:1px solid #ddd}p,li,dd{overflow-wrap:anywhere}
+#summary{background:#f4f7fb;border-left:4px solid #2b6cb0;padding:0.6em 1em;margin:1em 0}
+#summary dt{font-weight:600;margin-top:0.4em}#summary dd{margin:0 0 0 1em}
+.flag{background:#fff4e5}details{margin:0.4em 0}summary{cursor:pointer;font-weight:600}"""
 
 
 def write_report(folder, data: ReportData, inputs=()) -> Path:
@@ -142,10 +197,12 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
         figs = _figures(tmp, data)
         parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(data.title)}</title>",
                  f"<style>{_CSS}</style></head><body><h1>{html.escape(data.title)}</h1>"]
-        parts += [f"<p>{html.escape(line)}</p>" for line in data.summary]
+        parts += _opening(data)
         if data.selected:
+            flagged = {f["name"] for f in data.flags}
+            rows = [{**r, "check": "flagged" if r["name"] in flagged else ""} for r in data.selected]
             parts.append("<h2>Identified parameters</h2>")
-            parts.append(_table(data.selected, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"), ("unit", "unit", "")]))
+            parts.append(_table(rows, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"), ("unit", "unit", ""), ("check", "check", "")]))
         parts.append("<h2>Correlation before updating</h2>" + _table(_pairs(data.before_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         parts.append("<h2>Correlation after updating</h2>" + _table(_pairs(data.after_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         for file, heading, caption in figs:

@@ -181,6 +181,7 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     """The `ReportData` of an update run (figures and tables of `write_report`)."""
     from ._frf import frequency_grid, receptance, scaled_test_shapes
     from ._report import ReportData
+    from ._story import report_fields
 
     loc = result.localization
     path_names = path_values = None
@@ -229,7 +230,6 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     ]
     if loc is not None:
         summary.append(f"Selection stopped: {loc.stop_reason}.")
-        summary += [f"Warning: {w}" for w in loc.warnings]
     for group in ("used", "held_out"):
         b, a = g[f"before_{group}"], g[f"after_{group}"]
         if b["n_pairs"] and a["n_pairs"]:
@@ -259,4 +259,5 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
         spec=result.model.spec,
         highlight=highlight,
         highlight_nodes=nodes,
+        **report_fields(result, measured),  # the summary block, flags, grouped warnings, changes, shapes
     )
