@@ -69,7 +69,11 @@ def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
         cells = []
         for key, _, fmt in columns:
             v = r.get(key, "")
-            cells.append(f"<td>{html.escape(format(v, fmt) if isinstance(v, (int, float)) and fmt else str(v))}</td>")
+            number = isinstance(v, (int, float)) and not isinstance(v, bool)
+            text = format(v, fmt) if number and fmt else str(v)
+            # words read left to right; numbers and short codes line up on the right
+            cls = " class='l'" if not number and len(text) > 24 else ""
+            cells.append(f"<td{cls}>{html.escape(text)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<div class='wide'><table><tr>{head}</tr>{''.join(body)}</table></div>"
 
