@@ -1,6 +1,8 @@
-"""Figures of the report. Draws result arrays only; imports matplotlib lazily (Agg backend)."""
+"""Figures of the report, in one style (`STYLE`, at the page's width). Draws result arrays only; imports matplotlib lazily (Agg backend)."""
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -29,8 +31,18 @@ def _plt():
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    plt.rcParams.update(STYLE)
     return plt
+
+
+def _styled(draw):
+    """Run a figure function under `STYLE` (a local rc context: the caller's settings stay as they were)."""
+
+    @functools.wraps(draw)
+    def wrapper(*args, **kwargs):
+        with _plt().rc_context(STYLE):
+            return draw(*args, **kwargs)
+
+    return wrapper
 
 
 def _save(fig, path) -> None:
@@ -39,6 +51,7 @@ def _save(fig, path) -> None:
     _plt().close(fig)
 
 
+@_styled
 def mac_matrices(path, matrices: dict[str, np.ndarray]) -> None:
     """Heat maps of MAC matrices (test rows, model columns), side by side."""
     plt = _plt()
@@ -62,6 +75,7 @@ def mac_matrices(path, matrices: dict[str, np.ndarray]) -> None:
     plt.close(fig)
 
 
+@_styled
 def frequency_errors(path, labels: list[str], series: dict[str, np.ndarray], held_out: set[str] = frozenset()) -> None:
     """Bar chart of |frequency error| per pair, one bar group per series (before / after)."""
     plt = _plt()
@@ -79,6 +93,7 @@ def frequency_errors(path, labels: list[str], series: dict[str, np.ndarray], hel
     _save(fig, path)
 
 
+@_styled
 def frf_overlay(path, f_hz: np.ndarray, curves: dict[str, np.ndarray], title: str, unit: str = "m/N") -> None:
     """Receptance magnitude (dB re 1 `unit`, the model's length per force) of several models at one sensor."""
     plt = _plt()
@@ -94,6 +109,7 @@ def frf_overlay(path, f_hz: np.ndarray, curves: dict[str, np.ndarray], title: st
     _save(fig, path)
 
 
+@_styled
 def selection_path(path, names: list[str], values: np.ndarray, ylabel: str, marked: set[str] = frozenset()) -> None:
     """Criterion after each selection step; names of truly changed parameters (if known) in red."""
     plt = _plt()
@@ -113,6 +129,7 @@ def selection_path(path, names: list[str], values: np.ndarray, ylabel: str, mark
     _save(fig, path)
 
 
+@_styled
 def membership_triangles(path, cuts: dict[str, np.ndarray], alphas: np.ndarray) -> None:
     """Fuzzy corrections: for each parameter, the alpha-cut intervals `(alpha, 2)` as a membership function."""
     plt = _plt()
@@ -135,6 +152,7 @@ def membership_triangles(path, cuts: dict[str, np.ndarray], alphas: np.ndarray) 
     _save(fig, path)
 
 
+@_styled
 def frame_drawing(path, spec, highlight: dict[str, str], nodes: dict[int, str], title: str) -> None:
     """The frame with highlighted subdomains (`name -> label`) and nodes (`id -> label`, extensions)."""
     plt = _plt()
@@ -164,6 +182,7 @@ def frame_drawing(path, spec, highlight: dict[str, str], nodes: dict[int, str], 
     _save(fig, path)
 
 
+@_styled
 def per_mode_comparison(path, labels: list[str], one_minus_mac, freq_err, shape_err, title: str) -> None:
     """The paper's Figs. 11-12: per mode, 1 - MAC, |frequency error| and shape error."""
     plt = _plt()
@@ -181,6 +200,7 @@ def per_mode_comparison(path, labels: list[str], one_minus_mac, freq_err, shape_
     _save(fig, path)
 
 
+@_styled
 def frame_changes(
     path,
     spec,
@@ -255,6 +275,7 @@ def frame_changes(
     plt.close(fig)
 
 
+@_styled
 def mode_shapes(path, panels: list[tuple[str, np.ndarray, np.ndarray | None, np.ndarray | None]], sensor_labels: list[str]) -> None:
     """Paired mode shapes at the sensors, test over model before and after updating.
 

@@ -8,6 +8,8 @@ the eigenvalues Bathe & Wilson publish. The SI and N-mm-t files are the same
 numbers converted exactly (1 ft = 0.3048 m, 1 kip = 4448.2216152605 N).
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -203,3 +205,22 @@ def test_consistent_units_take_any_magnitude(tmp_path):
     path.write_text(text.replace('units = "consistent"', 'units = "imperial"'))
     with pytest.raises(InputError, match="units"):
         read_model_file(path)
+
+
+def test_cli_reads_each_system_and_refuses_an_undeclared_one(models, tmp_path, capsys):
+    from jaxupdate._cli import main
+
+    out = {}
+    for units in SCALES:
+        path = tmp_path / f"{units}.toml"
+        path.write_text(frame_text(units))
+        assert main(["modes", str(path), "--count", "4", "--json", str(tmp_path / f"{units}.json")]) == 0
+        out[units] = [m["frequency_hz"] for m in json.loads((tmp_path / f"{units}.json").read_text())["modes"]]
+    np.testing.assert_allclose(out["N-mm-t"], out["SI"], rtol=1e-10)
+    np.testing.assert_allclose(out["consistent"], out["SI"], rtol=1e-10)
+    capsys.readouterr()
+    bad = tmp_path / "undeclared.toml"
+    bad.write_text(frame_text("N-mm-t").replace('units = "N-mm-t"', ""))
+    assert main(["modes", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and 'units = "N-mm-t"' in err[0], err
