@@ -95,8 +95,8 @@ def unit_system(name, source: str | None = None, field: str = "units") -> UnitSy
     return _SYSTEMS[name]
 
 
-def check_modulus(value: float, system: UnitSystem, source: str | None, field: str) -> None:
-    """Refuse a Young's (or shear) modulus outside the plausible range of `system`, saying why."""
+def check_modulus(value: float, system: UnitSystem, source: str | None, field: str, symbol: str = "E") -> None:
+    """Refuse a Young's (or shear, `symbol="G"`) modulus outside the plausible range of `system`, saying why."""
     bounds = system.e_bounds()
     if bounds is None:
         return
@@ -107,14 +107,14 @@ def check_modulus(value: float, system: UnitSystem, source: str | None, field: s
         else:
             hint = f"given in GPa? {system.name} units are {system.stress}"
         raise InputError(
-            f"E = {value:g} {system.stress} is implausibly small (below {lo:g} {system.stress}; {hint})",
+            f"{symbol} = {value:g} {system.stress} is implausibly small (below {lo:g} {system.stress}; {hint})",
             source=source,
             field=field,
         )
     if value > hi:
         hint = "given in Pa? N-mm-t units are MPa" if system is N_MM_T else f"{system.name} units are {system.stress}"
         raise InputError(
-            f"E = {value:g} {system.stress} is implausibly large (above {hi:g} {system.stress}; {hint})",
+            f"{symbol} = {value:g} {system.stress} is implausibly large (above {hi:g} {system.stress}; {hint})",
             source=source,
             field=field,
         )
