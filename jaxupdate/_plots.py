@@ -217,7 +217,9 @@ def frame_changes(
       colours it (diverging scale, red softer or lighter, blue stiffer or
       heavier, symmetric about zero, with a colour bar) and its label.
     - `extensions`: node -> `[(kind, label), ...]` with kind `mass`,
-      `spring` or `joint`: drawn as symbols (circle, diamond, star).
+      `spring` or `joint`: drawn as symbols (circle, diamond, star); a kind
+      ending in `-alternative` (an extension the data cannot tell from a
+      selected one) is drawn hollow.
     - `alternatives`: subdomains the data cannot tell from a selected one,
       drawn dashed.
     """
@@ -255,8 +257,10 @@ def frame_changes(
         if nid not in xy:
             continue
         for k, (kind, label) in enumerate(items):
-            m, c = marker.get(kind, ("s", "C1"))
-            ax.plot(*xy[nid], m, color=c, ms=11 if m == "*" else 9, mec="k", zorder=5)
+            m, c = marker.get(kind.split("-")[0], ("s", "C1"))
+            hollow = kind.endswith("-alternative")
+            ax.plot(*xy[nid], m, color=c, mfc="white" if hollow else c, ms=11 if m == "*" else 9, mec=c if hollow else "k",
+                    mew=2 if hollow else 1, zorder=5)
             ax.annotate(label, xy[nid], fontsize=8, color="k", xytext=(7, -12 - 11 * k), textcoords="offset points", zorder=5)
     for nid, _ in spec.supports:
         ax.plot(*xy[nid], "^", color="k", ms=9, zorder=3)
@@ -266,6 +270,8 @@ def frame_changes(
                if any(kind == k for items in extensions.values() for k, _ in items)]
     if alternatives:
         handles.append(lines.Line2D([], [], ls="--", color="C4", lw=2.5, label="alternative the data cannot rule out"))
+    if any(k.endswith("-alternative") for items in extensions.values() for k, _ in items):
+        handles.append(lines.Line2D([], [], marker="o", color="0.3", mfc="white", mew=2, ls="", label="alternative extension (hollow)"))
     handles.append(lines.Line2D([], [], marker="^", color="k", ls="", label="support"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.02), ncol=4, frameon=False)
     ax.set_aspect("equal")

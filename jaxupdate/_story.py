@@ -240,9 +240,11 @@ def report_fields(result, measured, max_panels: int = 9) -> dict:
                 text = f"{parts[1]} {100 * r['value']:+.0f} %"
                 changes[parts[0]] = (r["value"] if abs(r["value"]) > abs(value) else value, f"{label}, {text}" if label else f"{parts[0]} {text}")
             for a in alternatives_of(r, loc):
-                sd = a.split(".")[0]
-                if sd in spec.subdomains and sd not in changes:
-                    alternatives.add(sd)
+                head = a.split(".")
+                if head[0] in spec.subdomains:
+                    alternatives.add(head[0])
+                elif head[0] in ("mass", "spring") and head[1].isdigit():
+                    extensions.setdefault(int(head[1]), []).append((f"{head[0]}-alternative", f"{a}?"))
         alternatives -= set(changes)
     units = units_of_model(result.model)
     # paired shapes at the sensors, each model shape scaled to the test's (modal scale factor)

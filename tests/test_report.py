@@ -65,7 +65,7 @@ def story_report(folder):
         flags=[{"name": "C1.EI", "value": 0.76, "why": "stiffness +76 %: more than +50 % above the model"}],
         warning_groups=[("collinear candidates", ["mass.5, mass.9", "C1.EA, C2.EA"]), ("other", ["something else"])],
         changes={"C1": (0.76, "C1 EI +76 %"), "B1": (-0.2, "B1 EA -20 %")},
-        extensions={3: [("mass", "mass.3 = 12 t")], 1: [("spring", "spring.1.rz")]},
+        extensions={3: [("mass", "mass.3 = 12 t")], 1: [("spring", "spring.1.rz")], 2: [("mass-alternative", "mass.2?")]},
         alternatives={"C2"},
         mode_panels=[(f"test {k + 1}", z[:, k], 0.9 * z[:, k], z[:, k]) for k in range(4)],
         sensor_labels=[f"{n}:ux" for n in range(6)],

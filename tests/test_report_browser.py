@@ -41,3 +41,28 @@ def test_the_check_sees_a_broken_image_and_an_overflow(tmp_path):
     found = check_page(CHROMIUM, page, width=WIDTH)
     assert found["broken"] == ["missing.png"]
     assert found["scrollWidth"] > found["clientWidth"]
+
+
+@pytest.mark.slow
+def test_report_of_a_real_update_in_chromium(tmp_path):
+    # the report of an update run, through report_data: every part drawn from real results
+    from jaxupdate import frame_affine_model
+    from jaxupdate._model import LoadedModel
+    from jaxupdate._report import write_report
+    from jaxupdate._update import report_data, update
+
+    from _frames import portal
+    from test_update import simulated_test
+
+    spec = portal(2, pinned=True)
+    measured = simulated_test(spec, ["C1.EI", "mass.3"], [-0.3, 20.0], seed=1, n_modes=6)
+    model = LoadedModel(frame_affine_model(spec, kinds=("EI", "mass")), spec, "portal.toml")
+    result = update(model, measured)
+    index = write_report(tmp_path / "report", report_data(result, measured))
+    text = index.read_text()
+    assert "changes.png" in text and "shapes.png" in text
+    found = check_page(CHROMIUM, index, width=WIDTH)
+    assert found["images"] >= 6 and found["broken"] == [], found
+    assert found["scrollWidth"] <= found["clientWidth"]
+    assert "bending stiffness of C1" in found["summary"] and "mass" in found["summary"], found["summary"]
+    screenshot(CHROMIUM, index, ARTIFACTS / "update-report-1280.png", width=WIDTH, height=min(found["scrollHeight"], 16000))
