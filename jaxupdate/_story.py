@@ -18,6 +18,8 @@ from ._distance import POSITIVE, RELATIVE
 
 #: A stiffness found this much above the model is flagged (a model is rarely that soft).
 STIFFNESS_INCREASE_FLAG = 0.5
+#: Causes named in the summary (in the order selected); the rest are in the table below it.
+MAX_CAUSES = 4
 #: Distance to a bound of the fit's reparameterization, in the fitted variable, that counts as "at the bound".
 BOUND_TOL = 0.05
 
@@ -137,12 +139,14 @@ def summary(
     out = [("What the model gets wrong", f"The initial model's {largest_errors(before_pairs)}.")]
     if selected:
         causes = []
-        for r in selected:
+        for r in selected[:MAX_CAUSES]:
             text = describe_parameter(r)
             alts = alternatives_of(r, localization)
             if alts:
                 text += f" (or, equally well, {', '.join(alts[:4])}{' ...' if len(alts) > 4 else ''})"
             causes.append(text)
+        if len(selected) > MAX_CAUSES:
+            causes.append(f"and {len(selected) - MAX_CAUSES} more, in the order selected (Identified parameters, below)")
         out.append(("The cause the data point to", "; ".join(causes) + "."))
         ext = [r["name"] for r in selected if r["name"].split(".")[0] in ("mass", "spring", "joint")]
         cor = [r["name"] for r in selected if r["name"] not in ext]

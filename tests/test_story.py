@@ -67,3 +67,10 @@ def test_collinearity_warnings_become_one_group():
     groups = dict(group_warnings(ws))
     assert groups["collinear candidates"] == ["mass.5, mass.9", "C1.EA, C2.EA"]
     assert groups["candidates without effect"] == [ws[2]]
+
+
+def test_summary_names_at_most_four_causes():
+    sel = [{"name": f"C{k}.EI", "value": -0.1 * k, "std": 0.01, "unit": "relative change"} for k in range(1, 8)]
+    gain = {"before_used": {"n_pairs": 0}, "after_used": {"n_pairs": 0}}
+    cause = dict(summary(before_pairs=[], gain=gain, selected=sel))["The cause the data point to"]
+    assert "C4" in cause and "C5" not in cause and "and 3 more" in cause
