@@ -28,6 +28,7 @@ from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, 
 from ._workflow import Correlation, correlate
 from ._model import LoadedModel
 from ._output import fmt, is_finite_number
+from ._units import unit_of, units_of_model
 from ._measured import MeasuredModes
 
 
@@ -54,7 +55,8 @@ class UpdateResult:
     time_s: float
 
     def selected(self) -> list[dict]:
-        return [{**r, "unit": unit_of(r["name"])} for r in self.correction.selected()]
+        units = units_of_model(self.model)
+        return [{**r, "unit": unit_of(r["name"], units)} for r in self.correction.selected()]
 
     def gain(self) -> dict:
         """Largest |frequency error| and smallest MAC, before and after, on used and held-out modes."""
@@ -79,6 +81,7 @@ class UpdateResult:
             "before": self.before.to_json(sensors),
             "after": self.after.to_json(sensors),
             "method": self.method,
+            "units": units_of_model(self.model).name,
             "used_test_modes": self.used,
             "held_out_test_modes": self.held_out,
             "not_in_fit_test_modes": self.not_in_fit,
@@ -91,15 +94,6 @@ class UpdateResult:
         if self.localization is not None:
             out["localization"] = self.localization.to_json()
         return out
-
-
-def unit_of(name: str) -> str:
-    kind = name.split(".", 1)[0]
-    if kind == "mass":
-        return "kg"
-    if kind == "spring":
-        return "N m/rad" if name.endswith(".rz") else "N/m"
-    return "relative change"
 
 
 def default_hold_out(paired_tests: list[int]) -> list[int]:
@@ -193,6 +187,7 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     """The `ReportData` of an update run (figures and tables of `write_report`)."""
     from ._frf import frequency_grid, receptance, scaled_test_shapes
     from ._report import ReportData
+    from ._story import report_fields
 
     loc = result.localization
     path_names = path_values = None
@@ -241,12 +236,10 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     ]
     if loc is not None:
         summary.append(f"Selection stopped: {loc.stop_reason}.")
-        summary += [f"Warning: {w}" for w in loc.warnings]
     c = result.correction
     if c.rank is not None:
         summary.append(f"Identifiability: the whitened Jacobian has rank {c.rank} of {len(c.names)}, "
                        f"condition number {fmt(c.condition, '.3g')}.")
-    summary += [f"Warning: {w}" for w in c.warnings if loc is None or w not in loc.warnings]
     for group in ("used", "held_out"):
         b, a = g[f"before_{group}"], g[f"after_{group}"]
         if b["n_pairs"] and a["n_pairs"]:
@@ -277,4 +270,5 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
         spec=result.model.spec,
         highlight=highlight,
         highlight_nodes=nodes,
+        **report_fields(result, measured),  # the summary block, flags, grouped warnings, changes, shapes
     )
