@@ -57,7 +57,7 @@ WEIGHTINGS = ("unit", "uncertainty")
 UNIFORM_STD = 1.0 / np.sqrt(3.0)
 #: Transform codes of the correction parameters (see `_correction`).
 PLAIN, RELATIVE, POSITIVE = 0, 1, 2
-SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A")
+SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A", "EIy", "EIz", "GJ")  # the last three: frame3d
 #: The eigensolver path of `mode_subset` used here: `"auto"` (host LAPACK
 #: subset solve and banded Nelson on CPU, pure JAX elsewhere). The host path once
 #: disagreed on a symmetric frame through a sign-convention tie; `normalize_sign`

@@ -6,6 +6,8 @@ from ._errors import InputError
 
 #: DOFs per node of a `frame2d` model, in their order in the global vector.
 FRAME2D_DOFS: tuple[str, ...] = ("ux", "uy", "rz")
+#: DOFs per node of a `frame3d` model.
+FRAME3D_DOFS: tuple[str, ...] = ("ux", "uy", "uz", "rx", "ry", "rz")
 
 
 def dof_label(node: int, dof: str) -> str:

@@ -284,6 +284,11 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "
     from ._errors import InputError
     from ._structure import _entries_for, candidate_names, frame_from_spec, idx_dofs
 
+    if getattr(spec, "kind", "frame2d") == "frame3d":
+        from ._structure3d import frame3d_affine_model
+
+        return frame3d_affine_model(spec, params, kinds=kinds, source=source, sparse=True)
+
     frame, idx = frame_from_spec(spec)
     n = frame.n_dof
     ka, kb, m = (np.asarray(a) for a in frame.element_matrices())

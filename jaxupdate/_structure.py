@@ -21,8 +21,10 @@ from ._errors import InputError
 from ._frame import FrameSpec
 from .elements.frame2d import frame2d_element_matrices
 
-#: Parameter kinds of subdomains, in the contract's order.
-SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A")
+#: Parameter kinds of a plane frame's subdomains, in the contract's order.
+FRAME2D_KINDS = ("EA", "EI", "rhoA", "A")
+#: Parameter kinds of subdomains of any frame (`frame3d` adds `EIy`, `EIz`, `GJ`).
+SUBDOMAIN_KINDS = FRAME2D_KINDS + ("EIy", "EIz", "GJ")
 EXTENSION_KINDS = ("mass", "spring")
 DEFAULT_KINDS = ("EA", "EI", "rhoA", "mass", "spring")
 
@@ -131,16 +133,20 @@ def candidate_names(spec: FrameSpec, kinds=DEFAULT_KINDS, source: str | None = N
     node with a free translation, `spring.<node>.<dof>` at every free DOF of a
     supported node, and the model file's `candidates` add others.
     """
+    if getattr(spec, "kind", "frame2d") == "frame3d":
+        from ._structure3d import candidate_names3d
+
+        return candidate_names3d(spec, kinds, source)
     kinds = tuple(kinds)
     for k in kinds:
-        if k not in SUBDOMAIN_KINDS + EXTENSION_KINDS:
+        if k not in FRAME2D_KINDS + EXTENSION_KINDS:
             raise InputError(
-                f"unknown parameter kind {k!r} (expected {', '.join(SUBDOMAIN_KINDS + EXTENSION_KINDS)})",
+                f"unknown parameter kind {k!r} (expected {', '.join(FRAME2D_KINDS + EXTENSION_KINDS)})",
                 source=source or "argument",
                 field="--params",
             )
     idx = FrameIndex(spec)
-    names = [f"{sd}.{k}" for sd in spec.subdomains for k in SUBDOMAIN_KINDS if k in kinds]
+    names = [f"{sd}.{k}" for sd in spec.subdomains for k in FRAME2D_KINDS if k in kinds]
     extra = list(spec.candidates)
     if "mass" in kinds:
         names += [f"mass.{nid}" for nid, _, _ in spec.nodes if (nid, "ux") in idx.dof or (nid, "uy") in idx.dof]
@@ -169,7 +175,7 @@ def _entries_for(name, spec, idx, dofs_all, ka, kb, m, source):
             raise InputError(f"DOF {node}:{parts[2]} is not a free DOF", source=source, field=name)
         d = idx.dof[(node, parts[2])]
         return np.array([d]), np.array([d]), np.ones(1), np.zeros(1)
-    if len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in SUBDOMAIN_KINDS:
+    if len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in FRAME2D_KINDS:
         sd, kind = parts
         els = [idx.element[e] for e in spec.subdomains[sd]]
         K = {"EA": ka, "EI": kb, "rhoA": None, "A": ka}[kind]
@@ -210,6 +216,10 @@ def frame_affine_model(
     spec: FrameSpec, params: list[str] | None = None, *, kinds=DEFAULT_KINDS, source: str | None = None
 ) -> AffineModel:
     """The `AffineModel` of a frame with the named parameters (default: candidates of `kinds`)."""
+    if getattr(spec, "kind", "frame2d") == "frame3d":
+        from ._structure3d import frame3d_affine_model
+
+        return frame3d_affine_model(spec, params, kinds=kinds, source=source)
     frame, idx = frame_from_spec(spec)
     K0, M0 = (np.asarray(a) for a in assemble(frame))
     ka, kb, m = (np.asarray(a) for a in frame.element_matrices())

@@ -123,12 +123,16 @@ def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
     fmt = data.get("format")
     if fmt != FORMAT:
         raise InputError(f"expected {FORMAT!r}, got {fmt!r}", source=src, field="format")
+    if data.get("kind") == "frame3d":
+        from ._model_file3d import spec3d_from_dict
+
+        return spec3d_from_dict(data, src)
     unknown = sorted(set(data) - _KNOWN)
     if unknown:
         warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)}", stacklevel=3)
     kind = data.get("kind", "frame2d")
     if kind != "frame2d":
-        raise InputError(f"unsupported kind {kind!r} (expected 'frame2d')", source=src, field="kind")
+        raise InputError(f"unsupported kind {kind!r} (expected 'frame2d' or 'frame3d')", source=src, field="kind")
     materials = _property_tables(data, "materials", ("E", "rho"), src)
     sections = _property_tables(data, "sections", ("A", "I"), src)
     nodes = tuple(
@@ -192,6 +196,10 @@ def read_model_file(path) -> FrameSpec:
 
 def spec_to_dict(spec: FrameSpec) -> dict:
     """The keys of a model file for `spec` (TOML- and JSON-ready)."""
+    if getattr(spec, "kind", "frame2d") == "frame3d":
+        from ._model_file3d import spec3d_to_dict
+
+        return spec3d_to_dict(spec)
     out: dict = {"format": FORMAT, "name": spec.name, "kind": "frame2d", "mass": spec.mass}
     out["materials"] = {k: {"E": v["E"], "rho": v["rho"]} for k, v in spec.materials.items()}
     out["sections"] = {k: {"A": v["A"], "I": v["I"]} for k, v in spec.sections.items()}

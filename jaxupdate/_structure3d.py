@@ -1,0 +1,261 @@
+"""Space frames: assembly and affine parameterization of a `Frame3DSpec`.
+
+The element routine (`elements/frame3d.py`) gives each element's four
+stiffness parts and its mass in global axes; they are scattered as coordinate
+lists onto the free DOFs, which are the nodes' six DOFs less the supported
+ones, plus one internal DOF per joint spring of `releases` (the element end's
+own rotation, coupled to its node by the spring in series: `theta_end =
+theta_node + delta`, so both the element and the spring stay affine). Rigid
+links then reduce the free DOFs to the independent ones by `T^T A T`
+(`_links.py`). Nothing forms a dense `n x n` matrix unless a dense
+`AffineModel` is asked for.
+
+Parameters (`<subdomain>.<kind>`): `EA` the axial part, `GJ` the torsion part,
+`EIy`, `EIz` one bending part each, `EI` both, `rhoA` the whole element mass
+(translational, rotary and torsional: a change of density), `A` the axial part
+and the mass; extensions `mass.<node>` (the three translations) and
+`spring.<node>.<dof>` (any of the six DOFs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+
+from ._affine import make_affine
+from ._config import check_x64
+from ._dofs import FRAME3D_DOFS, dof_label
+from ._errors import InputError
+from ._frame3d import FRAME3D_KINDS, Frame3DSpec
+from ._links import link_transform, reduce_entries
+from .elements.frame3d import frame3d_element_matrices
+
+#: Default `--params` of a `frame3d` model (the contract's).
+DEFAULT_KINDS_3D = ("EA", "EI", "GJ", "rhoA", "mass", "spring")
+_PART_OF = {"EA": (0,), "GJ": (1,), "EIy": (2,), "EIz": (3,), "EI": (2, 3), "A": (0,), "rhoA": ()}
+_LOCAL = {"ux": 0, "uy": 1, "uz": 2, "rx": 3, "ry": 4, "rz": 5}
+
+
+class Frame3DIndex:
+    """DOF bookkeeping of a `Frame3DSpec`: free DOFs (with joint DOFs), independent DOFs, `T`."""
+
+    def __init__(self, spec: Frame3DSpec):
+        self.spec = spec
+        self.node = spec.node_index
+        self.element = spec.element_index
+        nodal = spec.free_dofs()
+        self.joints = [(e, end, d, float(k)) for e, end, dofs, k in spec.releases if k is not None for d in dofs]
+        joint_dofs = [(f"{e}{end}", d) for e, end, d, _ in self.joints]
+        self.free = nodal + joint_dofs
+        self.dof = {nd: k for k, nd in enumerate(self.free)}
+        dep = spec.dependent_dofs()
+        self.independent = [nd for nd in self.free if nd not in dep]
+        self.links = link_transform(spec, self.free, self.independent) if spec.rigid_links else None
+        ends = {e: (a, b) for e, a, b, *_ in spec.elements}
+        self.labels = tuple(
+            dof_label(n, d) if isinstance(n, int) else f"{ends[int(n[:-1])][n[-1] == 'j']}:{d}@{n}"
+            for n, d in self.independent
+        )
+
+    def dof_of(self, node, dof: str) -> int:
+        return self.dof.get((node, dof), len(self.free))
+
+
+def element_blocks(spec: Frame3DSpec, idx: Frame3DIndex):
+    """Per element: stiffness parts `(elem, 4, D, D)`, mass `(elem, D, D)`, free-DOF indices `(elem, D)`.
+
+    `D = 12` plus the largest number of joint DOFs of one element; absent
+    DOFs have index `n_free` (dropped).
+    """
+    nid = idx.node
+    xyz = np.array([n[1:] for n in spec.nodes], dtype=np.float64)
+    els = spec.elements
+    xi = xyz[[nid[e[1]] for e in els]]
+    xj = xyz[[nid[e[2]] for e in els]]
+    v = np.array([e[5] if e[5] is not None else (np.nan,) * 3 for e in els], dtype=np.float64)
+    mat = lambda key: np.array([float(spec.materials[e[3]][key]) for e in els])
+    sec = lambda key, default=None: np.array(
+        [float(spec.sections[e[4]].get(key, default(spec.sections[e[4]]) if callable(default) else default)) for e in els]
+    )
+    E, rho = mat("E"), mat("rho")
+    G = np.array([spec.shear_modulus(e[3]) for e in els])
+    A, Iy, Iz, J = sec("A"), sec("Iy"), sec("Iz"), sec("J")
+    Ip = sec("Ip", lambda s: float(s["Iy"]) + float(s["Iz"]))
+    Iy_rot = sec("Iy_rot", lambda s: float(s["Iy"]))
+    Iz_rot = sec("Iz_rot", lambda s: float(s["Iz"]))
+    L = np.linalg.norm(xj - xi, axis=1)
+    if spec.beam == "timoshenko":
+        phi_y = 12.0 * E * Iz / (G * sec("Ay") * L**2)
+        phi_z = 12.0 * E * Iy / (G * sec("Az") * L**2)
+    else:
+        phi_y = phi_z = np.zeros(len(els))
+    released = np.zeros((len(els), 12), dtype=bool)
+    for e, end, dofs, k in spec.releases:
+        if k is None:
+            for d in dofs:
+                released[idx.element[e], (6 if end == "j" else 0) + _LOCAL[d]] = True
+    k_parts, m, mech = frame3d_element_matrices(
+        xi, xj, v, E * A, G * J, E * Iy, E * Iz, rho * A, rho * Ip, rho * Iy_rot, rho * Iz_rot, phi_y, phi_z,
+        released, lumped=spec.mass == "lumped",
+    )
+    if np.any(mech):
+        bad = els[int(np.nonzero(mech)[0][0])][0]
+        raise InputError(f"the releases of element {bad} leave it a mechanism", source=None, field="releases")
+    n = len(idx.free)
+    dofs = np.array([[idx.dof_of(node, d) for node in (e[1], e[2]) for d in FRAME3D_DOFS] for e in els], dtype=np.int64)
+    per_elem: dict[int, list] = {}
+    for e, end, d, _ in idx.joints:
+        per_elem.setdefault(idx.element[e], []).append((end, d, idx.dof[(f"{e}{end}", d)]))
+    width = max((len(j) for j in per_elem.values()), default=0)
+    if width == 0:
+        return k_parts, m, dofs
+    from .elements.frame3d import frame3d_rotation
+
+    R, _ = frame3d_rotation(xi, xj, v)
+    D = 12 + width
+    Gx = np.zeros((len(els), 12, D))
+    Gx[:, :, :12] = np.eye(12)
+    dofs = np.concatenate([dofs, np.full((len(els), width), n, dtype=np.int64)], axis=1)
+    for k_el, joints in per_elem.items():
+        for w, (end, d, jdof) in enumerate(joints):
+            a = _LOCAL[d]
+            o = (6 if end == "j" else 0) + (3 if a >= 3 else 0)
+            Gx[k_el, o : o + 3, 12 + w] = R[k_el, a % 3]
+            dofs[k_el, 12 + w] = jdof
+    k_parts = np.einsum("eji,epjk,ekl->epil", Gx, k_parts, Gx)
+    m = np.einsum("eji,ejk,ekl->eil", Gx, m, Gx)
+    return k_parts, m, dofs
+
+
+def _block_coo(blocks, dofs, n):
+    D = dofs.shape[1]
+    r = np.broadcast_to(dofs[:, :, None], (len(dofs), D, D)).ravel()
+    c = np.broadcast_to(dofs[:, None, :], (len(dofs), D, D)).ravel()
+    v = blocks.ravel()
+    keep = (r < n) & (c < n) & (v != 0.0)
+    return r[keep], c[keep], v[keep]
+
+
+def candidate_names3d(spec: Frame3DSpec, kinds=DEFAULT_KINDS_3D, source: str | None = None) -> list[str]:
+    """The correction parameters of a space frame for the chosen kinds, in a stable order."""
+    from ._structure import DEFAULT_KINDS
+
+    kinds = tuple(kinds)
+    if kinds == DEFAULT_KINDS:  # the plane frames' default: the contract's frame3d default adds GJ
+        kinds = DEFAULT_KINDS_3D
+    for k in kinds:
+        if k not in FRAME3D_KINDS + ("mass", "spring"):
+            raise InputError(f"unknown parameter kind {k!r} for a frame3d model (expected "
+                             f"{', '.join(FRAME3D_KINDS + ('mass', 'spring'))})", source=source or "argument",
+                             field="--params")
+    free = set(spec.free_dofs())
+    names = [f"{sd}.{k}" for sd in spec.subdomains for k in FRAME3D_KINDS if k in kinds]
+    if "mass" in kinds:
+        names += [f"mass.{nid}" for nid, *_ in spec.nodes if any((nid, d) in free for d in ("ux", "uy", "uz"))]
+    if "spring" in kinds:
+        fixed = spec.fixed
+        names += [f"spring.{nid}.{d}" for nid, *_ in spec.nodes if nid in fixed for d in FRAME3D_DOFS if (nid, d) in free]
+    for c in spec.candidates:
+        if c.split(".", 1)[0] in kinds and c not in names:
+            names.append(c)
+    return names
+
+
+def _entries3d(name, spec, idx, k_parts, m, dofs, source):
+    n = len(idx.free)
+    parts = name.split(".")
+    if parts[0] == "mass" and len(parts) == 2:
+        node = _node(parts[1], name, idx, source)
+        d = [idx.dof[(node, x)] for x in ("ux", "uy", "uz") if (node, x) in idx.dof]
+        if not d:
+            raise InputError(f"node {node} has no free translation", source=source, field=name)
+        return np.array(d), np.array(d), np.zeros(len(d)), np.ones(len(d))
+    if parts[0] == "spring" and len(parts) == 3:
+        node = _node(parts[1], name, idx, source)
+        if (node, parts[2]) not in idx.dof:
+            raise InputError(f"DOF {node}:{parts[2]} is not a free DOF", source=source, field=name)
+        d = idx.dof[(node, parts[2])]
+        return np.array([d]), np.array([d]), np.ones(1), np.zeros(1)
+    if len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in FRAME3D_KINDS:
+        sd, kind = parts
+        els = np.array([idx.element[e] for e in spec.subdomains[sd]])
+        kb = k_parts[els][:, list(_PART_OF[kind])].sum(axis=1) if _PART_OF[kind] else np.zeros_like(m[els])
+        mb = m[els] if kind in ("rhoA", "A") else np.zeros_like(m[els])
+        D = dofs.shape[1]
+        r = np.broadcast_to(dofs[els][:, :, None], (len(els), D, D)).ravel()
+        c = np.broadcast_to(dofs[els][:, None, :], (len(els), D, D)).ravel()
+        kv, mv = kb.ravel(), mb.ravel()
+        keep = (r < n) & (c < n) & ((kv != 0.0) | (mv != 0.0))
+        return r[keep], c[keep], kv[keep], mv[keep]
+    raise InputError(
+        f"unknown correction parameter {name!r} of a frame3d model (expected "
+        f"<subdomain>.{'|'.join(FRAME3D_KINDS)}, mass.<node>, spring.<node>.<dof>)",
+        source=source,
+        field="candidates",
+    )
+
+
+def _node(text, name, idx, source):
+    node = int(text) if text.isdigit() else None
+    if node not in idx.node:
+        raise InputError(f"unknown node {text!r}", source=source, field=name)
+    return node
+
+
+def nominal_coo(spec: Frame3DSpec, idx: Frame3DIndex, k_parts, m, dofs):
+    """`K0`, `M0` on the free DOFs as `(rows, cols, vals)`: elements, springs, joint springs, point masses."""
+    n = len(idx.free)
+    kr, kc, kv = _block_coo(k_parts.sum(axis=1), dofs, n)
+    mr, mc, mv = _block_coo(m, dofs, n)
+    sk = [(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs]
+    sk += [(idx.dof[(f"{e}{end}", d)], k) for e, end, d, k in idx.joints]
+    sk = [(d, k) for d, k in sk if d < n]
+    pm = []
+    for node, mass, inertia in spec.point_masses:
+        for d, val in zip(FRAME3D_DOFS, (mass, mass, mass, *inertia)):
+            if val and idx.dof_of(node, d) < n:
+                pm.append((idx.dof_of(node, d), float(val)))
+    sd = np.array([d for d, _ in sk], dtype=np.int64)
+    pd = np.array([d for d, _ in pm], dtype=np.int64)
+    K0 = (np.concatenate([kr, sd]), np.concatenate([kc, sd]), np.concatenate([kv, [k for _, k in sk]]))
+    M0 = (np.concatenate([mr, pd]), np.concatenate([mc, pd]), np.concatenate([mv, [v for _, v in pm]]))
+    return K0, M0
+
+
+def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_3D, source=None, sparse=False):
+    """The `AffineModel` (or, with `sparse`, `SparseAffineModel`) of a space frame.
+
+    **Arguments:** `params`: the parameter names (default: the candidates of
+    `kinds`); `sparse`: build the sparse model (never a dense `n x n`).
+    """
+    check_x64("frame3d_affine_model")
+    idx = Frame3DIndex(spec)
+    try:
+        k_parts, m, dofs = element_blocks(spec, idx)
+    except InputError as err:
+        raise InputError(err.message, source=source, field=err.field) from None
+    names = candidate_names3d(spec, kinds, source) if params is None else list(params)
+    if len(set(names)) != len(names):
+        raise InputError("duplicate parameter names", source=source or "argument", field="params")
+    entries = [_entries3d(nm, spec, idx, k_parts, m, dofs, source) for nm in names]
+    (kr, kc, kv), (mr, mc, mv) = nominal_coo(spec, idx, k_parts, m, dofs)
+    r0 = np.concatenate([kr, mr])
+    c0 = np.concatenate([kc, mc])
+    k0 = np.concatenate([kv, np.zeros(len(mr))])
+    m0 = np.concatenate([np.zeros(len(kr)), mv])
+    if idx.links is not None:
+        entries = [reduce_entries(idx.links, *e) for e in entries]
+        r0, c0, k0, m0 = reduce_entries(idx.links, r0, c0, k0, m0)
+    n = len(idx.independent)
+    rigid = 0 if (spec.supports or spec.springs) else 6
+    if sparse:
+        from ._sparse import make_sparse_affine
+
+        K0 = scipy.sparse.coo_matrix((k0, (r0, c0)), shape=(n, n))
+        M0 = scipy.sparse.coo_matrix((m0, (r0, c0)), shape=(n, n))
+        return make_sparse_affine(K0, M0, entries, names, idx.labels, expected_rigid=rigid)
+    K0 = np.zeros((n, n))
+    M0 = np.zeros((n, n))
+    np.add.at(K0, (r0, c0), k0)
+    np.add.at(M0, (r0, c0), m0)
+    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=rigid)

@@ -1,0 +1,139 @@
+"""Model files of `kind = "frame3d"`: the keys of `Frame3DSpec`, read and written.
+
+Called by `_model_file.spec_from_dict` / `spec_to_dict` for that kind; the
+contract is `formats.md`, "v1.1: units and 3-D frames". Every problem is an
+`InputError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+from .._dofs import FRAME3D_DOFS
+from .._errors import InputError
+from .._frame3d import Frame3DSpec, validate3d
+
+KNOWN_3D = {
+    "format", "name", "kind", "mass", "beam", "materials", "sections", "nodes", "elements", "supports",
+    "springs", "point_masses", "subdomains", "candidates", "description", "releases", "rigid_links", "units",
+}
+MATERIAL_KEYS = ("E", "G", "nu", "rho")
+SECTION_KEYS = ("A", "Iy", "Iz", "J", "Ip", "Ay", "Az", "Iy_rot", "Iz_rot")
+
+
+def _rows_of(data, key, widths, src):
+    rows = data.get(key, [])
+    if not isinstance(rows, list):
+        raise InputError("expected a list", source=src, field=key)
+    for k, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) not in widths:
+            want = " or ".join(str(w) for w in widths)
+            raise InputError(f"expected a list of {want} entries, got {row!r}", source=src, field=f"{key}[{k}]")
+    return rows
+
+
+def _vector(value, src, field, number):
+    if not isinstance(value, list) or len(value) != 3:
+        raise InputError(f"expected a vector of 3 numbers, got {value!r}", source=src, field=field)
+    return tuple(number(c, src, field) for c in value)
+
+
+def spec3d_from_dict(data: dict, source: str | None = None) -> Frame3DSpec:
+    """Parse and validate the keys of a `frame3d` model file."""
+    from ._model_file import _int_id, _number, _property_tables, _str, _table
+
+    src = source
+    unknown = sorted(set(data) - KNOWN_3D)
+    if unknown:
+        warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)}", stacklevel=4)
+    materials = _property_tables(data, "materials", MATERIAL_KEYS, src)
+    sections = _property_tables(data, "sections", SECTION_KEYS, src)
+    nodes = []
+    for k, row in enumerate(_rows_of(data, "nodes", (4,), src)):
+        f = f"nodes[{k}]"
+        nodes.append((_int_id(row[0], src, f), *(_number(c, src, f) for c in row[1:])))
+    elements = []
+    for k, row in enumerate(_rows_of(data, "elements", (5, 6), src)):
+        f = f"elements[{k}]"
+        v = _vector(row[5], src, f, _number) if len(row) == 6 else None
+        elements.append((_int_id(row[0], src, f), _int_id(row[1], src, f), _int_id(row[2], src, f),
+                         _str(row[3], src, f), _str(row[4], src, f), v))
+    supports = tuple(
+        (_int_id(n, src, f"supports[{k}]"), tuple(_str(d, src, f"supports[{k}]").split()))
+        for k, (n, d) in enumerate(_rows_of(data, "supports", (2,), src))
+    )
+    springs = tuple(
+        (_int_id(n, src, f"springs[{k}]"), _str(d, src, f"springs[{k}]"), _number(s, src, f"springs[{k}]"))
+        for k, (n, d, s) in enumerate(_rows_of(data, "springs", (3,), src))
+    )
+    point_masses = []
+    for k, row in enumerate(_rows_of(data, "point_masses", (2, 3), src)):
+        f = f"point_masses[{k}]"
+        inertia = _vector(row[2], src, f, _number) if len(row) == 3 else (0.0, 0.0, 0.0)
+        point_masses.append((_int_id(row[0], src, f), _number(row[1], src, f), inertia))
+    releases = []
+    for k, row in enumerate(_rows_of(data, "releases", (3, 4), src)):
+        f = f"releases[{k}]"
+        stiff = _number(row[3], src, f) if len(row) == 4 else None
+        releases.append((_int_id(row[0], src, f), _str(row[1], src, f), tuple(_str(row[2], src, f).split()), stiff))
+    links = []
+    for k, row in enumerate(_rows_of(data, "rigid_links", (3,), src)):
+        f = f"rigid_links[{k}]"
+        if not isinstance(row[1], list):
+            raise InputError(f"expected a list of dependent node ids, got {row[1]!r}", source=src, field=f)
+        links.append((_int_id(row[0], src, f), tuple(_int_id(s, src, f) for s in row[1]),
+                      tuple(_str(row[2], src, f).split())))
+    subdomains = {}
+    for name, elems in _table(data, "subdomains", src).items():
+        if not isinstance(elems, list):
+            raise InputError("expected a list of element ids", source=src, field=f"subdomains.{name}")
+        subdomains[name] = tuple(_int_id(e, src, f"subdomains.{name}") for e in elems)
+    candidates = data.get("candidates", [])
+    if not isinstance(candidates, list):
+        raise InputError("expected a list of parameter names", source=src, field="candidates")
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise InputError(f"expected a string, got {type(name).__name__}", source=src, field="name")
+    spec = Frame3DSpec(
+        name=name,
+        mass=data.get("mass", "consistent"),
+        beam=data.get("beam", "euler-bernoulli"),
+        materials=materials,
+        sections=sections,
+        nodes=tuple(nodes),
+        elements=tuple(elements),
+        supports=supports,
+        springs=springs,
+        point_masses=tuple(point_masses),
+        releases=tuple(releases),
+        rigid_links=tuple(links),
+        subdomains=subdomains,
+        candidates=tuple(_str(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
+    )
+    return validate3d(spec, src)
+
+
+def spec3d_to_dict(spec: Frame3DSpec) -> dict:
+    """The keys of a model file for a `Frame3DSpec` (TOML- and JSON-ready)."""
+    out: dict = {"format": "jaxupdate.model/1", "name": spec.name, "kind": "frame3d", "mass": spec.mass,
+                 "beam": spec.beam}
+    out["materials"] = {k: {f: v[f] for f in MATERIAL_KEYS if f in v} for k, v in spec.materials.items()}
+    out["sections"] = {k: {f: v[f] for f in SECTION_KEYS if f in v} for k, v in spec.sections.items()}
+    out["nodes"] = [list(n) for n in spec.nodes]
+    out["elements"] = [[e, a, b, m, s] + ([list(v)] if v is not None else []) for e, a, b, m, s, v in spec.elements]
+    order = {d: k for k, d in enumerate(FRAME3D_DOFS)}
+    if spec.supports:
+        out["supports"] = [[n, " ".join(sorted(d, key=order.get))] for n, d in spec.supports]
+    if spec.springs:
+        out["springs"] = [[n, d, k] for n, d, k in spec.springs]
+    if spec.point_masses:
+        out["point_masses"] = [[n, m] + ([list(i)] if any(i) else []) for n, m, i in spec.point_masses]
+    if spec.releases:
+        out["releases"] = [[e, end, " ".join(d)] + ([k] if k is not None else []) for e, end, d, k in spec.releases]
+    if spec.rigid_links:
+        out["rigid_links"] = [[m, list(s), " ".join(d)] for m, s, d in spec.rigid_links]
+    if spec.subdomains:
+        out["subdomains"] = {k: list(v) for k, v in spec.subdomains.items()}
+    if spec.candidates:
+        out["candidates"] = list(spec.candidates)
+    return out
