@@ -222,6 +222,19 @@ def nominal_coo(spec: Frame3DSpec, idx: Frame3DIndex, k_parts, m, dofs):
     return K0, M0
 
 
+def _check_stiffness(r, c, k, n, labels, source):
+    # A DOF that no element, spring or link reaches (a master node's DOF
+    # outside its link, a rotation at a node of axial-only members) is a
+    # mechanism whatever its mass: refuse it by name.
+    diag = np.zeros(n)
+    np.add.at(diag, r[r == c], np.abs(k[r == c]))
+    dead = np.nonzero(diag == 0.0)[0]
+    if dead.size:
+        names = ", ".join(labels[i] for i in dead[:6])
+        raise InputError(f"DOF {names} {'has' if dead.size == 1 else 'have'} no stiffness (no element, spring or "
+                         "link acts there): support it", source=source, field="supports")
+
+
 def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_3D, source=None, sparse=False):
     """The `AffineModel` (or, with `sparse`, `SparseAffineModel`) of a space frame.
 
@@ -247,6 +260,7 @@ def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_
         entries = [reduce_entries(idx.links, *e) for e in entries]
         r0, c0, k0, m0 = reduce_entries(idx.links, r0, c0, k0, m0)
     n = len(idx.independent)
+    _check_stiffness(r0, c0, k0, n, idx.labels, source)
     rigid = 0 if (spec.supports or spec.springs) else 6
     if sparse:
         from ._sparse import make_sparse_affine
