@@ -22,6 +22,10 @@ from ._frame import FrameSpec, validate
 
 def updated_spec(spec: FrameSpec, names, values, *, name_suffix: str = " (updated)") -> FrameSpec:
     """A `FrameSpec` whose nominal model equals the affine model at `p = values`."""
+    if getattr(spec, "kind", "frame2d") == "frame3d":
+        from ._updated3d import updated_spec3d
+
+        return updated_spec3d(spec, names, values, name_suffix=name_suffix)
     factors: dict[str, dict[str, float]] = {}
     springs = list(spec.springs)
     masses = list(spec.point_masses)

@@ -58,6 +58,7 @@ def storey_frame(*, n_storeys=2, bay=(4.0, 3.0), h=3.0, braces=True, diaphragm=T
         elif diaphragm:
             nodes.append((100 * s + 9, ax / 2, ay / 2, h * s))
             links.append((100 * s + 9, tuple(100 * s + c for c in range(1, 5)), ("ux", "uy", "rz")))
+            supports.append((100 * s + 9, ("uz", "rx", "ry")))  # outside the diaphragm: nothing acts there
             masses.append((100 * s + 9, floor_mass, (0.0, 0.0, floor_mass * (ax**2 + ay**2) / 12.0)))
         else:
             for c in range(1, 5):
