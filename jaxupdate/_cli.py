@@ -266,6 +266,10 @@ def _print_update(result, measured) -> None:
 
 
 def cmd_example(args) -> int:
+    if args.name == "tower":
+        from .examples.tower import write_tower_example
+
+        return write_tower_example(args.dir, args.seed)
     from .examples.garteur import garteur_measured, garteur_nominal
     from .io import write_modes_json, write_modes_uff
     from .io._model_file import write_model_file
@@ -334,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_update)
 
     p = sub.add_parser("example", help="write a bundled example's model and measured files")
-    p.add_argument("name", choices=["garteur"])
+    p.add_argument("name", choices=["garteur", "tower"])
     p.add_argument("dir")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_example)

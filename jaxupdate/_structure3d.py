@@ -149,16 +149,26 @@ def candidate_names3d(spec: Frame3DSpec, kinds=DEFAULT_KINDS_3D, source: str | N
                              f"{', '.join(FRAME3D_KINDS + ('mass', 'spring'))})", source=source or "argument",
                              field="--params")
     free = set(spec.free_dofs())
-    names = [f"{sd}.{k}" for sd in spec.subdomains for k in FRAME3D_KINDS if k in kinds]
+    names = [f"{sd}.{k}" for sd in spec.subdomains for k in FRAME3D_KINDS if k in kinds and _acts(spec, sd, k)]
     if "mass" in kinds:
         names += [f"mass.{nid}" for nid, *_ in spec.nodes if any((nid, d) in free for d in ("ux", "uy", "uz"))]
     if "spring" in kinds:
-        fixed = spec.fixed
+        # a link's master is supported only where its diaphragm leaves it nothing to do
+        fixed = {n: d for n, d in spec.fixed.items() if n not in {m for m, _, _ in spec.rigid_links}}
         names += [f"spring.{nid}.{d}" for nid, *_ in spec.nodes if nid in fixed for d in FRAME3D_DOFS if (nid, d) in free]
     for c in spec.candidates:
         if c.split(".", 1)[0] in kinds and c not in names:
             names.append(c)
     return names
+
+
+def _acts(spec, sd, kind) -> bool:
+    """Whether a subdomain has the stiffness a kind scales (braces have no `EI` nor `GJ` to update)."""
+    keys = {"EIy": ("Iy",), "EIz": ("Iz",), "EI": ("Iy", "Iz"), "GJ": ("J",)}.get(kind)
+    if keys is None:
+        return True
+    sections = [spec.sections[e[4]] for e in spec.elements if e[0] in set(spec.subdomains[sd])]
+    return any(float(s[k]) > 0.0 for s in sections for k in keys)
 
 
 def _entries3d(name, spec, idx, k_parts, m, dofs, source):

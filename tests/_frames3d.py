@@ -36,17 +36,19 @@ def rotation(seed):
 
 
 def storey_frame(*, n_storeys=2, bay=(4.0, 3.0), h=3.0, braces=True, diaphragm=True, floor_mass=2000.0,
-                 n_col=1, extra=None):
+                 n_col=1, extra=None, corners=None):
     """A braced space frame of `n_storeys`, one bay; corner columns, edge beams, X... single diagonal braces.
 
     Nodes: corner `100 s + c` (c = 1..4, storey s, s = 0 the ground), a
     floor master `100 s + 9` at the floor's centre when `diaphragm`. Columns
     are meshed by `n_col` elements (intermediate nodes `1000 + ...`).
     Subdomains: `C<s><c>` each column, `B<s>` the beams of a floor,
-    `X<s><face>` each brace.
+    `X<s><face>` each brace. `corners` (4 plan points) replace the
+    rectangle `bay` (an irregular plan has no two columns on one line).
     """
     ax, ay = bay
-    corners = [(0.0, 0.0), (ax, 0.0), (ax, ay), (0.0, ay)]
+    corners = [(0.0, 0.0), (ax, 0.0), (ax, ay), (0.0, ay)] if corners is None else [tuple(c) for c in corners]
+    ax, ay = 2 * np.mean([c[0] for c in corners]), 2 * np.mean([c[1] for c in corners])
     nodes, els, subs, supports, links, masses = [], [], {}, [], [], []
     eid = 0
     extra_id = 1000

@@ -83,10 +83,10 @@ def test_nelson_jacfwd_and_differences_agree(model, p):
     n = len(SENSORS)
     assert blockwise_rel(S_nel, S_jac, len(MODES), n) < 1e-7
     # sixth-order differences (Richardson) by parameter: relative changes from a
-    # step of 1e-2, GJ from 0.1 (a smaller one drowns its weak effect in the
-    # eigenvalues' round-off, eps lambda_max / h; a larger one for the others
-    # mixes modes 4 and 5, 0.3 % apart), masses from 1 kg, the spring (on
-    # a column of axial stiffness 4e8 N/m) from 1e6 N/m
+    # step of 1e-2, the brace's A from 3e-3 (strong: a larger step meets the
+    # next mode), masses from 1 kg, the spring (on a column of axial
+    # stiffness 4e8 N/m) from 1e6 N/m (a smaller one drowns its effect in the
+    # eigenvalues' round-off, eps lambda_max / h)
     S_fd = np.concatenate(
         [fd_columns(model, MODES, SENSORS, [j], h=STEP.get(NAMES[j].split(".")[-1], 1e-2)) for j in range(len(NAMES))], axis=1
     )
