@@ -114,6 +114,10 @@ def membership_triangles(path, cuts: dict[str, np.ndarray], alphas: np.ndarray) 
 
 def frame_drawing(path, spec, highlight: dict[str, str], nodes: dict[int, str], title: str) -> None:
     """The frame with highlighted subdomains (`name -> label`) and nodes (`id -> label`, extensions)."""
+    if getattr(spec, "kind", "frame2d") == "frame3d":
+        from ._plots3d import frame_drawing3d
+
+        return frame_drawing3d(path, spec, highlight, nodes, title)
     plt = _plt()
     xy = {nid: (x, y) for nid, x, y in spec.nodes}
     owner = {e: sd for sd, els in spec.subdomains.items() for e in els}

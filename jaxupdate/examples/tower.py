@@ -36,11 +36,11 @@ CORNERS = ((0.0, 0.0), (AX, 0.0), (AX, AY), (0.0, AY))
 FACES = ((1, 2), (2, 3), (3, 4), (4, 1))
 
 
-def tower_nominal() -> Frame3DSpec:
-    """The nominal model of the tower (no damage)."""
+def tower_nominal(n_storeys: int = N_STOREYS) -> Frame3DSpec:
+    """The nominal model of the tower (no damage); `n_storeys` for smaller variants in tests."""
     nodes, els, subs, supports, links, masses = [], [], {}, [], [], []
     eid = 0
-    for s in range(N_STOREYS + 1):
+    for s in range(n_storeys + 1):
         nodes += [(100 * s + c, x, y, H * s) for c, (x, y) in enumerate(CORNERS, 1)]
         if s == 0:
             supports += [(c, ALL6) for c in range(1, 5)]
@@ -50,7 +50,7 @@ def tower_nominal() -> Frame3DSpec:
         links.append((100 * s + 1, (100 * s + 2, 100 * s + 3, 100 * s + 4, centre), ("ux", "uy", "rz")))
         supports.append((centre, ("uz", "rx", "ry")))  # the floor's centre carries only its in-plane motion
         masses.append((centre, FLOOR_MASS, (0.0, 0.0, FLOOR_MASS * (AX**2 + AY**2) / 12.0)))
-    for s in range(1, N_STOREYS + 1):
+    for s in range(1, n_storeys + 1):
         for c in range(1, 5):
             eid += 1
             els.append((eid, 100 * (s - 1) + c, 100 * s + c, "steel", "column", (1.0, 0.0, 0.0)))
@@ -80,20 +80,20 @@ def tower_nominal() -> Frame3DSpec:
     return validate3d(spec, "tower example")
 
 
-def tower_sensors() -> list[tuple[int, str]]:
+def tower_sensors(n_storeys: int = N_STOREYS) -> list[tuple[int, str]]:
     """One biaxial accelerometer at corner 1 and vertical ones at corners 2 and 3 of each floor."""
-    return [(100 * s + c, d) for s in range(1, N_STOREYS + 1) for c, d in ((1, "ux"), (1, "uy"), (2, "uz"), (3, "uz"))]
+    return [(100 * s + c, d) for s in range(1, n_storeys + 1) for c, d in ((1, "ux"), (1, "uy"), (2, "uz"), (3, "uz"))]
 
 
-def tower_measured(seed: int = 0, n_modes: int = 8, hidden=HIDDEN):
+def tower_measured(seed: int = 0, n_modes: int = 8, hidden=HIDDEN, n_storeys: int = N_STOREYS):
     """Simulated test data of the damaged tower (`hidden`: parameter name and value)."""
     from .._measured import MeasuredModes
     from .garteur import add_noise
 
-    spec = tower_nominal()
+    spec = tower_nominal(n_storeys)
     truth = frame_affine_model(spec, params=[hidden[0]])
     modes = modal_analysis(truth, np.array([hidden[1]], dtype=np.float64), count=n_modes)
-    sensors = tower_sensors()
+    sensors = tower_sensors(n_storeys)
     rows = [truth.dof_index(f"{n}:{d}") for n, d in sensors]
     f, z = add_noise(modes.elastic_frequencies_hz, modes.elastic_shapes[rows], EIG_PCT, SHAPE_PCT,
                      np.random.default_rng(seed))

@@ -1,0 +1,44 @@
+"""Hidden effects on small 3-D structures: the default method names each first, over noise seeds.
+
+A two-storey version of the bundled tower (`examples/tower.py`: rigid floors
+with the master at a corner, the floor mass at a dependent centre node, 8
+translational channels, the 8 lowest modes, noise +-0.1 % on frequencies and
++-2 % on shapes, stated as such). The candidates are those of the
+contract's default kinds for `frame3d`, with `EIy`, `EIz` in place of `EI`
+for the column-axis case: 76 to 92 of them.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import pytest  # noqa: E402
+
+from jaxupdate._localization import localize  # noqa: E402
+from jaxupdate._model import LoadedModel  # noqa: E402
+from jaxupdate._structure import frame_affine_model  # noqa: E402
+from jaxupdate.examples.tower import tower_measured, tower_nominal  # noqa: E402
+
+DEFAULT = ("EA", "EI", "GJ", "rhoA", "mass", "spring")
+AXES = ("EA", "EIy", "EIz", "GJ", "rhoA", "mass", "spring")
+CASES = {
+    "brace weakened": (("X12.EA", -0.5), DEFAULT),
+    "one column axis": (("C13.EIy", -0.4), AXES),
+    "unmodelled floor mass": (("mass.209", 1500.0), DEFAULT),
+}
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return tower_nominal(n_storeys=2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("case", list(CASES))
+def test_hidden_effect_is_named_first(spec, case, seed):
+    (name, value), kinds = CASES[case]
+    measured = tower_measured(seed, n_modes=8, hidden=(name, value), n_storeys=2)
+    model = LoadedModel(frame_affine_model(spec, kinds=kinds), spec, "tower (2 storeys)")
+    result = localize(model, measured)
+    assert result.selected and result.selected[0] == name, (case, seed, result.selected)
