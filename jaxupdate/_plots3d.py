@@ -59,8 +59,9 @@ def frame_drawing3d(path, spec, highlight: dict[str, str], nodes: dict[int, str]
         if nid in pos:
             ax.scatter(*pos[nid], marker="s", color="C1", s=40, depthshade=False)
             ax.text(*pos[nid], " " + label, fontsize=7, color="C1")
+    linked = {n for m, ss, _ in spec.rigid_links for n in (m, *ss)}
     for nid, _ in spec.supports:
-        if not any(nid == m for m, _, _ in spec.rigid_links):
+        if nid not in linked:  # a linked node's "support" only removes DOFs the link leaves idle
             ax.scatter(*pos[nid], marker="^", color="k", s=45, depthshade=False)
     _finish(ax, np.array(list(pos.values())))
     ax.set_title(title, fontsize=9)

@@ -27,13 +27,18 @@ Poisson's ratio, the usual damage model), which keeps `K(p)` exactly affine.
 functions, `rho Iz` (`rho Iy`) times that of the rotation fields (rotary
 inertia, Archer 1965; with shear deformation Friedman & Kosmatka's), and
 `rho Ip L / 6 [[2, 1], [1, 2]]` for torsion with `Ip` the polar moment of the
-section (default `Iy + Iz`, exact for a circular or a thin-walled closed
-section; MSC Nastran's CBEAM/CBAR coupled mass uses the same `I1 + I2`
-polar moment for the torsional inertia, while Abaqus takes `I11 + I22`
-too unless a general section gives it; `J` is a stiffness constant and
-usually far smaller than `Ip` for open sections, so it is not used).
+section (default `Iy + Iz`, the polar moment of any section about its
+centroid by the perpendicular-axis theorem, so the default is exact when
+shear centre and centroid coincide; `J`, a stiffness constant, is far smaller
+than `Ip` for open sections and is not used). Codes differ here, as far as their manuals were
+recalled (not re-checked for this module): Nastran's CBEAM coupled mass takes
+the polar moment `I1 + I2` and CBAR's only a non-structural mass moment
+(`NSI`); Abaqus' beam general sections default to `I11 + I22`. Give `Ip`
+explicitly to match another code's model.
 The integrals are evaluated by 4-point Gauss quadrature, exact for the
-polynomials of degree 6 involved. **Lumped**: half the element's
+polynomials of degree 6 involved. A member without bending stiffness in a
+plane (a brace, `Iy = Iz = J = 0`) has the linear (bar) transverse mass
+there, not coupled to its nodes' rotations. **Lumped**: half the element's
 translational mass on each end node's translations, no rotary or torsional
 inertia.
 

@@ -1,0 +1,36 @@
+"""`jaxupdate example tower` end to end: `update` names the hidden brace damage and corrects it."""
+
+import json
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import pytest  # noqa: E402
+
+from jaxupdate._cli import main  # noqa: E402
+from jaxupdate._modal import modal_analysis  # noqa: E402
+from jaxupdate._structure import frame_affine_model  # noqa: E402
+from jaxupdate.examples.tower import HIDDEN  # noqa: E402
+from jaxupdate.io import read_model_file  # noqa: E402
+
+
+@pytest.mark.slow
+def test_tower_update_names_the_weakened_brace(tmp_path, capsys):
+    # 56 candidates (EA and EI of every column, beam group and brace; the
+    # default kinds give 144 and take four times as long on a loaded 2-core box)
+    assert main(["example", "tower", str(tmp_path)]) == 0
+    model, measured = tmp_path / "tower_model.toml", tmp_path / "tower_measured.uff"
+    out, js = tmp_path / "updated.toml", tmp_path / "u.json"
+    assert main(["update", str(model), str(measured), "--params", "EA,EI", "--out", str(out), "--json", str(js)]) == 0
+    data = json.loads(js.read_text())
+    first = data["selected"][0]
+    assert first["name"] == HIDDEN[0]
+    assert abs(first["value"] - HIDDEN[1]) <= 3 * first["std"] + 0.01
+    used = [r for r in data["after"]["pairs"] if r["test"] in data["used_test_modes"]]
+    assert max(abs(r["frequency_error_pct"]) for r in used) < 0.2  # the noise: +-0.1 % on frequencies
+    updated = read_model_file(out)
+    assert "brace@X12" in updated.sections
+    f = modal_analysis(frame_affine_model(updated, params=[]), count=8).elastic_frequencies_hz
+    for r in data["after"]["pairs"]:
+        assert f[r["model"] - 1] == pytest.approx(r["f_model_hz"], rel=1e-9)
