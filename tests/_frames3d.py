@@ -41,7 +41,7 @@ def storey_frame(*, n_storeys=2, bay=(4.0, 3.0), h=3.0, braces=True, diaphragm=T
 
     Nodes: corner `100 s + c` (c = 1..4, storey s, s = 0 the ground), a
     floor master `100 s + 9` at the floor's centre when `diaphragm`. Columns
-    are meshed by `n_col` elements (intermediate nodes `1000 + ...`).
+    are meshed by `n_col` elements (intermediate nodes `100001, ...`).
     Subdomains: `C<s><c>` each column, `B<s>` the beams of a floor,
     `X<s><face>` each brace. `corners` (4 plan points) replace the
     rectangle `bay` (an irregular plan has no two columns on one line).
@@ -51,7 +51,7 @@ def storey_frame(*, n_storeys=2, bay=(4.0, 3.0), h=3.0, braces=True, diaphragm=T
     ax, ay = 2 * np.mean([c[0] for c in corners]), 2 * np.mean([c[1] for c in corners])
     nodes, els, subs, supports, links, masses = [], [], {}, [], [], []
     eid = 0
-    extra_id = 1000
+    extra_id = 100000
     for s in range(n_storeys + 1):
         for c, (x, y) in enumerate(corners, 1):
             nodes.append((100 * s + c, x, y, h * s))

@@ -162,3 +162,23 @@ def test_sparse_model_equals_dense_with_links():
     ref = scipy.linalg.eigh(np.asarray(dense.K0), np.asarray(dense.M0), eigvals_only=True)[:4]
     np.testing.assert_allclose(lam, ref, rtol=1e-9)
     assert dense.dof_labels == sp.dof_labels and "11:ux" not in dense.dof_labels
+
+
+def test_sparse_path_of_a_meshed_tower():
+    # 10 storeys, columns meshed by 6 elements: 1350 DOF, built as a
+    # SparseAffineModel (threshold lowered) without any dense n x n.
+    from jaxupdate._sparse import SparseAffineModel, select_model
+    from _frames3d import storey_frame
+
+    spec = storey_frame(n_storeys=10, n_col=6)
+    names = ["C11.EI", "X52.EA", "B3.rhoA", "mass.509"]
+    sp = select_model(spec, names, threshold=500)
+    assert isinstance(sp, SparseAffineModel) and sp.n_dof == 1350
+    dense = frame_affine_model(spec, params=names)
+    K, M = sp.matrices_sparse(np.full(4, 0.1))
+    Kd, Md = (np.asarray(a) for a in dense.matrices(np.full(4, 0.1)))
+    assert abs(K.toarray() - Kd).max() <= 1e-12 * abs(Kd).max()
+    assert abs(M.toarray() - Md).max() <= 1e-12 * abs(Md).max()
+    lam, _ = sparse_eigenpairs(sp, np.full(4, 0.1), count=6)
+    ref = scipy.linalg.eigh(Kd, Md, eigvals_only=True, subset_by_index=(0, 5))
+    np.testing.assert_allclose(lam, ref, rtol=1e-8)
