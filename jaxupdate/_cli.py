@@ -267,9 +267,7 @@ def _print_update(result, measured) -> None:
 
 def cmd_example(args) -> int:
     if args.name == "tower":
-        from .examples.tower import write_tower_example
-
-        return write_tower_example(args.dir, args.seed)
+        return _example_tower(args)
     from .examples.garteur import garteur_measured, garteur_nominal
     from .io import write_modes_json, write_modes_uff
     from .io._model_file import write_model_file
@@ -290,6 +288,26 @@ def cmd_example(args) -> int:
     write_modes_uff(measured, paths["uff"])
     print("reconstruction of the reference paper's test frame (see shared/reference/garteur-frame.md)")
     for key, p in paths.items():
+        print(f"wrote {p}")
+    return 0
+
+
+def _example_tower(args) -> int:
+    from .examples.tower import tower_measured, tower_nominal, tower_note
+    from .io import write_modes_json, write_modes_uff
+    from .io._model_file import write_model_file
+
+    out = Path(args.dir)
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a folder", source=str(out), field="DIR")
+    measured, spec = tower_measured(seed=args.seed), tower_nominal()
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "tower_model.toml", out / "tower_measured.json", out / "tower_measured.uff"]
+    write_model_file(spec, paths[0])
+    write_modes_json(measured, paths[1])
+    write_modes_uff(measured, paths[2])
+    print(tower_note(measured))
+    for p in paths:
         print(f"wrote {p}")
     return 0
 

@@ -101,27 +101,8 @@ def tower_measured(seed: int = 0, n_modes: int = 8, hidden=HIDDEN, n_storeys: in
                          shape_pct=SHAPE_PCT, source="tower example (simulated)")
 
 
-def write_tower_example(folder, seed: int = 0) -> int:
-    """`jaxupdate example tower DIR`: the nominal model file and the simulated test (JSON and UFF 55)."""
-    from pathlib import Path
 
-    from .._errors import InputError
-    from ..io import write_modes_json, write_modes_uff
-    from ..io._model_file import write_model_file
-
-    out = Path(folder)
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a folder", source=str(out), field="DIR")
-    measured = tower_measured(seed=seed)
-    spec = tower_nominal()
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"model": out / "tower_model.toml", "measured": out / "tower_measured.json",
-             "uff": out / "tower_measured.uff"}
-    write_model_file(spec, paths["model"])
-    write_modes_json(measured, paths["measured"])
-    write_modes_uff(measured, paths["uff"])
-    print(f"{spec.name}: rigid floors, {len(measured.sensors)} accelerometer channels, {measured.n_modes} modes "
-          f"(hidden: {HIDDEN[0]} = {HIDDEN[1]:+.2f}; see jaxupdate/examples/tower.py)")
-    for p in paths.values():
-        print(f"wrote {p}")
-    return 0
+def tower_note(measured) -> str:
+    """The line `jaxupdate example tower` prints about what it wrote."""
+    return (f"braced four-storey tower: rigid floors, {len(measured.sensors)} accelerometer channels, "
+            f"{measured.n_modes} modes (hidden: {HIDDEN[0]} = {HIDDEN[1]:+.2f}; see jaxupdate/examples/tower.py)")
