@@ -91,7 +91,7 @@ class Frame3DSpec:
             return float(mat["G"])
         return float(mat["E"]) / (2.0 * (1.0 + float(mat.get("nu", 0.3))))
 
-    def replace(self, **changes) -> "Frame3DSpec":
+    def replace(self, **changes) -> Frame3DSpec:
         return dataclasses.replace(self, **changes)
 
 

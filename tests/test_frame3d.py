@@ -12,14 +12,14 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import scipy.linalg  # noqa: E402
+import numpy as np
+import pytest
+import scipy.linalg
+from _frames3d import ALL6, RHO, STEEL, E, G, line_beam, rotation, storey_frame
 
-from _frames3d import ALL6, E, G, RHO, STEEL, line_beam, rotation, storey_frame  # noqa: E402
-from jaxupdate._frame3d import Frame3DSpec, validate3d  # noqa: E402
-from jaxupdate._structure import frame_affine_model  # noqa: E402
-from jaxupdate.elements.frame3d import bending_mass, bending_stiffness, _shape_functions  # noqa: E402
+from jaxupdate._frame3d import Frame3DSpec, validate3d
+from jaxupdate._structure import frame_affine_model
+from jaxupdate.elements.frame3d import _shape_functions, bending_mass, bending_stiffness
 
 LAMBDA_CANTILEVER = (1.87510407, 4.69409113)  # Blevins (1979), Table 8-1
 SEC = {"A": 1.0e-3, "Iy": 2.0e-7, "Iz": 8.0e-7, "J": 1.0e-7, "Iy_rot": 0.0, "Iz_rot": 0.0}
@@ -65,7 +65,7 @@ def test_timoshenko_stiffness_is_the_energy_of_its_shape_functions():
     xg, wg = np.polynomial.legendre.leggauss(6)
     xi, w = (xg + 1) / 2, wg / 2 * L
     h = 1e-6
-    N, R = _shape_functions(np.array([L]), np.array([phi]), xi)
+    _, R = _shape_functions(np.array([L]), np.array([phi]), xi)
     Np, Rp = (_shape_functions(np.array([L]), np.array([phi]), xi + h)[k] for k in (0, 1))
     Nm, Rm = (_shape_functions(np.array([L]), np.array([phi]), xi - h)[k] for k in (0, 1))
     dN, dR = (Np - Nm)[0] / (2 * h * L), (Rp - Rm)[0] / (2 * h * L)

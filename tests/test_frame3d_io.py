@@ -4,14 +4,14 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
+from _frames3d import storey_frame
 
-from _frames3d import storey_frame  # noqa: E402
-from jaxupdate._errors import InputError  # noqa: E402
-from jaxupdate._structure import frame_affine_model  # noqa: E402
-from jaxupdate._updated import updated_spec  # noqa: E402
-from jaxupdate.io._model_file import read_model_file, write_model_file  # noqa: E402
+from jaxupdate._errors import InputError
+from jaxupdate._structure import frame_affine_model
+from jaxupdate._updated import updated_spec
+from jaxupdate.io._model_file import read_model_file, write_model_file
 
 GOOD = """
 format = "jaxupdate.model/1"

@@ -12,12 +12,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import pytest  # noqa: E402
+import pytest
 
-from jaxupdate._localization import localize  # noqa: E402
-from jaxupdate._model import LoadedModel  # noqa: E402
-from jaxupdate._structure import frame_affine_model  # noqa: E402
-from jaxupdate.examples.tower import tower_measured, tower_nominal  # noqa: E402
+from jaxupdate._localization import localize
+from jaxupdate._model import LoadedModel
+from jaxupdate._structure import frame_affine_model
+from jaxupdate.examples.tower import tower_measured, tower_nominal
 
 DEFAULT = ("EA", "EI", "GJ", "rhoA", "mass", "spring")
 AXES = ("EA", "EIy", "EIz", "GJ", "rhoA", "mass", "spring")

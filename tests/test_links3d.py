@@ -4,17 +4,17 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import scipy.linalg  # noqa: E402
+import numpy as np
+import pytest
+import scipy.linalg
+from _frames3d import ALL6, E, G, line_beam
 
-from _frames3d import ALL6, E, G, STEEL, line_beam  # noqa: E402
-from jaxupdate._errors import InputError  # noqa: E402
-from jaxupdate._frame3d import Frame3DSpec, validate3d  # noqa: E402
-from jaxupdate._sensitivity import _scipy_eigh  # noqa: E402
-from jaxupdate._sparse import sparse_eigenpairs, sparse_frame_affine_model  # noqa: E402
-from jaxupdate._structure import frame_affine_model  # noqa: E402
-from jaxupdate.elements.frame3d import frame3d_element_matrices  # noqa: E402
+from jaxupdate._errors import InputError
+from jaxupdate._frame3d import Frame3DSpec, validate3d
+from jaxupdate._sensitivity import _scipy_eigh
+from jaxupdate._sparse import sparse_eigenpairs, sparse_frame_affine_model
+from jaxupdate._structure import frame_affine_model
+from jaxupdate.elements.frame3d import frame3d_element_matrices
 
 SEC = {"A": 1.0e-3, "Iy": 2.0e-7, "Iz": 8.0e-7, "J": 1.0e-7, "Iy_rot": 0.0, "Iz_rot": 0.0}
 
@@ -167,8 +167,9 @@ def test_sparse_model_equals_dense_with_links():
 def test_sparse_path_of_a_meshed_tower():
     # 10 storeys, columns meshed by 6 elements: 1350 DOF, built as a
     # SparseAffineModel (threshold lowered) without any dense n x n.
-    from jaxupdate._sparse import SparseAffineModel, select_model
     from _frames3d import storey_frame
+
+    from jaxupdate._sparse import SparseAffineModel, select_model
 
     spec = storey_frame(n_storeys=10, n_col=6)
     names = ["C11.EI", "X52.EA", "B3.rhoA", "mass.509"]

@@ -4,13 +4,13 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from jaxupdate._modal import modal_analysis  # noqa: E402
-from jaxupdate._plots import frame_drawing  # noqa: E402
-from jaxupdate._plots3d import mode_shapes3d, node_translations  # noqa: E402
-from jaxupdate._structure import frame_affine_model  # noqa: E402
-from jaxupdate.examples.tower import tower_nominal  # noqa: E402
+from jaxupdate._modal import modal_analysis
+from jaxupdate._plots import frame_drawing
+from jaxupdate._plots3d import mode_shapes3d, node_translations
+from jaxupdate._structure import frame_affine_model
+from jaxupdate.examples.tower import tower_nominal
 
 
 def test_drawings_are_written(tmp_path):

@@ -11,14 +11,14 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
+from _frames3d import STEEL, storey_frame
+from test_sensitivity import blockwise_rel, fd_columns
 
-from _frames3d import STEEL, storey_frame  # noqa: E402
-from jaxupdate._frame3d import Frame3DSpec, validate3d  # noqa: E402
-from jaxupdate._sensitivity import sensitivity_matrix  # noqa: E402
-from jaxupdate._structure import frame_affine_model  # noqa: E402
-from test_sensitivity import blockwise_rel, fd_columns  # noqa: E402
+from jaxupdate._frame3d import Frame3DSpec, validate3d
+from jaxupdate._sensitivity import sensitivity_matrix
+from jaxupdate._structure import frame_affine_model
 
 NAMES = ["C11.EA", "C11.EIy", "C12.EIz", "C23.EI", "B1.EIz", "X12.A", "B2.rhoA", "C14.rhoA",
          "mass.209", "spring.102.uz"]

@@ -6,13 +6,13 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import pytest  # noqa: E402
+import pytest
 
-from jaxupdate._cli import main  # noqa: E402
-from jaxupdate._modal import modal_analysis  # noqa: E402
-from jaxupdate._structure import frame_affine_model  # noqa: E402
-from jaxupdate.examples.tower import HIDDEN  # noqa: E402
-from jaxupdate.io import read_model_file  # noqa: E402
+from jaxupdate._cli import main
+from jaxupdate._modal import modal_analysis
+from jaxupdate._structure import frame_affine_model
+from jaxupdate.examples.tower import HIDDEN
+from jaxupdate.io import read_model_file
 
 
 @pytest.mark.slow

@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._frame3d import Frame3DSpec, validate3d
-from .._structure import frame_affine_model
 from .._modal import modal_analysis
+from .._structure import frame_affine_model
 
 N_STOREYS, H, AX, AY = 4, 3.0, 4.0, 3.0
 FLOOR_MASS = 6000.0
