@@ -153,8 +153,10 @@ def candidate_names3d(spec: Frame3DSpec, kinds=DEFAULT_KINDS_3D, source: str | N
     if "mass" in kinds:
         names += [f"mass.{nid}" for nid, *_ in spec.nodes if any((nid, d) in free for d in ("ux", "uy", "uz"))]
     if "spring" in kinds:
-        # a link's master is supported only where its diaphragm leaves it nothing to do
-        fixed = {n: d for n, d in spec.fixed.items() if n not in {m for m, _, _ in spec.rigid_links}}
+        # a linked node is supported only where its link leaves it nothing to
+        # do: no ground there to be flexible
+        linked = {n for m, ss, _ in spec.rigid_links for n in (m, *ss)}
+        fixed = {n: d for n, d in spec.fixed.items() if n not in linked}
         names += [f"spring.{nid}.{d}" for nid, *_ in spec.nodes if nid in fixed for d in FRAME3D_DOFS if (nid, d) in free]
     for c in spec.candidates:
         if c.split(".", 1)[0] in kinds and c not in names:
