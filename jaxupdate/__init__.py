@@ -52,6 +52,9 @@ from ._structure import candidate_names as candidate_names
 from ._structure import Frame2D as Frame2D
 from ._structure import frame_affine_model as frame_affine_model
 from ._structure import frame_from_spec as frame_from_spec
+from ._study import Study as Study
+from ._study_run import study as study
+from ._study_run import StudyResult as StudyResult
 from ._update import update as update
 from ._update import UpdateResult as UpdateResult
 from ._workflow import correlate as correlate

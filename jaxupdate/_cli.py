@@ -338,6 +338,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_example)
+
+    from ._study_run import add_parser as add_study_parser
+
+    add_study_parser(sub)
     return parser
 
 

@@ -1,0 +1,282 @@
+"""Running a study: each realization one task on Dask's distributed scheduler, or in this process.
+
+`study(spec, out)` reads a `jaxupdate.study/1` file (or takes a `Study`),
+skips the realizations its output folder already holds, runs the others and
+writes each record as it arrives, then the table, the summary and the report.
+Like the command line, this module wires the file layer (`jaxupdate.io`) to
+the core; the tasks themselves are `_study.run_realization`, pure functions of
+the study and the realization.
+
+Where the tasks run (Dask, `distributed`; Rocklin 2015, "Dask: parallel
+computation with blocked algorithms and task scheduling"):
+
+- `serial=True`: one after the other in this process (the reference run);
+- default: a `LocalCluster` of `workers` processes (default one per core),
+  one thread each, with one BLAS and one XLA thread per worker process;
+- `scheduler="tcp://host:8786"` (or `client=`): an existing cluster, started
+  by `dask scheduler` / `dask worker`, dask-jobqueue (SLURM, PBS), or any
+  Dask deployment. Its workers need jaxupdate importable; the task turns on
+  float64 in the worker (as the command does), and the worker's own thread
+  settings apply.
+
+A worker that dies takes its running task with it; the scheduler reruns it on
+another worker (Dask's `allowed-failures`, 3 by default, before it gives up
+on that task). A realization given up is reported, not written, and runs
+again on the next run with the same folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pickle
+import sys
+import time
+import uuid
+
+from ._errors import InputError
+from ._study import Realization, Study, run_realization
+from ._study_report import report_files, summarize, summary_lines, table_rows
+
+#: Thread settings of the local cluster's workers: set before the worker process starts, so that
+#: numpy's BLAS and XLA read them (one worker per core, each single-threaded).
+WORKER_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "JAX_ENABLE_X64": "1",
+    "JAX_PLATFORMS": "cpu",
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+}
+
+
+@dataclasses.dataclass
+class StudyResult:
+    """What a study run gives.
+
+    `records` are in the order of the study's realizations (finished ones
+    only); `ran` and `resumed` are the ids run now and found finished in the
+    folder; `lost` those whose workers kept dying (not written: a new run
+    retries them); `paths` the files written (`json`, `csv`, `summary`,
+    `report`), empty without an output folder.
+    """
+
+    study: Study
+    records: list[dict]
+    summary: dict
+    ran: list[str]
+    resumed: list[str]
+    lost: list[str]
+    paths: dict
+    wall_s: float
+    engine: str
+
+
+_CACHE: dict[str, Study] = {}
+
+
+def _remote(blob: bytes, digest: str, realization: Realization) -> dict:
+    """The task as a worker runs it: the study unpickled once per worker process, then `run_realization`."""
+    from ._config import enable_x64
+
+    enable_x64()  # before unpickling: the model's arrays are float64
+    study = _CACHE.get(digest)
+    if study is None:
+        _CACHE.clear()
+        study = _CACHE[digest] = pickle.loads(blob)
+    return run_realization(study, realization)
+
+
+def local_cluster(workers: int | None = None):
+    """A `distributed.LocalCluster` of `workers` single-threaded worker processes (default: one per core)."""
+    import dask
+    from distributed import LocalCluster
+
+    n = workers or os.cpu_count() or 1
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    env.update(WORKER_ENV)
+    if os.environ.get("XLA_FLAGS"):
+        env["XLA_FLAGS"] = f"{os.environ['XLA_FLAGS']} {WORKER_ENV['XLA_FLAGS']}"
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                            silence_logs=40)
+
+
+def run_dask(study: Study, todo, client, sink) -> list[str]:
+    """Submit one task per realization, hand each record to `sink` as it arrives; returns the ids given up.
+
+    On an interruption (Ctrl-C) the tasks still pending are cancelled; what
+    `sink` has received is kept.
+    """
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    blob = pickle.dumps(study, protocol=pickle.HIGHEST_PROTOCOL)
+    run = uuid.uuid4().hex[:8]  # fresh keys per run: a resumed study never meets its cancelled tasks
+    futures = {}
+    for r in todo:
+        fut = client.submit(_remote, blob, study.digest, r, key=f"jaxupdate-study-{run}-{r.id}", pure=False)
+        futures[fut] = r.id
+    lost = []
+    try:
+        for fut in as_completed(list(futures)):
+            try:
+                rec = fut.result()
+            except KilledWorker:
+                lost.append(futures[fut])
+                continue
+            sink(rec)
+    finally:
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending)
+    return lost
+
+
+def _load(spec) -> Study:
+    if isinstance(spec, Study):
+        return spec
+    from .io._study_file import read_study
+
+    return read_study(spec)
+
+
+def study(
+    spec,
+    out=None,
+    *,
+    serial: bool = False,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    client=None,
+    progress=None,
+    on_result=None,
+) -> StudyResult:
+    """Run a study: every realization not yet in `out`, then the table, summary and report.
+
+    **Arguments:**
+
+    - `spec`: a `jaxupdate.study/1` file (TOML or JSON) or a `Study`.
+    - `out`: the output folder (see `jaxupdate/io/_study_store.py`); `None`
+      writes nothing (the records are returned). Run again with the same
+      folder, the study resumes: finished realizations are read back, a
+      changed spec is refused.
+    - `serial`: run in this process, one realization after the other.
+    - `scheduler`: address of a running Dask scheduler; `client`: a
+      `distributed.Client` to use (left open); else a local cluster of
+      `workers` processes (default one per core), closed at the end.
+    - `progress`: callable taking a one-line message; `on_result`: callable
+      taking each new record (after it is written).
+
+    **Returns:** a `StudyResult`.
+    """
+    t0 = time.perf_counter()
+    st = _load(spec)
+    say = progress or (lambda msg: None)
+    store = None
+    done: dict[str, dict] = {}
+    if out is not None:
+        from .io._study_store import StudyStore
+
+        store = StudyStore(out, st, inputs=[st.source])
+        done = store.open()
+    wanted = {r.id for r in st.realizations}
+    resumed = [r.id for r in st.realizations if r.id in done]
+    todo = [r for r in st.realizations if r.id not in done]
+    if resumed:
+        say(f"resuming: {len(resumed)} of {len(st.realizations)} realizations already in {out}")
+    new: dict[str, dict] = {}
+
+    def sink(rec):
+        if store is not None:
+            store.write(rec)
+        new[rec["id"]] = rec
+        sel = " ".join(s["name"] for s in rec.get("selected", [])) or rec.get("error", "")
+        say(f"{len(new) + len(resumed)}/{len(st.realizations)} {rec['id']} {rec['status']} on {rec.get('worker')} "
+            f"({rec['time_s']:.1f} s): {sel}")
+        if on_result is not None:
+            on_result(rec)
+
+    lost: list[str] = []
+    engine = "serial"
+    if todo and serial:
+        for r in todo:
+            sink(run_realization(st, r))
+    elif todo:
+        from distributed import Client
+
+        own = None
+        if client is None:
+            if scheduler is not None:
+                client = own = Client(scheduler)
+                engine = f"dask scheduler {scheduler}"
+            else:
+                say(f"starting a local Dask cluster of {workers or os.cpu_count()} worker processes")
+                cluster = local_cluster(workers)
+                client = own = Client(cluster)
+                engine = f"dask LocalCluster, {len(cluster.workers)} workers"
+        else:
+            engine = f"dask {client.scheduler.address}"
+        try:
+            say(f"{len(todo)} tasks on {len(client.scheduler_info()['workers'])} workers")
+            lost = run_dask(st, todo, client, sink)
+        finally:
+            if own is not None:
+                cluster = own.cluster
+                own.close()
+                if cluster is not None:
+                    cluster.close()
+    records = [done.get(r.id) or new[r.id] for r in st.realizations if r.id in done or r.id in new]
+    records = [r for r in records if r["id"] in wanted]
+    summary = summarize(records)
+    paths = {}
+    if store is not None:
+        header, rows = table_rows(records)
+        paths = store.finish(records, summary, report_files(f"jaxupdate study: {st.name}", records, summary), header, rows)
+    return StudyResult(st, records, summary, [r.id for r in todo if r.id in new], resumed, lost, paths,
+                       time.perf_counter() - t0, engine)
+
+
+# ---- the `jaxupdate study` command (hooked into `_cli.build_parser`) ----
+
+
+def add_parser(sub) -> None:
+    """The `study` subcommand."""
+    from ._cli import _positive_int
+
+    p = sub.add_parser("study", help="run a study: many realizations of update, one task each on Dask")
+    p.add_argument("spec", help="study file (jaxupdate.study/1, .toml or .json)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (run again with it to resume)")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--serial", action="store_true", help="run in this process, one realization after the other")
+    how.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:8786)")
+    p.add_argument("--workers", type=_positive_int, default=None, help="local cluster size (default: one per core)")
+    p.add_argument("--json", metavar="FILE", help="write the summary here too")
+    p.set_defaults(func=cmd_study)
+
+
+def cmd_study(args) -> int:
+    from ._cli import _check_output, _progress, _write_json
+
+    if args.workers and (args.serial or args.scheduler):
+        raise InputError("--workers sizes the local cluster; leave it out with --serial or --scheduler",
+                         source="argument", field="--workers")
+    _check_output(args.json, [args.spec])
+    from .io._study_file import read_study
+    from .io._study_store import StudyStore
+
+    st = read_study(args.spec)
+    StudyStore(args.out, st, [args.spec]).check()
+    res = study(st, args.out, serial=args.serial, scheduler=args.scheduler, workers=args.workers, progress=_progress)
+    for line in summary_lines(res.summary):
+        print(line)
+    print(f"{len(res.ran)} run now, {len(res.resumed)} resumed; {res.engine}; wall {res.wall_s:.1f} s")
+    for key in ("json", "csv", "report"):
+        print(f"{key}: {res.paths[key]}")
+    if args.json:
+        _write_json(args.json, res.summary, [args.spec])
+    if res.lost:
+        print(f"jaxupdate: error: {len(res.lost)} realizations lost their workers repeatedly ({', '.join(res.lost[:5])}); "
+              "run the same command again to retry them", file=sys.stderr)
+        return 1
+    return 0
