@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -122,6 +123,29 @@ def test_digest_follows_the_spec_and_the_model_file_but_not_the_seed_list(tmp_pa
     assert read_study(_write_study(tmp_path)).digest != base
 
 
+def test_the_readme_example_study_file_reads(tmp_path):
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("A study file, `jaxupdate.study/1`"):]
+    text = section[section.index("```toml") + 7 : section.index("```", section.index("```toml") + 7)]
+    write_model_file(portal(2), tmp_path / "portal.toml")
+    (tmp_path / "s.toml").write_text(text, encoding="utf-8")
+    st = read_study(tmp_path / "s.toml")
+    assert [r.id for r in st.realizations][-1] == "method-fuzzy" and len(st.realizations) == 201
+    meas, truth = realization_data(st, 5)
+    assert truth[0] == ("mass.4", 5.0) and meas.n_sensors == 2 and meas.frequency_pct == 0.5
+
+
+def test_garteur_study_draws_the_localization_benchmarks_data():
+    from jaxupdate.examples.garteur import garteur_measured, garteur_perturbation, perturbed_parameters
+
+    st = read_study(Path(__file__).resolve().parents[1] / "benchmarks" / "garteur_study.toml")
+    assert len(st.realizations) == 8 and st.model.affine.n_params == 66
+    meas, truth = realization_data(st, 3)
+    ref = garteur_measured(3, perturbation=garteur_perturbation(3))
+    assert np.array_equal(meas.frequencies_hz, ref.frequencies_hz) and np.array_equal(meas.shapes, ref.shapes)
+    assert [n for n, _ in truth] == perturbed_parameters(garteur_perturbation(3))
+
+
 # ---- summary ------------------------------------------------------------------------------
 
 
@@ -205,19 +229,19 @@ def test_serial_study_names_the_hidden_effect_and_writes_its_folder(serial):
 def test_local_cluster_with_a_worker_killed_gives_the_serial_results(spec, serial, client, tmp_path):
     from jaxupdate import study
 
-    before = set(client.scheduler_info()["workers"])
+    pids = client.run(os.getpid)  # worker address -> its process id
     killed, seen = [], []
 
     def kill_one(rec):
-        # After the 4th record, one worker process dies (os._exit: no cleanup), its task lost with it.
+        # After the 4th record, one worker process is killed (SIGKILL, as the OOM killer does), its task lost with it.
         seen.append(rec["id"])
         if len(seen) == 4:
-            victim = sorted(client.scheduler_info()["workers"])[0]
+            victim = sorted(pids)[0]
             killed.append(victim)
-            client.run(os._exit, 1, workers=[victim], wait=False)
+            os.kill(pids[victim], signal.SIGKILL)
 
     res = study(spec, tmp_path / "out", client=client, on_result=kill_one)
-    assert killed and killed[0] not in set(client.scheduler_info()["workers"]) and killed[0] in before
+    assert killed and killed[0] not in set(client.scheduler_info()["workers"])  # the nanny started a new one
     assert not res.lost and len(res.ran) == N_SEEDS
     _same(serial.records, res.records)
     assert len({r["worker"] for r in res.records}) >= 2

@@ -1,0 +1,152 @@
+"""The same study serial (in this process) and on a local Dask cluster: speed-up and per-task overhead.
+
+The study (written to a temporary folder): the bundled GARTEUR frame with the
+paper's 66 parameters, a fixed hidden loss of bending stiffness in two
+subdomains (`V10_2.EI` -30 %, `D11_1.EI` -20 %) and the paper's noise drawn per
+seed (1 % on eigenvalues, 10 % on shapes), `update` with the paper's
+traditional method (`subspace`, a fixed 4 parameters ranked: every task does
+the same amount of work) and the default hold-out. Timed, in one process:
+
+| key | what |
+| --- | --- |
+| `serial_cold_s` | `study(..., serial=True)` on the seeds, first in this process (JAX compiles included) |
+| `serial_s` | the same again, compiled (the baseline) |
+| `cluster_start_s` | `LocalCluster` of `--workers` single-threaded processes and its `Client` |
+| `cluster_cold_s` | `study(..., client=...)` on fresh workers (each compiles once) |
+| `cluster_s` | the same again on the warm workers |
+| `speedup` | `serial_s / cluster_s` (goal: >= 1.7 on 2 cores) |
+| `speedup_cold` | `serial_cold_s / (cluster_start_s + cluster_cold_s)`: a one-off study, everything included |
+| `task_s` | median time of one realization inside its task (`time_s` of the records) |
+| `overhead_per_task_s` | `(cluster_s * workers - sum of task times) / tasks`: scheduling, transfer, gathering, writing the record |
+| `noop_per_task_s` | the engine alone: `--noop` empty tasks carrying the pickled study, submitted and gathered |
+
+Every study run writes its output folder (records, table, report) as the
+command does. Results of the serial and cluster runs are checked identical.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/study.py [--seeds 16] [--workers 2] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+STUDY = """format = "jaxupdate.study/1"
+name = "GARTEUR frame, two hidden stiffness losses, paper noise"
+model = "example:garteur"
+seeds = "1-{n}"
+[update]
+params = "A,EI"
+method = "subspace"
+max_params = 4
+tol = 1e-12
+[synthetic]
+n_modes = 9
+hidden = [{{name = "V10_2.EI", value = -0.3}}, {{name = "D11_1.EI", value = -0.2}}]
+[noise]
+eigenvalue_pct = 1.0
+shape_pct = 10.0
+"""
+
+
+def _noop(blob: bytes, k: int) -> int:
+    return k
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=16, help="realizations (default 16)")
+    ap.add_argument("--workers", type=int, default=2, help="local cluster size (default 2)")
+    ap.add_argument("--noop", type=int, default=200, help="empty tasks for the engine's own overhead (default 200)")
+    ap.add_argument("--json", metavar="FILE")
+    args = ap.parse_args(argv)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import pickle
+
+    from distributed import Client, as_completed
+
+    from jaxupdate import study
+    from jaxupdate._study_run import local_cluster
+    from jaxupdate.io._study_file import read_study
+
+    tmp = Path(tempfile.mkdtemp(prefix="jaxupdate-study-bench-"))
+    spec = tmp / "study.toml"
+    spec.write_text(STUDY.format(n=args.seeds), encoding="utf-8")
+    st = read_study(spec)
+    say = lambda m: print(f"  {m}", file=sys.stderr, flush=True)  # noqa: E731
+    out = {"seeds": args.seeds, "workers": args.workers, "cpus": os.cpu_count(), "machine": platform.machine(),
+           "load_before": os.getloadavg(), "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
+
+    def timed(**kw):
+        t0 = time.perf_counter()
+        res = study(st, tmp / f"out{len(list(tmp.glob('out*')))}", progress=say, **kw)
+        return time.perf_counter() - t0, res
+
+    print("serial, cold ...", file=sys.stderr)
+    out["serial_cold_s"], _ = timed(serial=True)
+    print("serial ...", file=sys.stderr)
+    out["serial_s"], ser = timed(serial=True)
+    t0 = time.perf_counter()
+    cluster = local_cluster(args.workers)
+    client = Client(cluster)
+    out["cluster_start_s"] = time.perf_counter() - t0
+    try:
+        print("cluster, cold ...", file=sys.stderr)
+        out["cluster_cold_s"], _ = timed(client=client)
+        print("cluster ...", file=sys.stderr)
+        out["cluster_s"], clu = timed(client=client)
+        blob = pickle.dumps(st, protocol=pickle.HIGHEST_PROTOCOL)
+        t0 = time.perf_counter()
+        futs = [client.submit(_noop, blob, k, pure=False) for k in range(args.noop)]
+        for f in as_completed(futs):
+            f.result()
+        out["noop_per_task_s"] = (time.perf_counter() - t0) / args.noop
+        out["study_pickle_bytes"] = len(blob)
+    finally:
+        client.close()
+        cluster.close()
+    same = all(
+        [s["name"] for s in a["selected"]] == [s["name"] for s in b["selected"]]
+        and max((abs(s["value"] - t["value"]) for s, t in zip(a["selected"], b["selected"])), default=0.0) <= 1e-10
+        for a, b in zip(ser.records, clu.records)
+    )
+    tasks = [r["time_s"] for r in clu.records]
+    out.update(
+        identical=same and len(ser.records) == len(clu.records) == args.seeds,
+        speedup=out["serial_s"] / out["cluster_s"],
+        speedup_cold=out["serial_cold_s"] / (out["cluster_start_s"] + out["cluster_cold_s"]),
+        task_s=statistics.median(tasks),
+        serial_task_s=statistics.median(r["time_s"] for r in ser.records),
+        overhead_per_task_s=(out["cluster_s"] * args.workers - sum(tasks)) / len(tasks),
+        load_after=os.getloadavg(),
+        rate_exact=ser.summary.get("localization", {}).get("rate_exact"),
+    )
+    print(f"\n{args.seeds} realizations of update (GARTEUR, 66 candidates, subspace, 4 ranked) on "
+          f"{os.cpu_count()} CPUs ({platform.machine()}), load average {out['load_before'][0]:.1f} before, "
+          f"{out['load_after'][0]:.1f} after")
+    print(f"serial (this process):   cold {out['serial_cold_s']:.1f} s, compiled {out['serial_s']:.1f} s "
+          f"(median task {out['serial_task_s']:.2f} s)")
+    print(f"LocalCluster, {args.workers} workers: start {out['cluster_start_s']:.1f} s, cold {out['cluster_cold_s']:.1f} s, "
+          f"warm {out['cluster_s']:.1f} s (median task {out['task_s']:.2f} s)")
+    print(f"speed-up {out['speedup']:.2f} x warm (goal >= 1.7 on 2 cores), {out['speedup_cold']:.2f} x for a one-off "
+          f"study (cluster start and compiles included)")
+    print(f"per-task overhead: {1e3 * out['overhead_per_task_s']:.1f} ms in the study, {1e3 * out['noop_per_task_s']:.2f} ms "
+          f"for an empty task carrying the {out['study_pickle_bytes'] / 1e6:.2f} MB pickled study")
+    print(f"results identical to the serial run: {out['identical']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+    return 0 if out["identical"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
