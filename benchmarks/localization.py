@@ -40,10 +40,14 @@ whether the first selection is a perturbed parameter; after updating, the
 largest |frequency error| and the smallest MAC over the used pairs and over
 the held-out pairs (modes left unpaired are counted); the time.
 
-    python benchmarks/localization.py [--seeds 1-8] [--budget-s 900] [--workers 1] [--json out.json]
+    python benchmarks/localization.py [--seeds 1-8] [--budget-s 900] [--workers 1] [--scheduler ADDR] [--json out.json]
     python benchmarks/localization.py --quick     # 2 seeds, paper methods, linear updates only: about a minute
 
 `--budget-s` stops starting new seeds once that much wall time has passed.
+`--workers N` runs the seeds as tasks on a local Dask cluster of N
+single-threaded processes, `--scheduler ADDRESS` on a running one (the study
+engine's, `jaxupdate/_study_run.py`); `benchmarks/garteur_study.toml` is the
+same data as a `jaxupdate study` of the default update.
 """
 
 from __future__ import annotations
@@ -337,7 +341,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="1-8", help="seeds, e.g. 1-8 or 1,3,5 (default 1-8)")
     ap.add_argument("--methods", default="subspace,fuzzy,default,oracle")
     ap.add_argument("--budget-s", type=float, default=None, help="start no new seed after this many seconds")
-    ap.add_argument("--workers", type=int, default=1, help="seeds run in this many processes")
+    ap.add_argument("--workers", type=int, default=1, help="seeds run on a local Dask cluster of this many processes")
+    ap.add_argument("--scheduler", metavar="ADDRESS", help="run the seeds on a running Dask cluster")
     ap.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear refit of the paper methods' selections")
     ap.add_argument("--quick", action="store_true", help="2 seeds, subspace and fuzzy only, linear updates only")
     ap.add_argument("--json", metavar="FILE", help="write per-method means (and per-seed rows) as JSON")
@@ -349,24 +354,36 @@ def main(argv=None) -> int:
         args.no_nonlinear = True
     t0 = time.perf_counter()
     results = []
-    if args.workers > 1:
-        import concurrent.futures as cf
-        import multiprocessing as mp
+    if args.workers > 1 or args.scheduler:
+        # The seeds as tasks on the study engine's Dask cluster (as `jaxupdate study`), at most one
+        # per worker in flight so that --budget-s can stop starting new ones.
+        from distributed import Client, as_completed
 
-        with cf.ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as ex:
-            pending = {}
-            queue = list(seeds)
-            while queue or pending:
-                while queue and len(pending) < args.workers and (args.budget_s is None or time.perf_counter() - t0 < args.budget_s):
+        from jaxupdate._study_run import local_cluster
+
+        cluster = None if args.scheduler else local_cluster(args.workers)
+        client = Client(args.scheduler or cluster)
+        try:
+            slots = len(client.scheduler_info()["workers"])
+            queue, pending, ac = list(seeds), {}, as_completed()
+
+            def submit():
+                while queue and len(pending) < slots and (args.budget_s is None or time.perf_counter() - t0 < args.budget_s):
                     s = queue.pop(0)
-                    pending[ex.submit(run_seed, s, methods, not args.no_nonlinear)] = s
-                if not pending:
-                    break
-                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    s = pending.pop(fut)
-                    results.append(fut.result())
-                    print(f"seed {s} done at {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+                    fut = client.submit(run_seed, s, methods, not args.no_nonlinear, pure=False, key=f"localization-seed-{s}")
+                    pending[fut] = s
+                    ac.add(fut)
+
+            submit()
+            for fut in ac:
+                s = pending.pop(fut)
+                results.append(fut.result())
+                print(f"seed {s} done at {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+                submit()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
     else:
         for s in seeds:
             if args.budget_s is not None and time.perf_counter() - t0 >= args.budget_s:

@@ -105,6 +105,8 @@ def test_noise_stays_within_the_paper_bounds_and_depends_on_the_seed_alone(spec)
         (("model = \"portal.toml\"", "model = \"missing.toml\""), "model"),
         (("params = \"EI\"", "params = \"EI,stiff\""), "update.params"),
         (("[update]", "colour = 1\n[update]"), "colour"),
+        (("\"C2.EI\"]", "\"C9.EI\"]"), "synthetic.draw.among[2]"),
+        (("[6, \"ux\"]", "[6, \"rz\"], [99, \"ux\"]"), "synthetic.sensors[6]"),
     ],
 )
 def test_bad_study_file_is_refused_naming_the_field(tmp_path, edit, field):

@@ -275,6 +275,24 @@ def _load_model(ref: str, base: Path, kinds, f: _Fields) -> tuple[LoadedModel, s
         raise
 
 
+def _check_effects(model: LoadedModel, syn: Synthetic, f: _Fields) -> None:
+    """Refuse unknown hidden-effect names and sensors now, not in every task."""
+    from .._model import sensor_rows
+    from .._study import default_sensors, truth_model
+
+    for field, names in (("synthetic.hidden", [n for n, _ in syn.hidden]), ("synthetic.draw.among", syn.draw.among if syn.draw else [])):
+        for k, name in enumerate(names):
+            try:
+                truth_model(model, [name])
+            except (InputError, KeyError, ValueError) as exc:
+                msg = exc.message if isinstance(exc, InputError) else str(exc)
+                f.fail(f"{name!r} is not a parameter of the model: {msg}", f"{field}[{k}]")
+    try:
+        sensor_rows(model.affine, syn.sensors or default_sensors(model), f.src, model.source)
+    except InputError as exc:
+        raise InputError(exc.message, source=f.src, field=exc.field.replace("sensors", "synthetic.sensors", 1)) from None
+
+
 def read_study(path) -> Study:
     """Read a `jaxupdate.study/1` file: the model and the measured data it names are loaded here.
 
@@ -311,6 +329,8 @@ def read_study(path) -> Study:
     synthetic = parse_synthetic(data, f, measured is not None)
     if synthetic.generator == "garteur" and data["model"] != "example:garteur":
         f.fail("the garteur generator needs model = 'example:garteur'", "synthetic.generator")
+    if synthetic.generator == "hidden" and measured is None:
+        _check_effects(model, synthetic, f)
     realizations = _realizations(data, f)
     return Study(
         name=name, model=model, realizations=realizations, options=tuple(sorted(options.items())), measured=measured,
