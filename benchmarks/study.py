@@ -83,7 +83,7 @@ def main(argv=None) -> int:
     spec = tmp / "study.toml"
     spec.write_text(STUDY.format(n=args.seeds), encoding="utf-8")
     st = read_study(spec)
-    say = lambda m: print(f"  {m}", file=sys.stderr, flush=True)  # noqa: E731
+    say = lambda m: print(f"  {m}", file=sys.stderr, flush=True)
     out = {"seeds": args.seeds, "workers": args.workers, "cpus": os.cpu_count(), "machine": platform.machine(),
            "load_before": os.getloadavg(), "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
 

@@ -178,7 +178,11 @@ def realization_data(study: Study, seed: int) -> tuple[MeasuredModes, list[tuple
     stated_f = syn.eigenvalue_pct / 2.0 if syn.frequency_pct is None else syn.frequency_pct
     stated_z = syn.shape_pct if syn.stated_shape_pct is None else syn.stated_shape_pct
     if syn.generator == "garteur":
-        from .examples.garteur import garteur_measured, garteur_perturbation, perturbed_parameters
+        from .examples.garteur import (
+            garteur_measured,
+            garteur_perturbation,
+            perturbed_parameters,
+        )
 
         pert = garteur_perturbation(seed)
         meas = garteur_measured(seed, syn.n_modes, perturbation=pert, eig_pct=syn.eigenvalue_pct, shape_pct=syn.shape_pct)

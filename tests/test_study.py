@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg
-
 from _frames import portal
+
 from jaxupdate import InputError
 from jaxupdate._study import localization_score, realization_data
 from jaxupdate._study_report import summarize
@@ -138,7 +138,11 @@ def test_the_readme_example_study_file_reads(tmp_path):
 
 
 def test_garteur_study_draws_the_localization_benchmarks_data():
-    from jaxupdate.examples.garteur import garteur_measured, garteur_perturbation, perturbed_parameters
+    from jaxupdate.examples.garteur import (
+        garteur_measured,
+        garteur_perturbation,
+        perturbed_parameters,
+    )
 
     st = read_study(Path(__file__).resolve().parents[1] / "benchmarks" / "garteur_study.toml")
     assert len(st.realizations) == 8 and st.model.affine.n_params == 66
@@ -238,7 +242,7 @@ def test_local_cluster_with_a_worker_killed_gives_the_serial_results(spec, seria
         # After the 4th record, one worker process is killed (SIGKILL, as the OOM killer does), its task lost with it.
         seen.append(rec["id"])
         if len(seen) == 4:
-            victim = sorted(pids)[0]
+            victim = min(pids)
             killed.append(victim)
             os.kill(pids[victim], signal.SIGKILL)
 
