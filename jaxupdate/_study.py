@@ -241,9 +241,12 @@ def run_realization(study: Study, realization: Realization) -> dict:
     """One task: the realization's data, `update`, a JSON-ready record. Pure in `(study, realization)`
     but for `time_s` and `worker`.
 
-    A realization the engine refuses (an `InputError`, a `NumericalError`)
-    gives a record with `status = "failed"` and the message, as the serial
-    run would; any other exception propagates (a bug, or a lost worker).
+    A realization that fails (the engine refuses it: an `InputError`, a
+    `NumericalError`; or any other exception, with its traceback) gives a
+    record with `status = "failed"` and the message, the same in the serial
+    run and on any worker, so that a resumed study does not retry it; only
+    `MemoryError` and `KeyboardInterrupt` propagate. A lost worker is not a
+    failure of the realization: the scheduler reruns its task.
     """
     from ._config import check_x64
     from ._update import update
@@ -261,10 +264,10 @@ def run_realization(study: Study, realization: Realization) -> dict:
         rec.update(status="failed", error=f"{type(exc).__name__}: {exc}", truth=None, selected=[],
                    time_s=time.perf_counter() - t0, worker=_worker_name())
         return rec
+    except MemoryError:
+        raise
     except Exception as exc:
         # Deterministic failures are results too: record them, so that a resumed study does not retry them.
-        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-            raise
         rec.update(status="failed", error=f"{type(exc).__name__}: {' '.join(str(exc).split())}",
                    traceback=traceback.format_exc(limit=4), truth=None, selected=[], time_s=time.perf_counter() - t0,
                    worker=_worker_name())

@@ -216,6 +216,7 @@ def _same(a: list[dict], b: list[dict]) -> None:
             assert x["gain"][g]["max_abs_frequency_error_pct"] == pytest.approx(y["gain"][g]["max_abs_frequency_error_pct"], abs=1e-8)
 
 
+@pytest.mark.slow
 def test_serial_study_names_the_hidden_effect_and_writes_its_folder(serial):
     assert len(serial.records) == N_SEEDS and not serial.lost
     loc = serial.summary["localization"]
@@ -280,6 +281,7 @@ def test_interrupted_study_keeps_its_records_and_resumes(spec, serial, client, t
     assert exc.value.field == "study.json"
 
 
+@pytest.mark.slow
 def test_command_runs_a_study_and_refuses_a_bad_one(spec, serial, tmp_path, capsys):
     from jaxupdate._cli import main
 
