@@ -18,7 +18,8 @@ the same amount of work) and the default hold-out. Timed, in one process:
 | `speedup_cold` | `serial_cold_s / (cluster_start_s + cluster_cold_s)`: a one-off study, everything included |
 | `task_s` | median time of one realization inside its task (`time_s` of the records) |
 | `overhead_per_task_s` | `(cluster_s * workers - sum of task times) / tasks`: scheduling, transfer, gathering, writing the record |
-| `noop_per_task_s` | the engine alone: `--noop` empty tasks carrying the pickled study, submitted and gathered |
+| `noop_per_task_s` | the engine alone: `--noop` empty tasks carrying the pickled study (as every study task does), submitted and gathered |
+| `noop_small_per_task_s` | the same with an empty payload: scheduling alone |
 
 Every study run writes its output folder (records, table, report) as the
 command does. Results of the serial and cluster runs are checked identical.
@@ -111,6 +112,11 @@ def main(argv=None) -> int:
         for f in as_completed(futs):
             f.result()
         out["noop_per_task_s"] = (time.perf_counter() - t0) / args.noop
+        t0 = time.perf_counter()
+        futs = [client.submit(_noop, b"", k, pure=False) for k in range(args.noop)]
+        for f in as_completed(futs):
+            f.result()
+        out["noop_small_per_task_s"] = (time.perf_counter() - t0) / args.noop
         out["study_pickle_bytes"] = len(blob)
     finally:
         client.close()
@@ -141,7 +147,8 @@ def main(argv=None) -> int:
     print(f"speed-up {out['speedup']:.2f} x warm (goal >= 1.7 on 2 cores), {out['speedup_cold']:.2f} x for a one-off "
           f"study (cluster start and compiles included)")
     print(f"per-task overhead: {1e3 * out['overhead_per_task_s']:.1f} ms in the study, {1e3 * out['noop_per_task_s']:.2f} ms "
-          f"for an empty task carrying the {out['study_pickle_bytes'] / 1e6:.2f} MB pickled study")
+          f"for an empty task carrying the {out['study_pickle_bytes'] / 1e6:.2f} MB pickled study, "
+          f"{1e3 * out['noop_small_per_task_s']:.2f} ms with no payload")
     print(f"results identical to the serial run: {out['identical']}")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")

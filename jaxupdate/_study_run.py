@@ -12,7 +12,7 @@ computation with blocked algorithms and task scheduling"):
 
 - `serial=True`: one after the other in this process (the reference run);
 - default: a `LocalCluster` of `workers` processes (default one per core),
-  one thread each, with one BLAS and one XLA thread per worker process;
+  one task thread and one BLAS thread each (`WORKER_ENV`);
 - `scheduler="tcp://host:8786"` (or `client=`): an existing cluster, started
   by `dask scheduler` / `dask worker`, dask-jobqueue (SLURM, PBS), or any
   Dask deployment. Its workers need jaxupdate importable; the task turns on
@@ -28,6 +28,7 @@ again on the next run with the same folder.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 import pickle
 import sys
@@ -38,15 +39,16 @@ from ._errors import InputError
 from ._study import Realization, Study, run_realization
 from ._study_report import report_files, summarize, summary_lines, table_rows
 
-#: Thread settings of the local cluster's workers: set before the worker process starts, so that
-#: numpy's BLAS and XLA read them (one worker per core, each single-threaded).
+#: Settings of the local cluster's workers, set before the worker process starts so that numpy's
+#: BLAS reads them: one BLAS thread per worker, one worker per core. XLA's own thread pool is left
+#: as in the calling process: a single-threaded XLA sums some products in another order (Eigen
+#: splits long contractions over its threads), and the least-squares fits, stopping at their
+#: tolerance, turn those last bits into differences of 1e-6 between a worker and the serial run.
 WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "JAX_ENABLE_X64": "1",
-    "JAX_PLATFORMS": "cpu",
-    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
 }
 
 
@@ -75,15 +77,15 @@ class StudyResult:
 _CACHE: dict[str, Study] = {}
 
 
-def _remote(blob: bytes, digest: str, realization: Realization) -> dict:
+def _remote(blob: bytes, tag: str, realization: Realization) -> dict:
     """The task as a worker runs it: the study unpickled once per worker process, then `run_realization`."""
     from ._config import enable_x64
 
     enable_x64()  # before unpickling: the model's arrays are float64
-    study = _CACHE.get(digest)
+    study = _CACHE.get(tag)
     if study is None:
         _CACHE.clear()
-        study = _CACHE[digest] = pickle.loads(blob)
+        study = _CACHE[tag] = pickle.loads(blob)
     return run_realization(study, realization)
 
 
@@ -95,8 +97,6 @@ def local_cluster(workers: int | None = None):
     n = workers or os.cpu_count() or 1
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     env.update(WORKER_ENV)
-    if os.environ.get("XLA_FLAGS"):
-        env["XLA_FLAGS"] = f"{os.environ['XLA_FLAGS']} {WORKER_ENV['XLA_FLAGS']}"
     with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                             silence_logs=40)
@@ -112,10 +112,11 @@ def run_dask(study: Study, todo, client, sink) -> list[str]:
     from distributed.scheduler import KilledWorker
 
     blob = pickle.dumps(study, protocol=pickle.HIGHEST_PROTOCOL)
+    tag = hashlib.sha256(blob).hexdigest()  # the workers' cache key: this very study, not just its file's digest
     run = uuid.uuid4().hex[:8]  # fresh keys per run: a resumed study never meets its cancelled tasks
     futures = {}
     for r in todo:
-        fut = client.submit(_remote, blob, study.digest, r, key=f"jaxupdate-study-{run}-{r.id}", pure=False)
+        fut = client.submit(_remote, blob, tag, r, key=f"jaxupdate-study-{run}-{r.id}", pure=False)
         futures[fut] = r.id
     lost = []
     try:
@@ -180,7 +181,6 @@ def study(
 
         store = StudyStore(out, st, inputs=[st.source])
         done = store.open()
-    wanted = {r.id for r in st.realizations}
     resumed = [r.id for r in st.realizations if r.id in done]
     todo = [r for r in st.realizations if r.id not in done]
     if resumed:
@@ -227,7 +227,6 @@ def study(
                 if cluster is not None:
                     cluster.close()
     records = [done.get(r.id) or new[r.id] for r in st.realizations if r.id in done or r.id in new]
-    records = [r for r in records if r["id"] in wanted]
     summary = summarize(records)
     paths = {}
     if store is not None:
