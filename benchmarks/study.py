@@ -17,6 +17,7 @@ the same amount of work) and the default hold-out. Timed, in one process:
 | `speedup` | `serial_s / cluster_s` (goal: >= 1.7 on 2 cores) |
 | `speedup_cold` | `serial_cold_s / (cluster_start_s + cluster_cold_s)`: a one-off study, everything included |
 | `task_s` | median time of one realization inside its task (`time_s` of the records) |
+| `serial_cpu_s`, `cluster_cpu_s` | the tasks' summed process CPU time (`cpu_s` of the records): divided by the wall time, the cores the run was given |
 | `overhead_per_task_s` | `(cluster_s * workers - sum of task times) / tasks`: scheduling, transfer, gathering, writing the record |
 | `noop_per_task_s` | the engine alone: `--noop` empty tasks carrying the pickled study (as every study task does), submitted and gathered |
 | `noop_small_per_task_s` | the same with an empty payload: scheduling alone |
@@ -135,6 +136,8 @@ def main(argv=None) -> int:
         serial_task_s=statistics.median(r["time_s"] for r in ser.records),
         overhead_per_task_s=(out["cluster_s"] * args.workers - sum(tasks)) / len(tasks),
         load_after=os.getloadavg(),
+        serial_cpu_s=sum(r["cpu_s"] for r in ser.records),
+        cluster_cpu_s=sum(r["cpu_s"] for r in clu.records),
         rate_exact=ser.summary.get("localization", {}).get("rate_exact"),
     )
     print(f"\n{args.seeds} realizations of update (GARTEUR, 66 candidates, subspace, 4 ranked) on "
@@ -149,6 +152,9 @@ def main(argv=None) -> int:
     print(f"per-task overhead: {1e3 * out['overhead_per_task_s']:.1f} ms in the study, {1e3 * out['noop_per_task_s']:.2f} ms "
           f"for an empty task carrying the {out['study_pickle_bytes'] / 1e6:.2f} MB pickled study, "
           f"{1e3 * out['noop_small_per_task_s']:.2f} ms with no payload")
+    print(f"CPU time of the tasks (process time): serial {out['serial_cpu_s']:.1f} s in {out['serial_s']:.1f} s of wall "
+          f"({out['serial_cpu_s'] / out['serial_s']:.2f} cores), cluster {out['cluster_cpu_s']:.1f} s in {out['cluster_s']:.1f} s "
+          f"({out['cluster_cpu_s'] / out['cluster_s']:.2f} cores): the share of the machine the runs were given")
     print(f"results identical to the serial run: {out['identical']}")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")

@@ -252,7 +252,7 @@ def run_realization(study: Study, realization: Realization) -> dict:
     from ._update import update
 
     check_x64("jaxupdate.study")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     opts = dict(study.options)
     opts.update(dict(realization.options))
     rec = {"id": realization.id, "seed": realization.seed, "realization": realization.to_json()}
@@ -288,6 +288,7 @@ def run_realization(study: Study, realization: Realization) -> dict:
         gain=result.gain(),
         score=None if truth is None else localization_score([r["name"] for r in sel], [n for n, _ in truth]),
         time_s=time.perf_counter() - t0,
+        cpu_s=time.process_time() - c0,
         worker=_worker_name(),
     )
     return rec
