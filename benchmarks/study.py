@@ -138,7 +138,7 @@ def main(argv=None) -> int:
         load_after=os.getloadavg(),
         serial_cpu_s=sum(r["cpu_s"] for r in ser.records),
         cluster_cpu_s=sum(r["cpu_s"] for r in clu.records),
-        rate_exact=ser.summary.get("localization", {}).get("rate_exact"),
+        rate_all_true_named=ser.summary.get("localization", {}).get("rate_all_true_named"),
     )
     print(f"\n{args.seeds} realizations of update (GARTEUR, 66 candidates, subspace, 4 ranked) on "
           f"{os.cpu_count()} CPUs ({platform.machine()}), load average {out['load_before'][0]:.1f} before, "
