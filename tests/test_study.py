@@ -296,3 +296,18 @@ def test_command_runs_a_study_and_refuses_a_bad_one(spec, serial, tmp_path, caps
     assert main(["study", str(bad), "--out", str(tmp_path / "o2"), "--serial"]) == 2
     err = capsys.readouterr().err
     assert "bad.toml: format:" in err and not (tmp_path / "o2").exists()
+
+
+def test_a_realization_the_engine_refuses_is_a_failed_record(tmp_path):
+    from jaxupdate._study import run_realization
+
+    path = _write_study(tmp_path)
+    # A column without bending stiffness: a mechanism, refused by the modal analysis.
+    path.write_text(path.read_text().replace(
+        'draw = {among = ["C1.EI", "B1.EI", "C2.EI"], count = 1, range = [-0.4, -0.2]}',
+        'hidden = [{name = "C1.EI", value = -1.0}]'), encoding="utf-8")
+    st = read_study(path)
+    rec = run_realization(st, st.realizations[0])
+    assert rec["status"] == "failed" and rec["error"].startswith("NumericalError") and rec["selected"] == []
+    s = summarize([rec])
+    assert (s["n_done"], s["n_failed"]) == (0, 1) and s["failed"][0]["id"] == "seed-1"
