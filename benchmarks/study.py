@@ -25,7 +25,7 @@ the same amount of work) and the default hold-out. Timed, in one process:
 Every study run writes its output folder (records, table, report) as the
 command does. Results of the serial and cluster runs are checked identical.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/study.py [--seeds 16] [--workers 2] [--json out.json]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/study.py [--seeds 16] [--workers 2] [--rounds 3] [--json out.json]
 """
 
 from __future__ import annotations
@@ -66,6 +66,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=16, help="realizations (default 16)")
     ap.add_argument("--workers", type=int, default=2, help="local cluster size (default 2)")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved compiled runs, serial then cluster (default 3)")
     ap.add_argument("--noop", type=int, default=200, help="empty tasks for the engine's own overhead (default 200)")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
@@ -96,8 +97,6 @@ def main(argv=None) -> int:
 
     print("serial, cold ...", file=sys.stderr)
     out["serial_cold_s"], _ = timed(serial=True)
-    print("serial ...", file=sys.stderr)
-    out["serial_s"], ser = timed(serial=True)
     t0 = time.perf_counter()
     cluster = local_cluster(args.workers)
     client = Client(cluster)
@@ -105,8 +104,18 @@ def main(argv=None) -> int:
     try:
         print("cluster, cold ...", file=sys.stderr)
         out["cluster_cold_s"], _ = timed(client=client)
-        print("cluster ...", file=sys.stderr)
-        out["cluster_s"], clu = timed(client=client)
+        # Compiled runs interleaved, serial then cluster, so that a change of the machine's load
+        # falls on both alike; medians over the rounds.
+        rounds = []
+        for k in range(args.rounds):
+            print(f"round {k + 1}: serial ...", file=sys.stderr)
+            ts, ser = timed(serial=True)
+            print(f"round {k + 1}: cluster ...", file=sys.stderr)
+            tc, clu = timed(client=client)
+            rounds.append((ts, tc, os.getloadavg()[0]))
+        out["rounds"] = [{"serial_s": a, "cluster_s": b, "ratio": a / b, "load": c} for a, b, c in rounds]
+        out["serial_s"] = statistics.median(a for a, _, _ in rounds)
+        out["cluster_s"] = statistics.median(b for _, b, _ in rounds)
         blob = pickle.dumps(st, protocol=pickle.HIGHEST_PROTOCOL)
         t0 = time.perf_counter()
         futs = [client.submit(_noop, blob, k, pure=False) for k in range(args.noop)]
@@ -130,7 +139,7 @@ def main(argv=None) -> int:
     tasks = [r["time_s"] for r in clu.records]
     out.update(
         identical=same and len(ser.records) == len(clu.records) == args.seeds,
-        speedup=out["serial_s"] / out["cluster_s"],
+        speedup=statistics.median(a / b for a, b, _ in rounds),
         speedup_cold=out["serial_cold_s"] / (out["cluster_start_s"] + out["cluster_cold_s"]),
         task_s=statistics.median(tasks),
         serial_task_s=statistics.median(r["time_s"] for r in ser.records),
@@ -147,6 +156,7 @@ def main(argv=None) -> int:
           f"(median task {out['serial_task_s']:.2f} s)")
     print(f"LocalCluster, {args.workers} workers: start {out['cluster_start_s']:.1f} s, cold {out['cluster_cold_s']:.1f} s, "
           f"warm {out['cluster_s']:.1f} s (median task {out['task_s']:.2f} s)")
+    print("rounds (serial s, cluster s, load): " + ", ".join(f"{r['serial_s']:.1f}/{r['cluster_s']:.1f}/{r['load']:.0f}" for r in out['rounds']))
     print(f"speed-up {out['speedup']:.2f} x warm (goal >= 1.7 on 2 cores), {out['speedup_cold']:.2f} x for a one-off "
           f"study (cluster start and compiles included)")
     print(f"per-task overhead: {1e3 * out['overhead_per_task_s']:.1f} ms in the study, {1e3 * out['noop_per_task_s']:.2f} ms "
