@@ -311,3 +311,32 @@ def test_a_realization_the_engine_refuses_is_a_failed_record(tmp_path):
     assert rec["status"] == "failed" and rec["error"].startswith("NumericalError") and rec["selected"] == []
     s = summarize([rec])
     assert (s["n_done"], s["n_failed"]) == (0, 1) and s["failed"][0]["id"] == "seed-1"
+
+
+def test_json_study_file_reads_as_its_toml_twin(spec, tmp_path):
+    import tomllib
+
+    data = tomllib.loads(spec.read_text())
+    (tmp_path / "portal.toml").write_bytes((spec.parent / "portal.toml").read_bytes())
+    (tmp_path / "study.json").write_text(json.dumps(data), encoding="utf-8")
+    a, b = read_study(spec), read_study(tmp_path / "study.json")
+    assert a.digest == b.digest and a.realizations == b.realizations and a.options == b.options
+
+
+def test_measured_data_with_noise_per_realization(spec, tmp_path):
+    from jaxupdate.io import write_modes_json
+
+    meas, _ = realization_data(read_study(spec), 11)
+    (tmp_path / "portal.toml").write_bytes((spec.parent / "portal.toml").read_bytes())
+    write_modes_json(meas, tmp_path / "test.json")
+    head, rest = spec.read_text().split("[update]")
+    body = "[update]" + rest[: rest.index("[synthetic]")]
+    plain = head + 'measured = "test.json"\n' + body
+    (tmp_path / "plain.toml").write_text(plain, encoding="utf-8")
+    (tmp_path / "noisy.toml").write_text(plain + "[noise]\neigenvalue_pct = 2.0\nshape_pct = 0.0\n", encoding="utf-8")
+    m0, t0 = realization_data(read_study(tmp_path / "plain.toml"), 4)
+    assert t0 is None and np.array_equal(m0.frequencies_hz, meas.frequencies_hz) and np.array_equal(m0.shapes, meas.shapes)
+    m1, _ = realization_data(read_study(tmp_path / "noisy.toml"), 4)
+    ratio = (m1.frequencies_hz / meas.frequencies_hz) ** 2 - 1.0
+    assert np.all(np.abs(ratio) <= 0.02 + 1e-12) and np.any(np.abs(ratio) > 1e-4)
+    assert np.array_equal(m1.shapes, meas.shapes) and m1.frequency_pct == meas.frequency_pct
