@@ -266,7 +266,7 @@ def run_realization(study: Study, realization: Realization) -> dict:
         return rec
     except MemoryError:
         raise
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - a failure of one realization is its record, not the study's end
         # Deterministic failures are results too: record them, so that a resumed study does not retry them.
         rec.update(status="failed", error=f"{type(exc).__name__}: {' '.join(str(exc).split())}",
                    traceback=traceback.format_exc(limit=4), truth=None, selected=[], time_s=time.perf_counter() - t0,
