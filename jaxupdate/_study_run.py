@@ -49,6 +49,8 @@ WORKER_ENV = {
     "MKL_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "JAX_ENABLE_X64": "1",
+    # Dask's statistical profiler samples every worker thread each 10 ms: CPU a study's tasks can use.
+    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
 }
 
 
