@@ -1,0 +1,268 @@
+"""The main job end to end: `jaxupdate update` in a fresh process, split by stage.
+
+Cases (each with one hidden column stiffness loss, whole members as
+subdomains, the default candidates `EA,EI,rhoA,mass,spring` unless said):
+
+- `demo`: the bundled GARTEUR frame with `make demo`'s options (`--params A,EI`, 66 candidates);
+- `1e3`: a meshed 3-bay, 10-storey plane frame, about 1,000 DOF;
+- `1e4`: a meshed 10-bay, 30-storey plane frame, about 10,000 DOF (the sparse path).
+
+Each case runs `python -m jaxupdate update ...` as a child process through a
+small driver (this file with `--child`) that counts, inside the child, the
+eigensolves and pinned factorizations (`_host.DenseProblem`,
+`_sparse.SparseProblem`) and the XLA compilation time (JAX's monitoring
+events), and timestamps the stage lines on stderr. Wall time is split into
+start-up and imports, compilation, correlation, localization, correction and
+report. The baseline is one subset eigensolve of the same model (the lowest
+`n_test + 6` modes), timed in the parent process; the ratio is whole / one
+eigensolve. The check: the hidden member is the first one named, so that
+speed is never bought with a wrong answer.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/update.py --cases demo,1e3 --json out.json
+    OPENBLAS_NUM_THREADS=1 python benchmarks/update.py --cold   # without the persistent compilation cache
+
+Reports the peak resident memory of the child (`ru_maxrss`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+# ---------------------------------------------------------------------------
+# The child: run the CLI with counters
+# ---------------------------------------------------------------------------
+
+
+def child(stats_path: str, argv: list[str]) -> int:
+    t_start = time.perf_counter()
+    import jax
+
+    compile_s = [0.0]
+
+    def on_duration(event, duration, **kw):
+        if event.endswith("backend_compile_duration") or event.endswith("compile_time_duration"):
+            compile_s[0] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(on_duration)
+    from jaxupdate import _host, _sparse
+    from jaxupdate._cli import main
+
+    counts = {"eigensolves": 0, "pinned_factorizations": 0}
+
+    def counted(cls, name, key, per_call):
+        fn = getattr(cls, name)
+
+        def wrapper(self, *a, **k):
+            counts[key] += per_call(a)
+            return fn(self, *a, **k)
+
+        setattr(cls, name, wrapper)
+
+    for cls in (_host.DenseProblem, _sparse.SparseProblem):
+        counted(cls, "eigs", "eigensolves", lambda a: 1)
+        counted(cls, "solve_pinned", "pinned_factorizations", lambda a: len(a[0]))
+    t_imported = time.perf_counter()
+    code = main(argv)
+    t_end = time.perf_counter()
+    Path(stats_path).write_text(json.dumps({
+        "code": code, "imports_s": t_imported - t_start, "run_s": t_end - t_imported, "compile_s": compile_s[0],
+        **counts, "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    }))
+    return code
+
+
+# ---------------------------------------------------------------------------
+# The cases
+# ---------------------------------------------------------------------------
+
+
+def storey_frame(bays: int, storeys: int, per_member: int, bay=6.0, height=3.5):
+    """A meshed plane storey frame; each column and beam is one subdomain (`C<s>_<c>`, `B<s>_<b>`)."""
+    from jaxupdate._frame import FrameSpec, validate
+
+    nodes, elements, ids, subdomains = [], [], {}, {}
+
+    def node(x, y):
+        key = (round(x, 9), round(y, 9))
+        if key not in ids:
+            ids[key] = len(nodes) + 1
+            nodes.append((ids[key], float(x), float(y)))
+        return ids[key]
+
+    def member(name, a, b, section):
+        (xa, ya), (xb, yb) = a, b
+        prev, els = node(xa, ya), []
+        for k in range(1, per_member + 1):
+            t = k / per_member
+            cur = node(xa + t * (xb - xa), ya + t * (yb - ya))
+            elements.append((len(elements) + 1, prev, cur, "steel", section))
+            els.append(len(elements))
+            prev = cur
+        subdomains[name] = tuple(els)
+
+    for s in range(storeys):
+        for c in range(bays + 1):
+            member(f"C{s + 1}_{c + 1}", (c * bay, s * height), (c * bay, (s + 1) * height), "column")
+        for b in range(bays):
+            member(f"B{s + 1}_{b + 1}", (b * bay, (s + 1) * height), ((b + 1) * bay, (s + 1) * height), "beam")
+    base = [ids[(round(c * bay, 9), 0.0)] for c in range(bays + 1)]
+    return validate(FrameSpec(
+        name=f"storey frame {bays}x{storeys}", mass="consistent",
+        materials={"steel": {"E": 2.1e11, "rho": 7850.0}},
+        sections={"column": {"A": 1.2e-2, "I": 2.5e-4}, "beam": {"A": 8e-3, "I": 1.5e-4}},
+        nodes=tuple(nodes), elements=tuple(elements),
+        supports=tuple((nid, ("ux", "uy", "rz")) for nid in base), subdomains=subdomains,
+    ))
+
+
+CASES = {
+    "demo": None,
+    "1e3": dict(bays=3, storeys=10, per=5, hidden="C1_2.EI", n_modes=8),
+    "1e4": dict(bays=10, storeys=30, per=6, hidden="C2_4.EI", n_modes=8),
+}
+LOSS = -0.35
+
+
+def write_case(name: str, folder: Path):
+    """Model and measured files of a case; returns `(model, measured, extra CLI args, hidden parameter)`."""
+    import numpy as np
+
+    from jaxupdate import MeasuredModes
+    from jaxupdate._modal import modal_analysis
+    from jaxupdate.examples import garteur_measured, garteur_nominal
+    from jaxupdate.io import load_model, write_model_file, write_modes_json
+
+    model, measured = folder / "model.toml", folder / "measured.json"
+    if name == "demo":
+        write_model_file(garteur_nominal(), model)
+        write_modes_json(garteur_measured(seed=0), measured)
+        return model, measured, ["--params", "A,EI"], None
+    c = CASES[name]
+    spec = storey_frame(c["bays"], c["storeys"], c["per"])
+    write_model_file(spec, model)
+    truth = load_model(model, params=[c["hidden"]])
+    modes = modal_analysis(truth.affine, np.array([LOSS]), count=c["n_modes"])
+    # three translational accelerometers per floor (both horizontal ends and the middle, ux) plus uy at mid-beams
+    height, bay = 3.5, 6.0
+    xs = {node[1] for node in spec.nodes}
+    width = max(xs)
+    at = {(round(x, 6), round(y, 6)): nid for nid, x, y in spec.nodes}
+    sensors = []
+    for s in range(1, c["storeys"] + 1):
+        y = round(s * height, 6)
+        for x in (0.0, round(width / 2 - (width / 2) % bay, 6), round(width, 6)):
+            sensors.append((at[(x, y)], "ux"))
+        sensors.append((at[(round(bay * (c["per"] // 2) / c["per"], 6), y)], "uy"))  # a node inside the first beam
+    rows = [truth.affine.dof_index(f"{n}:{d}") for n, d in sensors]
+    rng = np.random.default_rng(1)
+    f = modes.elastic_frequencies_hz * (1.0 + 0.002 * rng.uniform(-1, 1, modes.elastic_frequencies_hz.size))
+    z = modes.elastic_shapes[rows] * (1.0 + 0.02 * rng.uniform(-1, 1, (len(rows), f.size)))
+    write_modes_json(MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=0.2,
+                                   shape_pct=2.0), measured)
+    return model, measured, [], c["hidden"]
+
+
+def eigensolve_time(model_path: Path, n_modes: int, repeats: int = 5) -> tuple[float, int, int]:
+    """Median time of one subset eigensolve of the nominal model (the baseline), its DOFs and candidates."""
+    import numpy as np
+
+    from jaxupdate._modal import modal_analysis
+    from jaxupdate.io import load_model
+
+    loaded = load_model(model_path)
+    p = np.zeros(loaded.affine.n_params)
+    modal_analysis(loaded.affine, p, count=n_modes)
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        modal_analysis(loaded.affine, p, count=n_modes)
+        times.append(time.perf_counter() - t)
+    return float(np.median(times)), loaded.affine.n_dof, loaded.affine.n_params
+
+
+STAGES = (("correlating the initial", "correlation"), ("localizing", "localization"), ("correcting", "correction"),
+          ("correlating the updated", "correlation"), ("writing the report", "report"))
+
+
+def run_case(name: str, cold: bool) -> dict:
+    folder = Path(tempfile.mkdtemp(prefix=f"jaxupdate-bench-{name}-"))
+    model, measured, extra, hidden = write_case(name, folder)
+    stats = folder / "stats.json"
+    argv = ["update", str(model), str(measured), *extra, "--out", str(folder / "updated.toml"),
+            "--json", str(folder / "update.json"), "--report", str(folder / "report")]
+    env = dict(os.environ)
+    if cold:
+        env["JAXUPDATE_CACHE_DIR"] = ""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, __file__, "--child", str(stats), *argv], stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True, env=env)
+    marks = []
+    for line in proc.stderr:
+        marks.append((time.perf_counter() - t0, line.strip()))
+    proc.wait()
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{name}: jaxupdate update failed:\n" + "\n".join(m for _, m in marks[-5:]))
+    s = json.loads(stats.read_text())
+    split = {"startup_imports": None, "correlation": 0.0, "localization": 0.0, "correction": 0.0, "report": 0.0}
+    stage_marks = [(t, label) for t, line in marks for key, label in STAGES if line.startswith(f"jaxupdate: {key}")]
+    if stage_marks:
+        split["startup_imports"] = stage_marks[0][0]
+        for (t, label), (t_next, _) in zip(stage_marks, stage_marks[1:] + [(wall, None)]):
+            split[label] += t_next - t
+    doc = json.loads((folder / "update.json").read_text())
+    first = doc["selected"][0]["name"] if doc["selected"] else None
+    n_test = len(json.loads(measured.read_text())["modes"])
+    t_eig, n_dof, n_par = eigensolve_time(model, n_test + 6)
+    out = {
+        "case": name, "dof": n_dof, "candidates": n_par, "wall_s": wall, "compile_s": s["compile_s"],
+        "stages_s": split, "eigensolves": s["eigensolves"], "pinned_factorizations": s["pinned_factorizations"],
+        "one_eigensolve_s": t_eig, "ratio_to_one_eigensolve": wall / t_eig, "peak_memory_mb": s["maxrss_mb"],
+        "first_named": first, "hidden": hidden, "selected": [r["name"] for r in doc["selected"]],
+        "compilation_cache": not cold,
+    }
+    if hidden is not None:
+        out["named_first"] = first == hidden
+    return out
+
+
+def main(argv=None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", default="demo,1e3,1e4")
+    ap.add_argument("--cold", action="store_true", help="turn the persistent compilation cache off")
+    ap.add_argument("--json", metavar="FILE")
+    args = ap.parse_args(argv)
+    results = []
+    for name in args.cases.split(","):
+        r = run_case(name, args.cold)
+        results.append(r)
+        st = r["stages_s"]
+        print(f"{name}: {r['dof']} DOF, {r['candidates']} candidates: {r['wall_s']:.1f} s "
+              f"(start-up {st['startup_imports'] or 0:.1f}, compile {r['compile_s']:.1f}, correlation "
+              f"{st['correlation']:.1f}, localization {st['localization']:.1f}, correction {st['correction']:.1f}, "
+              f"report {st['report']:.1f}); {r['eigensolves']} eigensolves, {r['pinned_factorizations']} "
+              f"factorizations; one eigensolve {1e3 * r['one_eigensolve_s']:.1f} ms: ratio "
+              f"{r['ratio_to_one_eigensolve']:.0f} x; peak {r['peak_memory_mb']:.0f} MB; first named "
+              f"{r['first_named']}" + ("" if r["hidden"] is None else f" (hidden {r['hidden']}: "
+                                         f"{'ok' if r['named_first'] else 'WRONG'})"), flush=True)
+    print(f"load average {os.getloadavg()[0]:.1f}; {os.cpu_count()} CPUs")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    return results
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 2 and sys.argv[1] == "--child":
+        sys.exit(child(sys.argv[2], sys.argv[3:]))
+    main()
