@@ -173,14 +173,14 @@ def write_case(name: str, folder: Path):
     return model, measured, [], c["hidden"]
 
 
-def eigensolve_time(model_path: Path, n_modes: int, repeats: int = 5) -> tuple[float, int, int]:
+def eigensolve_time(model_path: Path, n_modes: int, extra=(), repeats: int = 5) -> tuple[float, int, int]:
     """Median time of one subset eigensolve of the nominal model (the baseline), its DOFs and candidates."""
     import numpy as np
 
     from jaxupdate._modal import modal_analysis
     from jaxupdate.io import load_model
 
-    loaded = load_model(model_path)
+    loaded = load_model(model_path, kinds=tuple(extra[1].split(",")) if extra else ("EA", "EI", "rhoA", "mass", "spring"))
     p = np.zeros(loaded.affine.n_params)
     modal_analysis(loaded.affine, p, count=n_modes)
     times = []
@@ -224,7 +224,7 @@ def run_case(name: str, cold: bool) -> dict:
     doc = json.loads((folder / "update.json").read_text())
     first = doc["selected"][0]["name"] if doc["selected"] else None
     n_test = len(json.loads(measured.read_text())["modes"])
-    t_eig, n_dof, n_par = eigensolve_time(model, n_test + 6)
+    t_eig, n_dof, n_par = eigensolve_time(model, n_test + 6, extra)
     out = {
         "case": name, "dof": n_dof, "candidates": n_par, "wall_s": wall, "compile_s": s["compile_s"],
         "stages_s": split, "eigensolves": s["eigensolves"], "pinned_factorizations": s["pinned_factorizations"],
@@ -243,6 +243,9 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--cold", action="store_true", help="turn the persistent compilation cache off")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
+    from jaxupdate import enable_x64
+
+    enable_x64()
     results = []
     for name in args.cases.split(","):
         r = run_case(name, args.cold)

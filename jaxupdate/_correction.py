@@ -99,6 +99,12 @@ SLOTS = 8
 #: `optimistix.least_squares` per problem size serves them all; tolerances are
 #: traced arrays for the same reason.
 MAX_STEPS = 100
+#: The step limit of a screening fit (a second compilation, shared by every
+#: screening fit): a candidate is scored by where a few damped steps take the
+#: chi-square, not by a converged fit (the chosen one gets that).
+SCREEN_STEPS = 10
+#: The relative tolerance of a screening fit on `theta` and the chi-square.
+SCREEN_RTOL = 1e-3
 
 
 class _Slots:
@@ -387,7 +393,8 @@ def screening_fit(
     p_base,
     pairs,
     bounds: bool = True,
-    rtol: float = 1e-6,
+    rtol: float = SCREEN_RTOL,
+    max_steps: int = SCREEN_STEPS,
 ) -> tuple[float, np.ndarray]:
     """A quick fit for scoring candidates: one Levenberg-Marquardt solve, no re-pairing.
 
@@ -404,7 +411,7 @@ def screening_fit(
     args = slots.args(problem.jax_args(pairs, slots.p_base))
     theta0 = slots.theta(np.asarray(start, dtype=np.float64))
     chi0 = float(np.sum(np.asarray(_fit_residual_jit(theta0, args)) ** 2))
-    sol = _lm_pass(theta0, args, rtol, rtol)
+    sol = _lm_pass(theta0, args, rtol, rtol, max_steps)
     theta = sol.value
     chi = float(np.sum(np.asarray(_fit_residual_jit(theta, args)) ** 2)) if np.all(np.isfinite(theta)) else np.inf
     if not (np.isfinite(chi) and chi <= chi0):
