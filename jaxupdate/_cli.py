@@ -124,11 +124,25 @@ def cmd_correlate(args) -> int:
     _check_output(args.json, inputs)
     model = load_model(args.model, params=[])
     measured = read_modes(args.measured)
-    corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes)
+    corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes,
+                     freq_window=args.freq_window)
     _print_correlation(corr, measured)
     if args.json:
         _write_json(args.json, corr.to_json(measured.sensors), inputs)
     return 0
+
+
+def _window(text: str):
+    """`--freq-window PCT`: the relative frequency window of a pair in percent, or `off`."""
+    if text.strip().lower() == "off":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0.0:
+        raise argparse.ArgumentTypeError(f"expected a positive percentage or 'off', got {text!r}")
+    return v / 100.0
 
 
 def _kinds(text):
@@ -160,7 +174,8 @@ def cmd_localize(args) -> int:
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
     measured = read_modes(args.measured)
     _progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
-    result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold)
+    result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold,
+                      freq_window=args.freq_window)
     print(result.format_table())
     if args.json:
         _write_json(args.json, result.to_json(), inputs)
@@ -208,7 +223,7 @@ def cmd_update(args) -> int:
     measured = read_modes(args.measured)
     result = update(
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
-        max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress,
+        max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress, freq_window=args.freq_window,
     )
     _print_update(result, measured)
     written = []
@@ -306,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("measured", help="modes file (.json) or Universal File (.uff/.unv, dataset 55)")
     p.add_argument("--mac-threshold", type=_fraction, default=0.5, help="smallest MAC of a pair (default 0.5)")
     p.add_argument("--model-modes", type=_positive_int, default=None, help="model modes to pair from (default: test modes + 6)")
+    p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT",
+                   help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 (default 30; 'off': MAC alone)")
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=cmd_correlate)
 
@@ -318,6 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--tol", type=float, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
         p.add_argument("--max-params", type=_positive_int, default=None)
         p.add_argument("--mac-threshold", type=_fraction, default=0.5)
+        p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT",
+                       help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 (default 30; 'off': MAC alone)")
         p.add_argument("--json", metavar="FILE")
 
     p = sub.add_parser("localize", help="rank correction parameters")

@@ -48,6 +48,7 @@ import numpy as np
 import optimistix as optx
 
 from ._affine import AffineModel
+from ._correlation import FREQ_WINDOW
 from ._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
 from ._model import LoadedModel
 from ._measured import MeasuredModes
@@ -389,6 +390,7 @@ def correct(
     mac_threshold: float = 0.5,
     max_steps: int = 100,
     max_outer: int = 5,
+    freq_window: float | None = FREQ_WINDOW,
 ) -> CorrectionResult:
     """Correct the parameters `params` of a model against measured modes.
 
@@ -403,13 +405,15 @@ def correct(
     - `params`: the parameter names to correct, or `"all"` for every candidate.
     - `start`: starting values (contract units), default nominal.
     - `weighting`: `"uncertainty"` (whitened, default) or `"unit"`.
-    - `bounds`, `mac_threshold`, `max_steps`, `max_outer`: see `fit_parameters`
-      and `ModalProblem`.
+    - `bounds`, `mac_threshold`, `max_steps`, `max_outer`, `freq_window`: see
+      `fit_parameters` and `ModalProblem`.
 
     **Returns:** a `CorrectionResult`.
     """
     affine = model.affine if isinstance(model, LoadedModel) else model
     source = model.source if isinstance(model, LoadedModel) else None
-    problem = ModalProblem(affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source)
+    problem = ModalProblem(
+        affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source, freq_window=freq_window
+    )
     names = problem.names if isinstance(params, str) and params == "all" else tuple(params)
     return fit_parameters(problem, names, start=start, bounds=bounds, max_steps=max_steps, max_outer=max_outer)

@@ -45,7 +45,7 @@ import numpy as np
 
 from ._affine import AffineModel
 from ._config import check_x64
-from ._correlation import modal_scale_factor, pair_modes
+from ._correlation import FREQ_WINDOW, modal_scale_factor, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import mode_subset
@@ -196,6 +196,8 @@ class ModalProblem:
     - `measured`: the `MeasuredModes` (frequencies, shapes, uncertainty).
     - `weighting`: `"uncertainty"` (whitened rows, default) or `"unit"`.
     - `mac_threshold`: smallest MAC for a test mode to be used (at `p0`).
+    - `freq_window`: relative frequency window of an admissible pair
+      (`pair_modes`; `None`: MAC alone), at `p0` and at every re-pairing.
     - `n_extra`: model modes beyond the number of test modes in the pairing window.
     - `p0`: the parameters at which the used test modes are chosen (nominal).
 
@@ -214,11 +216,13 @@ class ModalProblem:
         n_extra: int = 6,
         p0=None,
         model_source: str | None = None,
+        freq_window: float | None = FREQ_WINDOW,
     ):
         check_x64("ModalProblem")
         self.model = model
         self.measured = measured
         self.weighting = weighting
+        self.freq_window = freq_window
         self.w_lam, self.w_z = row_weights(measured, weighting)
         self.rows = sensor_rows(model, measured.sensors, measured.source, model_source)
         p0 = np.zeros(model.n_params) if p0 is None else np.asarray(p0, dtype=np.float64)
@@ -232,10 +236,12 @@ class ModalProblem:
             measured.frequencies_hz,
             modes.elastic_frequencies_hz,
             mac_threshold=mac_threshold,
+            freq_window=freq_window,
         )
         if pairing.n_pairs == 0:
+            window = f" within {100 * freq_window:g} % in frequency" if freq_window is not None else ""
             raise InputError(
-                f"no measured mode pairs with a model mode at MAC >= {mac_threshold:g}",
+                f"no measured mode pairs with a model mode at MAC >= {mac_threshold:g}{window}",
                 source=measured.source,
                 field="modes",
             )
@@ -266,19 +272,31 @@ class ModalProblem:
 
     # -- pairing -----------------------------------------------------------
     def pair(self, p) -> tuple[np.ndarray, np.ndarray]:
-        """Re-pair the used test modes at `p`: window indices and MACs (optimal assignment).
+        """Re-pair the used test modes at `p`: window indices and MACs (`pair_modes`, same window).
 
         Indexed by test mode; unused test modes get window index 0 and MAC 0.
+        Every used test mode keeps a partner (the residual has one length): one
+        whose admissible partners are all taken gets the best remaining model
+        mode by MAC, outside the window.
         """
         lam_w, phi_w = (np.asarray(a) for a in _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window))
         z_w = phi_w[self.rows]
         if not np.all(np.isfinite(z_w)):
             return self._pairs0.copy(), np.zeros(self.n_slots)
-        pr = pair_modes(self.z_test[:, self.test], z_w, None, None, mac_threshold=0.0)
+        f_w = np.sqrt(np.maximum(lam_w, 0.0)) / (2.0 * np.pi)
+        f_t = np.sqrt(self.lam_test[self.test]) / (2.0 * np.pi)
+        pr = pair_modes(self.z_test[:, self.test], z_w, f_t, f_w, mac_threshold=0.0, freq_window=self.freq_window)
+        t_idx, m_idx, macs_k = list(pr.test), list(pr.model), list(pr.mac)
+        if pr.unpaired_test.size:
+            rest = np.asarray(pr.unpaired_model)
+            extra = pair_modes(self.z_test[:, self.test[pr.unpaired_test]], z_w[:, rest], mac_threshold=0.0)
+            t_idx += list(pr.unpaired_test[extra.test])
+            m_idx += list(rest[extra.model])
+            macs_k += list(extra.mac)
         out = np.zeros(self.n_slots, dtype=np.int64)
         macs = np.zeros(self.n_slots)
-        out[self.test[pr.test]] = pr.model
-        macs[self.test[pr.test]] = pr.mac
+        out[self.test[t_idx]] = m_idx
+        macs[self.test[t_idx]] = macs_k
         return out, macs
 
     @property

@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from ._correction import CorrectionResult, correct
+from ._correlation import FREQ_WINDOW
 from ._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
 from ._workflow import Correlation, correlate
@@ -133,6 +134,7 @@ def update(
     max_params: int | None = None,
     mac_threshold: float = 0.5,
     progress=None,
+    freq_window: float | None = FREQ_WINDOW,
 ) -> UpdateResult:
     """Localize and correct `model` against `measured`; correlate before and after.
 
@@ -147,6 +149,7 @@ def update(
     - `hold_out`: 1-based test modes kept out of the fit; `None` for the
       default rule (`default_hold_out`), `[]` for none.
     - `progress`: optional callable taking a one-line message per stage.
+    - `freq_window`: the pairing's relative frequency window (`pair_modes`), in every pairing.
     """
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -155,25 +158,25 @@ def update(
     affine, _ = candidate_model(model, kinds)
     cand = LoadedModel(affine, model.spec, model.source)
     say("correlating the initial model")
-    before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold)
+    before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold, freq_window=freq_window)
     held = _resolve_hold_out(hold_out, before, measured.n_modes)
     used0 = [k for k in range(measured.n_modes) if k + 1 not in held]
     data = measured.select(used0)
     loc = None
     if select == "all":
         say(f"correcting all {affine.n_params} candidates")
-        fit = correct(cand, data, "all", mac_threshold=mac_threshold)
+        fit = correct(cand, data, "all", mac_threshold=mac_threshold, freq_window=freq_window)
     else:
         say(f"localizing ({method}) among {affine.n_params} candidates on {len(used0)} test modes")
-        loc = localize(cand, data, method, tol=tol, max_params=max_params, mac_threshold=mac_threshold)
+        loc = localize(cand, data, method, tol=tol, max_params=max_params, mac_threshold=mac_threshold, freq_window=freq_window)
         if loc.correction is not None:
             fit = loc.correction
         else:
             say(f"correcting the {len(loc.selected)} selected parameters")
-            fit = correct(cand, data, list(loc.selected), mac_threshold=mac_threshold)
+            fit = correct(cand, data, list(loc.selected), mac_threshold=mac_threshold, freq_window=freq_window)
     p = np.asarray(fit.p, dtype=np.float64)
     say("correlating the updated model")
-    after = correlate(cand, measured, p, mac_threshold=mac_threshold)
+    after = correlate(cand, measured, p, mac_threshold=mac_threshold, freq_window=freq_window)
     paired0 = {r["test"] for r in before.pairs}
     used = [k + 1 for k in used0 if k + 1 in paired0]
     not_in_fit = [k + 1 for k in used0 if k + 1 not in paired0]

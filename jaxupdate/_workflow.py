@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 
 from ._checks import looks_like_rad_per_s, rad_per_s_message
-from ._correlation import comac, correlation_table, mac, pair_modes
+from ._correlation import FREQ_WINDOW, comac, correlation_table, mac, pair_modes
 from ._modal import Modes, modal_analysis
 from ._model import LoadedModel, sensor_rows
 from ._measured import MeasuredModes
@@ -23,7 +23,11 @@ class Correlation:
     `pairs` are the JSON-ready rows of `correlation_table` (1-based mode
     numbers, model modes counted among the elastic ones), `mac_matrix` is
     `(test, model)`, `unpaired_test` are 1-based test mode numbers left without
-    a partner, `comac` is per sensor over the pairs.
+    a partner, `comac` is per sensor over the pairs. Where the model has
+    clusters of repeated frequencies, its shapes there are the basis the
+    pairing turned to the test shapes (`Pairing.clusters`), in `mac_matrix`
+    and `comac` too; `out_of_window` are the 1-based test modes refused a
+    MAC partner for its frequency.
     """
 
     pairs: list[dict]
@@ -33,11 +37,13 @@ class Correlation:
     model_frequencies_hz: np.ndarray
     modes: Modes
     rows: np.ndarray
+    out_of_window: list[int] = dataclasses.field(default_factory=list)
 
     def to_json(self, sensors) -> dict:
         return {
             "pairs": self.pairs,
             "unpaired_test": self.unpaired_test,
+            "out_of_window_test": self.out_of_window,
             "mac_matrix": np.round(self.mac_matrix, 6).tolist(),
             "model_frequencies_hz": self.model_frequencies_hz.tolist(),
             "comac": [{"sensor": [int(n), d], "comac": float(c)} for (n, d), c in zip(sensors, self.comac)],
@@ -51,11 +57,14 @@ def correlate(
     *,
     n_model_modes: int | None = None,
     mac_threshold: float = DEFAULT_MAC_THRESHOLD,
+    freq_window: float | None = FREQ_WINDOW,
 ) -> Correlation:
     """Pair the model's elastic modes with the measured ones and compute the correlation.
 
     By default the model gives `n_test + 6` elastic modes to pair from (all when
-    it has fewer), so that swapped and missing modes find their partner.
+    it has fewer), so that swapped and missing modes find their partner. The
+    pairing rule (MAC within a relative frequency window `freq_window`, unless
+    the MAC is overwhelming; clusters rotated) is `pair_modes`'.
     """
     rows = sensor_rows(model.affine, measured.sensors, measured.source, model.source)
     count = measured.n_modes + 6 if n_model_modes is None else int(n_model_modes)
@@ -64,7 +73,10 @@ def correlate(
     f_model = modes.elastic_frequencies_hz
     if looks_like_rad_per_s(measured.frequencies_hz, f_model):
         warnings.warn(rad_per_s_message(measured.source), UserWarning, stacklevel=2)
-    pairing = pair_modes(measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold)
+    pairing = pair_modes(
+        measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold, freq_window=freq_window
+    )
+    phi_model = pairing.rotate(phi_model)
     pairs = correlation_table(measured.shapes, phi_model, measured.frequencies_hz, f_model, pairing)
     if pairing.n_pairs:
         c = np.asarray(comac(phi_model[:, pairing.model], measured.shapes[:, pairing.test]))
@@ -78,4 +90,5 @@ def correlate(
         model_frequencies_hz=f_model,
         modes=modes,
         rows=rows,
+        out_of_window=[int(t) + 1 for t in pairing.out_of_window],
     )
