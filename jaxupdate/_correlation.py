@@ -460,7 +460,7 @@ def _cluster_rotation(coef):
     Orthogonal Procrustes (Schoenemann 1966): `Q_m = U V^T` of the thin SVD of
     the normalized coefficients; the remaining columns complete an orthonormal basis.
     """
-    k, m = coef.shape
+    m = coef.shape[1]
     n = np.linalg.norm(coef, axis=0)
     u, _, vt = np.linalg.svd(coef / np.where(n > 0, n, 1.0), full_matrices=False)
     qm = u @ vt

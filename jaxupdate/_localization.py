@@ -12,8 +12,12 @@ Three methods, called through `localize(model, measured, method=...)`:
   and `b` are the paper's eqs. 5-8, linearized at the nominal model, rows made
   dimensionless and weighted as in `_distance` (`weighting="unit"` default).
 - `"fuzzy"`, the reference paper's fuzzy approach (`_fuzzy.py`).
-- `"stepwise"` (default), forward selection with nonlinear refits and a
-  chi-square stopping rule; see `stepwise_selection`.
+- `"stepwise"` (default), forward selection with nonlinear refits and
+  likelihood-ratio and largest-residual tests (`_stepwise.py`).
+
+Each method is one unit (`_subspace`, `_fuzzy`, `_stepwise_unit`) taking the
+shared `_Context` (the problem, the linearization at the nominal model, the
+identifiability warnings) and returning a `LocalizationResult`.
 
 References: Lallement & Piranda, "Localization methods for parametric updating
 of finite element models in elastodynamics", IMAC 8 (1990); the reference
@@ -29,16 +33,17 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.stats
 
 from ._affine import AffineModel
-from ._correction import CorrectionResult, fit_parameters, screening_fit
+from ._correction import CorrectionResult
+from ._correlation import FREQ_WINDOW
 from ._distance import ModalProblem, param_kind
 from ._errors import InputError
 from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
 from ._tables import table
 from ._model import LoadedModel
 from ._measured import MeasuredModes
+from ._stepwise import STEP_FIT, Alternative, Step, StepwiseResult, stepwise_selection  # noqa: F401 (re-exported)
 
 METHODS = ("stepwise", "subspace", "fuzzy")
 DEFAULT_METHOD = "stepwise"
@@ -48,11 +53,6 @@ DEFAULT_METHOD = "stepwise"
 DEFAULT_TOL = {"subspace": 0.01, "fuzzy": 0.25, "stepwise": 0.01}
 #: |cos| between sensitivity columns above which candidates count as collinear.
 COLLINEAR_COS = 0.995
-#: Tolerances of the stepwise method's fits between steps (the final fit uses
-#: `fit_parameters`' own, 1e-7): parameters to 1e-5 relative are far inside
-#: their standard deviations, and the chi-square they reach agrees to about
-#: 1e-8 relative while the Levenberg-Marquardt tail takes a third of the steps.
-STEP_FIT = {"rtol": 1e-5, "atol": 1e-5}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +78,13 @@ class LocalizationResult:
     - `fuzzy`: for the fuzzy method, `{"alphas": [...], "cuts": {name:
       {"lower": [...], "upper": [...]}}}` (the fuzzy corrections' alpha-cuts).
     - `correction`: the final `CorrectionResult` (stepwise).
+    - `alternatives`: per selected name, the candidates the data cannot tell
+      from it (`_stepwise.Alternative`: refitted in its place, chi-square
+      within the `chi2(1)` quantile of the pick's); empty tuples for the
+      paper's methods.
+    - `variance`: the estimated variance factors of the eigenvalue and shape
+      rows at the final fit (`_stepwise.variance_factors`; stepwise), else `None`.
+    - `steps`: the stepwise method's `Step` records.
     - `details`: method-specific numbers (thresholds, degrees of freedom, ...).
     - `time_s`: wall time.
     """
@@ -95,6 +102,13 @@ class LocalizationResult:
     correction: CorrectionResult | None = None
     details: dict = dataclasses.field(default_factory=dict)
     time_s: float = 0.0
+    alternatives: tuple = ()
+    variance: dict | None = None
+    steps: tuple = ()
+
+    def alternatives_of(self, k: int) -> tuple:
+        """The alternatives of the `k`-th selection (empty when none or not computed)."""
+        return self.alternatives[k] if k < len(self.alternatives) else ()
 
     def to_json(self) -> dict:
         """The `localize --json` document: `selected` (name, value) in order, then the rest."""
@@ -103,6 +117,7 @@ class LocalizationResult:
             row = {"name": n, "value": float(v)}
             if self.std is not None:
                 row["std"] = float(self.std[k])
+            row["alternatives"] = [a.to_json() for a in self.alternatives_of(k)]
             sel.append(row)
         out = {
             "selected": sel,
@@ -115,6 +130,10 @@ class LocalizationResult:
             "details": _jsonable(self.details),
             "time_s": float(self.time_s),
         }
+        if self.variance is not None:
+            out["variance_factors"] = _jsonable(self.variance)
+        if self.steps:
+            out["steps"] = [st.to_json() for st in self.steps]
         if self.fuzzy is not None:
             out["fuzzy"] = _jsonable(self.fuzzy)
         return out
@@ -130,12 +149,16 @@ class LocalizationResult:
             if self.std is not None:
                 row.append(f"{self.std[k]:.3g}")
             row.append(f"{c:.6g}")
+            row.append(", ".join(a.name for a in self.alternatives_of(k)) or "-")
             rows.append(row)
-        headers = ["step", "parameter", "value"] + (["std"] if self.std is not None else []) + [crit]
+        headers = ["step", "parameter", "value"] + (["std"] if self.std is not None else []) + [crit, "equally good"]
         lines = [table(headers, rows, title=f"localization ({self.method})")]
         if self.criterion != "average_surface" and len(self.path):
             lines.append(f"{crit} before selection: {self.path[0]:.6g}")
         lines.append(f"stopped: {self.stop_reason}")
+        if self.variance is not None:
+            lines.append("variance factors (scatter / stated): " + ", ".join(
+                f"{k} rows {v['factor']:.2f} ({v['verdict']})" for k, v in self.variance.items()))
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -270,203 +293,6 @@ def best_subspace(S, b, *, tol: float = 0.01, max_params: int | None = None, sto
 
 
 # ---------------------------------------------------------------------------
-# The default method
-# ---------------------------------------------------------------------------
-
-
-def _families(kinds) -> np.ndarray:
-    return np.array([{"mass": 1, "spring": 2}.get(k, 0) for k in kinds])
-
-
-def stepwise_selection(
-    problem: ModalProblem,
-    *,
-    significance: float = 0.01,
-    max_params: int | None = None,
-    stop: bool = True,
-    shortlist: int = 5,
-    per_family: int = 2,
-    bounds: bool = True,
-):
-    r"""Forward selection with nonlinear refits and chi-square stopping (the default method).
-
-    At each step, at the current corrected model `p_d` (the selected set fitted
-    nonlinearly, modes re-paired):
-
-    1. the whitened distance `b(p_d)` and its exact Jacobian `S(p_d)` over all
-       candidates are computed (re-linearization: after a large correction the
-       nominal `S` is no longer the one that matters);
-    2. every candidate is scored by the chi-square drop it gives linearly,
-       `(s~^T b)^2 / ||s~||^2` with `s~` its column made orthogonal to the
-       selected ones: invariant to the column's scale, so a `mass.<node>` in kg
-       and a relative stiffness change compete on equal terms;
-    3. the best `shortlist` candidates, and the best `per_family` of each
-       family (subdomain parameters, point masses, springs) so that a
-       saturating extension is not lost to its linear score, are *refitted
-       nonlinearly* together with the selected set (`fit_parameters`, bounds by
-       reparameterization, springs and masses on a log scale); the one with the
-       smallest chi-square is taken.
-
-    Because rows are whitened by the stated uncertainty, the criterion uses the
-    discrepancy *and* its imprecision: a parameter is chosen when it explains
-    the discrepancy beyond the noise the uncertainty block states.
-
-    4. *backward elimination* (Efroymson 1960): after each addition, an
-       earlier choice whose removal raises the chi-square by less than the
-       `1 - alpha` quantile of `chi2(1)` is dropped (the least significant
-       first, the rest refitted), so a parameter picked while the
-       linearization misled gives way to the one that explains the data.
-       `path[d]` is the chi-square after step `d` (additions and removals).
-
-    **Stopping rules** (significance `alpha`, default 0.01):
-
-    - *goodness of fit*: stop when `chi2 <= chi2_{1-alpha}(nu)`, `nu` = rows
-      minus one modal scale factor per pair minus the parameters fitted: the
-      remaining distance is what the stated uncertainty explains;
-    - *significance of the improvement*: a candidate is kept only if its drop
-      `Delta chi2` exceeds the `1 - alpha / n_c` quantile of `chi2(1)`, `n_c`
-      the candidates it was chosen among (a likelihood-ratio test with a
-      Bonferroni correction for taking the best of `n_c`).
-
-    **Returns:** `(selected, fit, path, stop_reason, steps, stop_index, rule)`:
-    `rule` is the selection and parameter vector where a stopping rule first
-    fired (`None` if none did).
-    """
-    names = problem.names
-    n_par = len(names)
-    fam = _families(problem.kinds)
-    max_params = min(n_par, 20) if max_params is None else min(int(max_params), n_par)
-    p = np.zeros(n_par)
-    pairs = problem.nominal_pairs
-    chi2_now = problem.chi2(p, pairs)
-    path = [chi2_now]
-    selected: list[int] = []
-    fit: CorrectionResult | None = None
-    steps: list[dict] = []
-    removed: list[str] = []
-    n_removed = 0
-    stop_reason = f"reached max_params = {max_params}"
-    stop_index = None
-    rule = None  # the selection and fit where the stopping rule fired (kept when `stop=False` ranks on)
-
-    def rule_fires(reason):
-        nonlocal stop_index, stop_reason, rule
-        if stop_index is None:
-            stop_index, stop_reason = len(selected), reason
-            rule = {"selected": [names[i] for i in selected], "p": p.copy()}
-
-    for _ in range(3 * max_params):
-        if len(selected) >= max_params:
-            break
-        nu = problem.dof(len(selected))
-        gof = float(scipy.stats.chi2.ppf(1.0 - significance, nu))
-        if chi2_now <= gof:
-            rule_fires(
-                f"chi-square {chi2_now:.1f} <= {gof:.1f} (the {100 * (1 - significance):g} % quantile of "
-                f"chi2({nu})): the remaining distance is within the stated measurement uncertainty"
-            )
-            if stop:
-                break
-        b, S = problem.distance_and_sensitivity(p, pairs)
-        if not np.all(np.isfinite(S)):
-            bad = ~np.all(np.isfinite(S), axis=0)
-            S = np.where(np.isfinite(S), S, 0.0)
-            steps.append({"warning": f"non-finite sensitivities for {int(bad.sum())} candidates (modes in a cluster)"})
-        norms = np.linalg.norm(S, axis=0)
-        if selected:
-            Q, _ = np.linalg.qr(S[:, selected])
-            Sp = S - Q @ (Q.T @ S)
-        else:
-            Sp = S
-        pn = np.linalg.norm(Sp, axis=0)
-        ok = (pn > 1e-8 * np.maximum(norms, np.finfo(float).tiny)) & (norms > 0)
-        ok[selected] = False
-        if not np.any(ok):
-            stop_reason = "no candidate left that changes the distance"
-            break
-        g = Sp.T @ b
-        score = np.where(ok, g**2 / np.where(ok, pn, 1.0) ** 2, -np.inf)
-        dp_lin = np.where(ok, g / np.where(ok, pn, 1.0) ** 2, 0.0)
-        order = [int(j) for j in np.argsort(-score) if ok[j]]
-        short = order[:shortlist]
-        for f in np.unique(fam):
-            short += [j for j in order if fam[j] == f and j not in short][:per_family]
-        n_c = len(order)
-        tried = []
-        best = None
-        for j in short:
-            trial = selected + [j]
-            start = p[trial].copy()
-            # A relative change starts where it is and lets the damped steps
-            # find their length (the linear estimate overshoots when the error
-            # is large); an extension starts at its linear estimate (it cannot
-            # start at zero on a log scale).
-            if problem.kinds[j] in ("mass", "spring"):
-                start[-1] = p[j] + dp_lin[j]
-            chi_j, p_j = screening_fit(problem, [names[i] for i in trial], start=start, p_base=p, pairs=pairs, bounds=bounds)
-            tried.append({"name": names[j], "linear_score": float(score[j]), "chi2": chi_j, "linear_step": float(dp_lin[j])})
-            if np.isfinite(chi_j) and (best is None or chi_j < best[1]):
-                best = (j, chi_j, p_j[trial])
-        if best is None:
-            stop_reason = "no candidate fit gave a finite chi-square"
-            break
-        j, _, start = best
-        res = fit_parameters(
-            problem, [names[i] for i in selected + [j]], start=start, p_base=p, pairs=pairs, bounds=bounds, max_outer=3,
-            **STEP_FIT,
-        )
-        drop = chi2_now - res.chi2
-        thresh = float(scipy.stats.chi2.ppf(1.0 - significance / max(n_c, 1), 1))
-        steps.append({"chosen": names[j], "chi2": res.chi2, "drop": drop, "threshold": thresh, "tried": tried})
-        if drop <= thresh:
-            rule_fires(
-                f"best improvement Delta chi2 = {drop:.2f} by {names[j]} is not significant "
-                f"(<= {thresh:.2f}, the chi2(1) quantile at {significance:g} / {n_c} candidates)"
-            )
-            if stop:
-                break
-        selected.append(j)
-        fit = res
-        p = res.p.copy()
-        pairs = res.pairs_index
-        chi2_now = res.chi2
-        # Backward elimination (Efroymson 1960): a parameter chosen while the
-        # linearization misled may be superseded by a later one; drop the
-        # least significant earlier choice while its removal costs less than
-        # the chi2(1) quantile, refitting the rest each time.
-        while len(selected) > 1 and n_removed < max_params:
-            costs = []
-            for i in selected[:-1]:
-                rest = [s for s in selected if s != i]
-                p_rest = p.copy()
-                p_rest[i] = 0.0
-                chi_r, _ = screening_fit(problem, [names[s] for s in rest], start=p[rest], p_base=p_rest, pairs=pairs,
-                                         bounds=bounds)
-                costs.append((chi_r - chi2_now, i))
-            cost, i = min(costs)
-            keep = float(scipy.stats.chi2.ppf(1.0 - significance, 1))
-            if cost >= keep:
-                break
-            selected.remove(i)
-            n_removed += 1
-            p_rest = p.copy()
-            p_rest[i] = 0.0
-            res = fit_parameters(problem, [names[s] for s in selected], start=p[selected], p_base=p_rest, pairs=pairs,
-                                 bounds=bounds, max_outer=3, **STEP_FIT)
-            steps.append({"removed": names[i], "chi2_increase": float(cost), "threshold": keep, "chi2": res.chi2})
-            fit, p, pairs, chi2_now = res, res.p.copy(), res.pairs_index, res.chi2
-            removed.append(names[i])
-        path.append(chi2_now)
-    if stop_index is None:
-        stop_index = len(selected)
-    if selected:
-        fit = fit_parameters(problem, [names[i] for i in selected], start=p[selected], p_base=p, pairs=pairs, bounds=bounds)
-    if removed:
-        steps.append({"removed_in_total": removed})
-    return [names[i] for i in selected], fit, np.asarray(path), stop_reason, steps, stop_index, rule
-
-
-# ---------------------------------------------------------------------------
 # The entry point
 # ---------------------------------------------------------------------------
 
@@ -521,6 +347,128 @@ def _subset_model(model: AffineModel, keep: Sequence[str]) -> AffineModel:
     )
 
 
+@dataclasses.dataclass
+class _Context:
+    """What every method unit starts from: the problem, the nominal linearization, the warnings so far."""
+
+    problem: ModalProblem
+    method: str
+    tol: float
+    max_params: int | None
+    stop: bool
+    S_pap: np.ndarray
+    b_pap: np.ndarray
+    groups: tuple
+    warnings: list
+    details: dict
+    t0: float
+
+    def group_note(self, sel) -> None:
+        for name in sel:
+            for g in self.groups:
+                if name in g:
+                    others = [x for x in g if x != name]
+                    self.warnings.append(f"selected {name} stands for its collinear group ({', '.join(others)} too)")
+
+    def result(self, **kw) -> LocalizationResult:
+        self.group_note(kw["selected"])
+        return LocalizationResult(
+            method=self.method, collinear_groups=self.groups, details=self.details,
+            time_s=time.perf_counter() - self.t0, **kw,
+        )
+
+
+def _subspace(ctx: _Context) -> LocalizationResult:
+    """The paper's traditional method (best subspace) on the nominal linearization."""
+    names, tol = ctx.problem.names, ctx.tol
+    order, eps, dp, stop_index = best_subspace(ctx.S_pap, ctx.b_pap, tol=tol, max_params=ctx.max_params, stop=ctx.stop)
+    sel = tuple(names[j] for j in order)
+    ctx.details["stop_index"] = stop_index
+    if stop_index < len(order) or not ctx.stop:
+        reason = f"residual-error drop <= tol = {tol:g} at step {stop_index + 1}"
+    else:
+        reason = f"residual-error drop <= tol = {tol:g}" if len(order) < (ctx.max_params or len(names)) else "reached max_params"
+    return ctx.result(
+        selected=sel, values=np.asarray(dp), criterion="residual_error", path=eps,
+        stop_reason=reason if ctx.stop else f"ranked {len(sel)} (the rule keeps {stop_index}: {reason})",
+        warnings=tuple(ctx.warnings),
+    )
+
+
+def _fuzzy(ctx: _Context, n_alpha: int, solver: str, variant: str) -> LocalizationResult:
+    """The paper's fuzzy method (`_fuzzy.fuzzy_selection`) on the nominal linearization."""
+    from ._fuzzy import fuzzy_selection
+
+    problem = ctx.problem
+    out = fuzzy_selection(
+        ctx.S_pap, ctx.b_pap, problem.row_half_widths(), problem.names, problem.refs, tol=ctx.tol,
+        max_params=ctx.max_params, stop=ctx.stop, n_alpha=n_alpha, solver=solver, variant=variant,
+    )
+    ctx.details.update(out["details"])
+    return ctx.result(
+        selected=tuple(out["selected"]), values=out["values"], criterion="average_surface", path=out["path"],
+        stop_reason=out["stop_reason"], warnings=tuple(ctx.warnings), fuzzy=out["fuzzy"],
+    )
+
+
+def _stepwise_unit(ctx: _Context, shortlist: int) -> LocalizationResult:
+    """The default method (`_stepwise.stepwise_selection`)."""
+    problem = ctx.problem
+    out = stepwise_selection(problem, significance=ctx.tol, max_params=ctx.max_params, stop=ctx.stop, shortlist=shortlist)
+    ctx.details.update({"stop_index": out.stop_index, "dof_start": problem.dof(0)})
+    if out.rule_selected is not None and not ctx.stop:
+        # `stop=False` ranked past the stopping rule: where the rule stopped, and its fitted parameters
+        ctx.details.update({"rule_selected": list(out.rule_selected), "rule_p": out.rule_p})
+    ctx.warnings += list(out.warnings)
+    fit = out.fit
+    if fit is not None and not fit.converged:
+        ctx.warnings.append(f"the final fit did not converge ({fit.result})")
+    return ctx.result(
+        selected=out.selected, values=fit.values if fit is not None else np.zeros(0), criterion="chi2",
+        path=out.path, stop_reason=out.stop_reason, warnings=tuple(ctx.warnings),
+        std=fit.std if fit is not None else np.zeros(0), correction=fit, alternatives=out.alternatives,
+        variance=out.variance, steps=out.steps,
+    )
+
+
+def _context(model, measured, method, kinds, tol, max_params, stop, weighting, mac_threshold, freq_window, t0):
+    """The problem and the nominal linearization every method unit shares, with identifiability warnings."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r} (expected {', '.join(METHODS)})", source="argument", field="--method")
+    tol = DEFAULT_TOL[method] if tol is None else float(tol)
+    affine, source = candidate_model(model, kinds)
+    if affine.n_params == 0:
+        raise InputError("the model has no correction parameters", source=source, field="--params")
+    if weighting is None:
+        weighting = "uncertainty" if method == "stepwise" else "unit"
+    if method == "stepwise" and weighting != "uncertainty":
+        raise ValueError("the stepwise method needs weighting='uncertainty' (its tests are chi-square tests)")
+    problem = ModalProblem(affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source,
+                           freq_window=freq_window)
+    p0, pairs0 = np.zeros(len(problem.names)), problem.nominal_pairs
+    S_pap, b_pap, _, _ = problem.paper_system(p0, pairs0)
+    S0 = problem.distance_and_sensitivity(p0, pairs0)[1] if method == "stepwise" else S_pap
+    groups, dead = collinear_groups(np.where(np.isfinite(S0), S0, 0.0), problem.names)
+    warns = _identifiability_warnings(groups, dead)
+    pairing = problem.nominal_pairing
+    unused = [int(t) + 1 for t in pairing.unpaired_test]
+    details: dict = {
+        "n_candidates": len(problem.names),
+        "used_test_modes": [int(t) + 1 for t in problem.test],
+        "unpaired_test_modes": unused,
+        "weighting": weighting,
+        "tol": tol,
+        "freq_window": freq_window,
+    }
+    if unused:
+        window = f" within {100 * freq_window:g} % in frequency (or MAC >= {pairing.mac_override:g})" if freq_window else ""
+        warns.append(f"test modes {unused} pair with no model mode at MAC >= {mac_threshold:g}{window} and are not used")
+    if pairing.out_of_window.size:
+        warns.append(f"test modes {[int(t) + 1 for t in pairing.out_of_window]} have a MAC partner outside the "
+                     "frequency window (spatial aliasing through the sensors?): left unpaired")
+    return _Context(problem, method, tol, max_params, stop, S_pap, b_pap, groups, warns, details, t0)
+
+
 def localize(
     model: LoadedModel | AffineModel,
     measured: MeasuredModes,
@@ -536,6 +484,7 @@ def localize(
     fuzzy_solver: str = "hull",
     fuzzy_variant: str = "symmetric",
     shortlist: int = 5,
+    freq_window: float | None = FREQ_WINDOW,
 ) -> LocalizationResult:
     """Rank correction parameters by how well they explain the measured modes.
 
@@ -561,88 +510,14 @@ def localize(
     - `n_alpha`, `fuzzy_solver` (`"hull"` or `"fmk"`), `fuzzy_variant`
       (`"symmetric"` or `"paper"`): the fuzzy method's options (`_fuzzy`).
     - `shortlist`: candidates refitted nonlinearly per step (stepwise).
+    - `freq_window`: the pairing's relative frequency window (`pair_modes`).
 
     **Returns:** a `LocalizationResult`.
     """
-    t0 = time.perf_counter()
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r} (expected {', '.join(METHODS)})", source="argument", field="--method")
-    tol = DEFAULT_TOL[method] if tol is None else float(tol)
-    affine, source = candidate_model(model, kinds)
-    if affine.n_params == 0:
-        raise InputError("the model has no correction parameters", source=source, field="--params")
-    if weighting is None:
-        weighting = "uncertainty" if method == "stepwise" else "unit"
-    if method == "stepwise" and weighting != "uncertainty":
-        raise ValueError("the stepwise method needs weighting='uncertainty' (its tests are chi-square tests)")
-    problem = ModalProblem(affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source)
-    names = problem.names
-    p0 = np.zeros(len(names))
-    pairs0 = problem.nominal_pairs
-    b0, S0 = problem.distance_and_sensitivity(p0, pairs0) if method == "stepwise" else (None, None)
-    S_pap, b_pap, _, _ = problem.paper_system(p0, pairs0)
-    groups, dead = collinear_groups(S0 if S0 is not None else S_pap, names)
-    warns = _identifiability_warnings(groups, dead)
-    unused = [int(t) + 1 for t in problem.nominal_pairing.unpaired_test]
-    details: dict = {
-        "n_candidates": len(names),
-        "used_test_modes": [int(t) + 1 for t in problem.test],
-        "unpaired_test_modes": unused,
-        "weighting": weighting,
-        "tol": tol,
-    }
-    if unused:
-        warns.append(f"test modes {unused} pair with no model mode at MAC >= {mac_threshold:g} and are not used")
-
-    def group_note(sel):
-        for name in sel:
-            for g in groups:
-                if name in g:
-                    others = [x for x in g if x != name]
-                    warns.append(f"selected {name} stands for its collinear group ({', '.join(others)} too)")
-
+    ctx = _context(model, measured, method, kinds, tol, max_params, stop, weighting, mac_threshold, freq_window,
+                   time.perf_counter())
     if method == "subspace":
-        order, eps, dp, stop_index = best_subspace(S_pap, b_pap, tol=tol, max_params=max_params, stop=stop)
-        sel = [names[j] for j in order]
-        group_note(sel)
-        details["stop_index"] = stop_index
-        if stop_index < len(order) or not stop:
-            reason = f"residual-error drop <= tol = {tol:g} at step {stop_index + 1}"
-        else:
-            reason = f"residual-error drop <= tol = {tol:g}" if len(order) < (max_params or len(names)) else "reached max_params"
-        return LocalizationResult(
-            method=method, selected=tuple(sel), values=np.asarray(dp), criterion="residual_error", path=eps,
-            stop_reason=reason if stop else f"ranked {len(sel)} (the rule keeps {stop_index}: {reason})",
-            warnings=tuple(warns), collinear_groups=groups, details=details, time_s=time.perf_counter() - t0,
-        )
+        return _subspace(ctx)
     if method == "fuzzy":
-        from ._fuzzy import fuzzy_selection
-
-        out = fuzzy_selection(
-            S_pap, b_pap, problem.row_half_widths(), names, problem.refs, tol=tol, max_params=max_params, stop=stop,
-            n_alpha=n_alpha, solver=fuzzy_solver, variant=fuzzy_variant,
-        )
-        sel = out["selected"]
-        group_note(sel)
-        details.update(out["details"])
-        return LocalizationResult(
-            method=method, selected=tuple(sel), values=out["values"], criterion="average_surface", path=out["path"],
-            stop_reason=out["stop_reason"], warnings=tuple(warns), collinear_groups=groups, fuzzy=out["fuzzy"],
-            details=details, time_s=time.perf_counter() - t0,
-        )
-    sel, fit, path, reason, steps, stop_index, rule = stepwise_selection(
-        problem, significance=tol, max_params=max_params, stop=stop, shortlist=shortlist
-    )
-    group_note(sel)
-    details.update({"stop_index": stop_index, "steps": steps, "dof_start": problem.dof(0)})
-    if rule is not None and not stop:
-        # `stop=False` ranked past the stopping rule: where the rule stopped, and its fitted parameters
-        details.update({"rule_selected": rule["selected"], "rule_p": rule["p"]})
-    if fit is not None and not fit.converged:
-        warns.append(f"the final fit did not converge ({fit.result})")
-    return LocalizationResult(
-        method=method, selected=tuple(sel), values=fit.values if fit is not None else np.zeros(0),
-        criterion="chi2", path=path, stop_reason=reason, warnings=tuple(warns), collinear_groups=groups,
-        std=fit.std if fit is not None else np.zeros(0), correction=fit, details=details,
-        time_s=time.perf_counter() - t0,
-    )
+        return _fuzzy(ctx, n_alpha, fuzzy_solver, fuzzy_variant)
+    return _stepwise_unit(ctx, shortlist)
