@@ -140,6 +140,7 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
             row = {"selected": list(loc.selected), "rule_selected": rule_sel, "stop_reason": loc.stop_reason,
                    "rule_keeps": len(rule_sel), **_selection_counts(list(loc.selected), truth_sd, truth_p)}
             row["rule_sd_named"] = len({n.split(".")[0] for n in rule_sel} & set(truth_sd))
+            row.update(_detectable_counts(loc, rule_sel, truth_sd, out.get("oracle", {}).get("detectable")))
             row["default"] = _gain(correlate(model, meas, rule_p), used, held)
             row["time_s"] = time.perf_counter() - t0
             out["default"] = row
@@ -163,6 +164,23 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
         row["time_s"] = time.perf_counter() - t0
         out[method] = row
     out["random"] = random_baseline(truth_sd, truth_p, np.random.default_rng(10_000 + seed))
+    return out
+
+
+def _detectable_counts(loc, rule_sel, truth_sd, detectable) -> dict:
+    """The issue-12 goals: detectable perturbed subdomains named outright or as an equally good alternative
+    among the first 13, alternatives per pick, and the precision where the rule stops."""
+    sd = lambda name: name.split(".")[0]  # noqa: E731
+    picks = list(loc.selected[:13])
+    alts = [[a.name for a in loc.alternatives_of(k)] for k in range(len(picks))]
+    out = {"alternatives": alts, "alts_per_pick": float(np.mean([len(a) for a in alts])) if alts else 0.0,
+           "rule_precision": (sum(sd(n) in truth_sd for n in rule_sel) / len(rule_sel)) if rule_sel else float("nan"),
+           "variance": getattr(loc, "variance", None)}
+    if detectable is not None:
+        named = {sd(n) for n in picks}
+        listed = named | {sd(a) for aa in alts for a in aa}
+        out.update({"det_total": len(detectable), "det_named": len(named & set(detectable)),
+                    "det_named_or_alt": len(listed & set(detectable))})
     return out
 
 
@@ -243,6 +261,10 @@ def summarize(results: list[dict], methods) -> dict:
             s["n_clipped"] = _mean([r["n_clipped"] for r in rows])
         if m == "default":
             s["rule_sd_named"] = _mean([r["rule_sd_named"] for r in rows])
+            s["rule_precision"] = _mean([r["rule_precision"] for r in rows])
+            s["alts_per_pick"] = _mean([r["alts_per_pick"] for r in rows])
+            for k in ("det_total", "det_named", "det_named_or_alt"):
+                s[k] = float(sum(r.get(k, 0) for r in rows))
         for upd in ("linear", "nonlinear", "default", "oracle"):
             got = [r[upd] for r in rows if r.get(upd)]
             if not got:
@@ -281,7 +303,12 @@ def print_table(summary: dict, n_seeds: int) -> None:
     if "default" in summary:
         d = summary["default"]
         print(f"default: its own rule stops after {_f(d['rule_keeps'])} selections (mean) and names "
-              f"{_f(d['rule_sd_named'])} of the 8 perturbed subdomains there")
+              f"{_f(d['rule_sd_named'])} of the 8 perturbed subdomains there (precision {_f(d['rule_precision'])})")
+        if d.get("det_total"):
+            print(f"default among its 13: {d['det_named']:.0f} of the {d['det_total']:.0f} detectable perturbed subdomains "
+                  f"named ({100 * d['det_named'] / d['det_total']:.0f} %), {d['det_named_or_alt']:.0f} named or an "
+                  f"equally good alternative ({100 * d['det_named_or_alt'] / d['det_total']:.0f} %); "
+                  f"{_f(d['alts_per_pick'])} alternatives per pick")
     if "oracle" in summary:
         o = summary["oracle"]
         print(f"oracle (the truly perturbed parameters fitted): {_f(o['sd_detectable'])} of the 8 perturbed subdomains are "
@@ -319,6 +346,16 @@ def print_table(summary: dict, n_seeds: int) -> None:
             "used MAC >= 0.98": s["default_used_min_mac"] >= 0.98,
         }
         print("goal for the default (on the means): " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in goal.items()))
+        if s.get("det_total"):
+            t = summary["truth"]["used"]
+            goal12 = {
+                ">= 75 % of detectable named in 13": s["det_named"] >= 0.75 * s["det_total"],
+                ">= 90 % named or alternative": s["det_named_or_alt"] >= 0.90 * s["det_total"],
+                "<= 2 alternatives per pick": s["alts_per_pick"] <= 2.0,
+                ">= 70 % of the rule's picks perturbed": s["rule_precision"] >= 0.70,
+                "used MAC within 0.005 of the truth's": s["default_used_min_mac"] >= t["min_mac"] - 0.005,
+            }
+            print("issue-12 goals: " + "; ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in goal12.items()))
         t = summary["truth"]["used"]
         print(f"(the true structure itself, against the same noisy data: smallest used MAC {t['min_mac']:.3f} on the mean, "
               f"{t['worst_min_mac']:.3f} on the worst seed)")
