@@ -396,6 +396,11 @@ class Pairing:
         """`phi_model` (any rows: sensors or all DOFs) with each cluster's columns turned by its `Q`."""
         return _rotated(phi_model, self.clusters)
 
+    @staticmethod
+    def rotate_columns(phi_model, clusters):
+        """`rotate` with the `clusters` of a pairing given apart."""
+        return _rotated(phi_model, clusters)
+
 
 def _frozen(a, dtype) -> np.ndarray:
     a = np.asarray(a, dtype=dtype)

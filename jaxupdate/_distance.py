@@ -45,7 +45,7 @@ import numpy as np
 
 from ._affine import AffineModel
 from ._config import check_x64
-from ._correlation import FREQ_WINDOW, modal_scale_factor, pair_modes
+from ._correlation import FREQ_WINDOW, Pairing, modal_scale_factor, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import mode_subset
@@ -269,6 +269,16 @@ class ModalProblem:
         )
         self._pairs0 = np.zeros(n_t, dtype=np.int64)
         self._pairs0[self.test] = np.asarray(pairing.model)
+        # Cluster bases turned to the test shapes by the pairing at a point
+        # (`Pairing.clusters`, window columns), so that the pairs track the
+        # turned basis from there (`jax_args`); the last few points only.
+        self._turns: dict[bytes, tuple] = {}
+        self._remember_turns(p0, pairing.clusters)
+
+    def _remember_turns(self, p, clusters) -> None:
+        if len(self._turns) >= 8:
+            self._turns.pop(next(iter(self._turns)))
+        self._turns[np.asarray(p, dtype=np.float64).tobytes()] = tuple(clusters)
 
     # -- pairing -----------------------------------------------------------
     def pair(self, p) -> tuple[np.ndarray, np.ndarray]:
@@ -286,6 +296,7 @@ class ModalProblem:
         f_w = np.sqrt(np.maximum(lam_w, 0.0)) / (2.0 * np.pi)
         f_t = np.sqrt(self.lam_test[self.test]) / (2.0 * np.pi)
         pr = pair_modes(self.z_test[:, self.test], z_w, f_t, f_w, mac_threshold=0.0, freq_window=self.freq_window)
+        self._remember_turns(p, pr.clusters)
         t_idx, m_idx, macs_k = list(pr.test), list(pr.model), list(pr.mac)
         if pr.unpaired_test.size:
             rest = np.asarray(pr.unpaired_model)
@@ -312,6 +323,10 @@ class ModalProblem:
         """
         j = self._j
         _, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
+        turns = self._turns.get(np.asarray(p_ref, dtype=np.float64).tobytes())
+        if turns:
+            # in a cluster the pairs track the basis the pairing turned to the test shapes
+            phi_w = jnp.asarray(Pairing.rotate_columns(np.asarray(phi_w), turns))
         phi_ref = phi_w[:, jnp.asarray(pairs)]
         return (self.model, self.window, j["rows"], phi_ref, j["lam_t"], j["z_t"], self.w_lam, self.w_z, j["use"])
 

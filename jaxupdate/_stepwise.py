@@ -330,8 +330,13 @@ def _linear_scores(setup: _Setup, state: _State):
     return order, score, dp_lin, b, warns
 
 
-def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin):
-    """Step 2: refit the shortlist; `(tried, best)` with `best = (j, chi2, start)` or `None`."""
+def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_cluster: bool = False):
+    """Step 2: refit the shortlist; `(tried, best)` with `best = (j, chi2, start)` or `None`.
+
+    `at_cluster`: the current model has paired modes in a cluster (no shape
+    derivative there); relative changes then start at their linear estimate
+    (within +-0.5), off the symmetric point, where the modes are split.
+    """
     problem = setup.problem
     fam = _families(problem.kinds)
     short = order[: setup.shortlist]
@@ -347,6 +352,8 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin):
         # at zero on a log scale).
         if problem.kinds[j] in ("mass", "spring"):
             start[-1] = state.p[j] + dp_lin[j]
+        elif at_cluster:
+            start[-1] = state.p[j] + float(np.clip(dp_lin[j], -0.5, 0.5))
         chi_j, p_j = setup.screen(trial, start, state.p, state.pairs)
         tried.append(Trial(setup.names[j], float(score[j]), float(dp_lin[j]), float(chi_j)))
         if np.isfinite(chi_j) and (best is None or chi_j < best[1]):
@@ -450,7 +457,7 @@ def _one_step(setup: _Setup, state: _State):
     order, score, dp_lin, b, warns = _linear_scores(setup, state)
     if not order:
         return "no candidate left that changes the distance", None, warns
-    tried, best = _refit_shortlist(setup, state, order, score, dp_lin)
+    tried, best = _refit_shortlist(setup, state, order, score, dp_lin, at_cluster=bool(warns))
     if best is None:
         return "no candidate fit gave a finite chi-square", None, warns
     j, _, start = best

@@ -259,3 +259,64 @@ def test_correlation_table():
     # An explicit pairing is used as given.
     p = pair_modes(test, model)
     assert correlation_table(test, model, f_test, f_model, p) == rows
+
+
+# ---------------------------------------------------------------- pairing with frequency sense, clusters
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_mac_plausible_but_frequency_absurd_partner_is_left_unpaired(seed):
+    # Through few sensors a test mode at 34 Hz looks like the model's 272 Hz mode
+    # (spatial aliasing, MAC ~ 0.6); the model's 34 Hz mode is not in the set.
+    rng = np.random.default_rng(seed)
+    q = _orthonormal_modes(n=6, m=4, seed=20 + seed)
+    f_model = np.array([50.0, 120.0, 200.0, 272.0])
+    w = rng.normal(size=6)
+    w -= q @ (q.T @ w)  # a shape the four model modes do not contain
+    alias = q[:, 3] + (0.7 + 0.05 * seed) * w / np.linalg.norm(w)  # MAC with q3: 1 / (1 + c^2), 0.61 to 0.67
+    test = np.column_stack([q[:, 0] + 0.02 * rng.normal(size=6), alias])
+    f_test = np.array([51.0, 34.0])
+    m = np.asarray(mac(test, q))
+    assert 0.5 <= m[1, 3] < 0.9  # MAC alone would pair it
+    assert pair_modes(test, q, f_test, f_model, freq_window=None).model.tolist() == [0, 3]
+    p = pair_modes(test, q, f_test, f_model)
+    assert p.test.tolist() == [0] and p.model.tolist() == [0]
+    assert p.unpaired_test.tolist() == [1] and p.out_of_window.tolist() == [1]
+    # an overwhelming MAC pairs across the window (a mode the model has badly wrong)
+    p = pair_modes(np.column_stack([test[:, 0], q[:, 3]]), q, f_test, f_model)
+    assert p.model.tolist() == [0, 3]
+    # a narrower window refuses what a wider one accepts
+    assert pair_modes(alias, q, [230.0], f_model, freq_window=0.1).n_pairs == 0  # 15 % off
+    assert pair_modes(alias, q, [230.0], f_model, freq_window=0.3).model.tolist() == [3]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_shuffled_and_rotated_bases_inside_a_cluster_pair_correctly(seed):
+    rng = np.random.default_rng(seed)
+    q = _orthonormal_modes(n=14, m=7, seed=30 + seed)
+    f_model = np.array([10.0, 20.0, 20.0, 20.0, 31.0, 45.0, 45.0])  # a triple and a double cluster
+    r3, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    r2, _ = np.linalg.qr(rng.normal(size=(2, 2)))
+    truth = q.copy()
+    truth[:, 1:4] = q[:, 1:4] @ r3  # the test structure's modes: another basis of each eigenspace
+    truth[:, 5:7] = q[:, 5:7] @ r2
+    perm = rng.permutation(7)
+    test = truth[:, perm] * rng.choice([-1.0, 1.0], 7) + 0.01 * rng.normal(size=(14, 7))
+    f_test = np.array([10.0, 20.1, 19.9, 20.0, 31.0, 45.2, 44.8])[perm]
+    raw = np.asarray(mac(test, q))
+    p = pair_modes(test, q, f_test, f_model)
+    assert p.n_pairs == 7 and p.unpaired_test.size == 0
+    assert {tuple(idx) for idx, _ in p.clusters} == {(1, 2, 3), (5, 6)}
+    for idx, Q in p.clusters:
+        np.testing.assert_allclose(Q.T @ Q, np.eye(len(idx)), atol=1e-12)
+    assert np.all(p.mac > 0.99), p.mac
+    # each test mode pairs inside its own eigenspace, with the rotated model vector equal to its shape
+    group = {0: 0, 1: 1, 2: 1, 3: 1, 4: 4, 5: 5, 6: 5}
+    for t, m_ in zip(p.test, p.model):
+        assert group[int(m_)] == group[int(perm[t])]
+    rot = p.rotate(q)
+    np.testing.assert_allclose(np.diag(np.asarray(mac(test[:, p.test], rot[:, p.model]))), p.mac, rtol=1e-12)
+    # the raw basis pairs poorly where the rotation was large (the reason for rotating)
+    assert min(raw[t, m_] for t, m_ in zip(p.test, p.model)) < p.mac.min()
+    rows = correlation_table(test, q, f_test, f_model, p)
+    assert all(r["mac"] > 0.99 for r in rows)
