@@ -77,6 +77,17 @@ def _pairs(rows, held_out, not_in_fit=()):
     return [{**r, "pair": f"{r['test']}-{r['model']}", "use": use(r["test"])} for r in rows]
 
 
+def _alternative_lines(selected: list[dict]) -> list[str]:
+    """One sentence per parameter with equally good alternatives: the data point to a region, not one place."""
+    out = []
+    for r in selected:
+        alts = [a["name"] for a in r.get("alternatives", [])]
+        if alts:
+            out.append(f"{r['name']}, or {' or '.join(alts)}: the data cannot tell (refitted in its place, "
+                       "each explains the data within the chi2(1) quantile of the pick).")
+    return out
+
+
 def _figures(folder: Path, data: ReportData) -> list[tuple[str, str, str]]:
     """Draw every figure the data allow; returns `(file, heading, caption)`."""
     figs = []
@@ -145,7 +156,10 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
         parts += [f"<p>{html.escape(line)}</p>" for line in data.summary]
         if data.selected:
             parts.append("<h2>Identified parameters</h2>")
-            parts.append(_table(data.selected, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"), ("unit", "unit", "")]))
+            rows = [{**r, "equally_good": ", ".join(a["name"] for a in r.get("alternatives", [])) or "-"} for r in data.selected]
+            parts.append(_table(rows, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"),
+                                       ("unit", "unit", ""), ("equally_good", "equally good alternatives", "")]))
+            parts += [f"<p>{html.escape(line)}</p>" for line in _alternative_lines(data.selected)]
         parts.append("<h2>Correlation before updating</h2>" + _table(_pairs(data.before_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         parts.append("<h2>Correlation after updating</h2>" + _table(_pairs(data.after_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         for file, heading, caption in figs:

@@ -52,9 +52,15 @@ class UpdateResult:
     time_s: float
 
     def selected(self) -> list[dict]:
+        """The corrected parameters; `alternatives`: the candidates the data cannot tell from each
+        (the stepwise localization's, refitted in its place; empty otherwise)."""
         c = self.correction
+        alts = {}
+        loc = self.localization
+        if loc is not None:
+            alts = {n: [a.to_json() for a in loc.alternatives_of(k)] for k, n in enumerate(loc.selected)}
         return [
-            {"name": n, "value": float(v), "std": float(s), "unit": unit_of(n)}
+            {"name": n, "value": float(v), "std": float(s), "unit": unit_of(n), "alternatives": alts.get(n, [])}
             for n, v, s in zip(c.names, c.values, c.std)
         ]
 
