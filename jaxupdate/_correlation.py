@@ -569,8 +569,13 @@ def pair_modes(
     if freq_window is not None and not float(freq_window) > 0.0:
         raise ValueError(f"freq_window: must be positive, got {freq_window}")
     phi_test, phi_model = _as_columns(phi_test, phi_model)
+    ft, fm = _frequencies(f_test, f_model, phi_test.shape[1], phi_model.shape[1])
+    return _pair(phi_test, phi_model, ft, fm, float(mac_threshold), freq_window, float(mac_override), cluster_rtol)
+
+
+def _pair(phi_test, phi_model, ft, fm, mac_threshold, freq_window, mac_override, cluster_rtol) -> Pairing:
+    """`pair_modes` on checked arrays (its notes)."""
     n_test, n_model = phi_test.shape[1], phi_model.shape[1]
-    ft, fm = _frequencies(f_test, f_model, n_test, n_model)
     rel = None
     if ft is not None:
         rel = np.abs(fm[None, :] - ft[:, None]) / np.maximum(np.abs(ft[:, None]), np.finfo(float).tiny)
@@ -599,9 +604,9 @@ def pair_modes(
         mac=_frozen(m[rows, cols], np.float64),
         unpaired_test=_frozen(unpaired, np.int64),
         unpaired_model=_frozen(np.setdiff1d(np.arange(n_model), cols), np.int64),
-        mac_threshold=float(mac_threshold),
+        mac_threshold=mac_threshold,
         freq_window=float(freq_window) if window else None,
-        mac_override=float(mac_override),
+        mac_override=mac_override,
         clusters=clusters,
         out_of_window=_frozen([i for i in unpaired if by_mac[i].any()], np.int64),
     )
