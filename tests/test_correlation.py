@@ -320,3 +320,18 @@ def test_shuffled_and_rotated_bases_inside_a_cluster_pair_correctly(seed):
     assert min(raw[t, m_] for t, m_ in zip(p.test, p.model)) < p.mac.min()
     rows = correlation_table(test, q, f_test, f_model, p)
     assert all(r["mac"] > 0.99 for r in rows)
+
+
+def test_freq_window_option_on_the_command_line(capsys):
+    from jaxupdate._cli import build_parser
+
+    parser = build_parser()
+    for cmd in (["correlate", "m.toml", "d.json"], ["localize", "m.toml", "d.json"],
+                ["update", "m.toml", "d.json", "--out", "u.toml"]):
+        assert parser.parse_args(cmd).freq_window == pytest.approx(0.3)
+        assert parser.parse_args(cmd + ["--freq-window", "12.5"]).freq_window == pytest.approx(0.125)
+        assert parser.parse_args(cmd + ["--freq-window", "off"]).freq_window is None
+        with pytest.raises(SystemExit) as e:
+            parser.parse_args(cmd + ["--freq-window", "-5"])
+        assert e.value.code == 2
+    assert "positive percentage" in capsys.readouterr().err

@@ -76,7 +76,7 @@ def mast() -> FrameSpec:
 def two_storey(n_per: int = 2, split: bool = False) -> FrameSpec:
     """A one-bay, two-storey clamped frame; subdomains the four column segments and two beams.
 
-    `split=True` adds the subdomain `H` of the lower half of `C0L`'s elements (the truth of case (e)).
+    `split=True` makes the lower half of `C0L`'s elements a subdomain `H` of its own (the truth of case (e)).
     """
     nodes = [(1, 0.0, 0.0), (2, 4.0, 0.0), (3, 0.0, 3.0), (4, 4.0, 3.0), (5, 0.0, 6.0), (6, 4.0, 6.0)]
     elements: list = []
@@ -85,8 +85,8 @@ def two_storey(n_per: int = 2, split: bool = False) -> FrameSpec:
         "C1L": _chain(nodes, elements, 3, 5, n_per, "col"), "C1R": _chain(nodes, elements, 4, 6, n_per, "col"),
         "B1": _chain(nodes, elements, 3, 4, n_per, "beam"), "B2": _chain(nodes, elements, 5, 6, n_per, "beam"),
     }
-    if split:
-        sub["H"] = sub["C0L"][: n_per // 2]
+    if split:  # (subdomains do not overlap: C0L keeps its upper half)
+        sub["H"], sub["C0L"] = sub["C0L"][: n_per // 2], sub["C0L"][n_per // 2 :]
     sections = {"col": {"A": 6.0e-3, "I": 7.56e-6}, "beam": {"A": 4.0e-3, "I": 5.0e-6}}
     return _spec("two-storey frame", nodes, elements, [(1, ("ux", "uy", "rz")), (2, ("ux", "uy", "rz"))], sub, sections)
 
