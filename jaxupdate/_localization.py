@@ -117,7 +117,7 @@ class LocalizationResult:
             row = {"name": n, "value": float(v)}
             if self.std is not None:
                 row["std"] = float(self.std[k])
-            row["alternatives"] = [a.to_json() for a in self.alternatives_of(k)]
+            row["alternatives"] = _jsonable([a.to_json() for a in self.alternatives_of(k)])
             sel.append(row)
         out = {
             "selected": sel,
@@ -133,7 +133,7 @@ class LocalizationResult:
         if self.variance is not None:
             out["variance_factors"] = _jsonable(self.variance)
         if self.steps:
-            out["steps"] = [st.to_json() for st in self.steps]
+            out["steps"] = _jsonable([st.to_json() for st in self.steps])
         if self.fuzzy is not None:
             out["fuzzy"] = _jsonable(self.fuzzy)
         return out
