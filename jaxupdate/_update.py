@@ -78,8 +78,11 @@ class UpdateResult:
         return out
 
     def to_json(self, sensors) -> dict:
+        # an unknown standard deviation (a paired mode in a cluster at the
+        # solution) is written as null, not as NaN, which JSON does not have
+        sel = [{**r, "std": r["std"] if np.isfinite(r["std"]) else None} for r in self.selected()]
         out = {
-            "selected": self.selected(),
+            "selected": sel,
             "before": self.before.to_json(sensors),
             "after": self.after.to_json(sensors),
             "method": self.method,
