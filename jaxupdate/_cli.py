@@ -106,7 +106,9 @@ def _print_correlation(corr, measured) -> None:
         )
     )
     for t in corr.unpaired_test:
-        print(f"test mode {t} ({measured.frequencies_hz[t - 1]:.2f} Hz): no model partner with MAC >= threshold")
+        why = ("its MAC partner lies outside the frequency window (spatial aliasing?)" if t in corr.out_of_window
+               else "no model partner with MAC >= threshold")
+        print(f"test mode {t} ({measured.frequencies_hz[t - 1]:.2f} Hz): {why}")
     if corr.pairs:
         worst = max(corr.pairs, key=lambda r: abs(r["frequency_error_pct"]))
         print(
