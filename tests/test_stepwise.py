@@ -4,8 +4,8 @@ Every structure is built here and small (tens of DOF); every case runs over
 three noise seeds, with the paper's noise model (uniform errors of a stated
 half-width on eigenvalues and on shape components, `add_noise`):
 
-- (a) a mast with cross-arms, 6 translational sensors, local arm modes and an
-  unmodelled instrument mass at an arm tip;
+- (a) a mast with cross-arms, 10 translational sensors for 38 DOF, local arm
+  modes and an unmodelled instrument mass at an arm tip;
 - (b) the uncertainty stated twice the actual noise, a single stiffness loss
   that moves one eigenvalue by 5 of its stated standard deviations;
 - (c) the uncertainty stated half the actual noise: at most one spurious
@@ -133,7 +133,8 @@ def _assert_json(res):
 def test_a_few_sensors_local_modes_unmodelled_mass():
     spec = mast()
     model = LoadedModel(frame_affine_model(spec, kinds=("EI", "mass")), spec, None)
-    sensors = [(3, "ux"), (5, "ux"), (7, "uy"), (9, "uy"), (11, "uy"), (13, "uy")]
+    # 10 translational sensors for 38 DOF: the mast's sway at two levels, the arms' vertical motion
+    sensors = [(3, "ux"), (5, "ux")] + [(n, "uy") for n in range(6, 14)]
     for seed in SEEDS:
         meas = measure(spec, {"mass.13": 3.0}, seed, sensors, n_modes=6)
         corr = correlate(model, meas)
