@@ -61,10 +61,11 @@ def _chain(nodes, elements, a, b, n, sec):
 
 
 def mast() -> FrameSpec:
-    """A clamped 4 m mast with light 1 m cross-arms on both sides at 2 m and 4 m (nodes 7, 9, 11, 13 the arm tips)."""
+    """A clamped 4 m mast with light cross-arms (0.8 m left, 1 m right) at 2 m and 4 m (nodes 7, 9, 11, 13 the tips)."""
     nodes = [(k + 1, 0.0, float(k)) for k in range(5)]
-    nodes += [(6, -0.5, 2.0), (7, -1.0, 2.0), (8, 0.5, 2.0), (9, 1.0, 2.0),
-              (10, -0.5, 4.0), (11, -1.0, 4.0), (12, 0.5, 4.0), (13, 1.0, 4.0)]
+    # left arms 0.8 m, right arms 1 m: with equal arms their local modes are a repeated pair (case (d)'s subject)
+    nodes += [(6, -0.4, 2.0), (7, -0.8, 2.0), (8, 0.5, 2.0), (9, 1.0, 2.0),
+              (10, -0.4, 4.0), (11, -0.8, 4.0), (12, 0.5, 4.0), (13, 1.0, 4.0)]
     el = [(1, 1, 2), (2, 2, 3), (3, 3, 4), (4, 4, 5), (5, 3, 6), (6, 6, 7), (7, 3, 8), (8, 8, 9),
           (9, 5, 10), (10, 10, 11), (11, 5, 12), (12, 12, 13)]
     elements = [(e, i, j, "steel", "mast" if e <= 4 else "arm") for e, i, j in el]
