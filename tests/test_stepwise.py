@@ -137,7 +137,7 @@ def test_a_few_sensors_local_modes_unmodelled_mass():
     # 10 translational sensors for 38 DOF: the mast's sway at two levels, the arms' vertical motion
     sensors = [(3, "ux"), (5, "ux")] + [(n, "uy") for n in range(6, 14)]
     for seed in SEEDS:
-        meas = measure(spec, {"mass.13": 3.0}, seed, sensors, n_modes=6)
+        meas = measure(spec, {"mass.13": 3.0}, seed, sensors, n_modes=8)
         corr = correlate(model, meas)
         for r in corr.pairs:  # no absurd pairs: within the window or an overwhelming MAC
             assert abs(r["frequency_error_pct"]) <= 30.0 or r["mac"] >= 0.9, r
