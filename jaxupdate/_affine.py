@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import abc
 import functools
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -117,7 +118,7 @@ class AffineModel(AbstractAffineModel):
         if len(self.dof_labels) != n:
             raise ValueError(f"{len(self.dof_labels)} DOF labels for {n} DOFs")
 
-    dense = True
+    dense: ClassVar[bool] = True
 
     @property
     def n_dof(self) -> int:

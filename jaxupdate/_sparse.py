@@ -30,6 +30,8 @@ J. 14(9), 1976; Li, "An overview of SuperLU", ACM TOMS 31 (2005).
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -156,7 +158,7 @@ class SparseAffineModel(AbstractAffineModel):
     massless: tuple[int, ...] = eqx.field(static=True, default=())
     expected_rigid: int | None = eqx.field(static=True, default=None)
 
-    dense = False
+    dense: ClassVar[bool] = False
 
     def __check_init__(self):
         if len(self.dof_labels) != self.pattern.n:
