@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import abc
 import functools
-
 from typing import ClassVar
 
 import equinox as eqx

@@ -133,7 +133,9 @@ def _print_correlation(corr, measured) -> None:
         )
     )
     for t in corr.unpaired_test:
-        print(f"test mode {t} ({measured.frequencies_hz[t - 1]:.2f} Hz): no model partner with MAC >= threshold")
+        why = ("its MAC partner lies outside the frequency window (spatial aliasing?)" if t in corr.out_of_window
+               else "no model partner with MAC >= threshold")
+        print(f"test mode {t} ({measured.frequencies_hz[t - 1]:.2f} Hz): {why}")
     if corr.pairs:
         worst = max(corr.pairs, key=lambda r: abs(r["frequency_error_pct"]))
         print(
@@ -202,11 +204,25 @@ def cmd_correlate(args) -> int:
     _check_output(args.json, inputs)
     model = load_model(args.model, params=[])
     measured = _read_measured(args).modes
-    corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes)
+    corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes,
+                     freq_window=args.freq_window)
     _print_correlation(corr, measured)
     if args.json:
         _write_json(args.json, corr.to_json(measured.sensors), inputs)
     return 0
+
+
+def _window(text: str):
+    """`--freq-window PCT`: the relative frequency window of a pair in percent, or `off`."""
+    if text.strip().lower() == "off":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0.0:
+        raise argparse.ArgumentTypeError(f"expected a positive percentage or 'off', got {text!r}")
+    return v / 100.0
 
 
 def _kinds(text):
@@ -248,7 +264,8 @@ def cmd_localize(args) -> int:
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
     measured = _read_measured(args).modes
     _progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
-    result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold)
+    result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold,
+                      freq_window=args.freq_window)
     print(result.format_table())
     if args.json:
         _write_json(args.json, result.to_json(), inputs)
@@ -300,7 +317,7 @@ def cmd_update(args) -> int:
     measured = loaded.modes
     result = update(
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
-        max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress,
+        max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress, freq_window=args.freq_window,
     )
     _print_update(result, measured)
     written = []
@@ -443,6 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
     frf_options(p)
     p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD, help=f"smallest MAC of a pair (default {MAC_THRESHOLD:g})")
     p.add_argument("--model-modes", type=_positive_int, default=None, help=f"model modes to pair from (default: test modes + {EXTRA_MODES})")
+    p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT",
+                   help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 (default 30; 'off': MAC alone)")
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=cmd_correlate)
 
@@ -455,6 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--tol", type=_open_fraction, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
         p.add_argument("--max-params", type=_positive_int, default=None)
         p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD)
+        p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT",
+                       help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 (default 30; 'off': MAC alone)")
         p.add_argument("--json", metavar="FILE")
         frf_options(p)
 

@@ -49,7 +49,7 @@ from ._affine import AffineModel
 from ._arguments import count, fraction
 from ._config import check_x64
 from ._constants import EXTRA_MODES, MAC_THRESHOLD
-from ._correlation import modal_scale_factor, pair_modes
+from ._correlation import FREQ_WINDOW, Pairing, modal_scale_factor, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import mode_subset
@@ -212,6 +212,8 @@ class ModalProblem:
     - `measured`: the `MeasuredModes` (frequencies, shapes, uncertainty).
     - `weighting`: `"uncertainty"` (whitened rows, default) or `"unit"`.
     - `mac_threshold`: smallest MAC for a test mode to be used (at `p0`).
+    - `freq_window`: relative frequency window of an admissible pair
+      (`pair_modes`; `None`: MAC alone), at `p0` and at every re-pairing.
     - `n_extra`: model modes beyond the number of test modes in the pairing window.
     - `p0`: the parameters at which the used test modes are chosen (nominal).
 
@@ -230,6 +232,7 @@ class ModalProblem:
         n_extra: int = EXTRA_MODES,
         p0=None,
         model_source: str | None = None,
+        freq_window: float | None = FREQ_WINDOW,
     ):
         check_x64("ModalProblem")
         mac_threshold = fraction(mac_threshold, "mac_threshold")
@@ -237,6 +240,7 @@ class ModalProblem:
         self.model = model
         self.measured = measured
         self.weighting = weighting
+        self.freq_window = freq_window
         self.w_lam, self.w_z = row_weights(measured, weighting)
         self.rows = sensor_rows(model, measured.sensors, measured.source, model_source)
         p0 = np.zeros(model.n_params) if p0 is None else np.asarray(p0, dtype=np.float64)
@@ -250,10 +254,12 @@ class ModalProblem:
             measured.frequencies_hz,
             modes.elastic_frequencies_hz,
             mac_threshold=mac_threshold,
+            freq_window=freq_window,
         )
         if pairing.n_pairs == 0:
+            window = f" within {100 * freq_window:g} % in frequency" if freq_window is not None else ""
             raise InputError(
-                f"no measured mode pairs with a model mode at MAC >= {mac_threshold:g}",
+                f"no measured mode pairs with a model mode at MAC >= {mac_threshold:g}{window}",
                 source=measured.source,
                 field="modes",
             )
@@ -280,12 +286,25 @@ class ModalProblem:
         )
         self._pairs0 = np.zeros(n_t, dtype=np.int64)
         self._pairs0[self.test] = np.asarray(pairing.model)
+        # Cluster bases turned to the test shapes by the pairing at a point
+        # (`Pairing.clusters`, window columns), so that the pairs track the
+        # turned basis from there (`jax_args`); the last few points only.
+        self._turns: dict[bytes, tuple] = {}
+        self._remember_turns(p0, pairing.clusters)
+
+    def _remember_turns(self, p, clusters) -> None:
+        if len(self._turns) >= 8:
+            self._turns.pop(next(iter(self._turns)))
+        self._turns[np.asarray(p, dtype=np.float64).tobytes()] = tuple(clusters)
 
     # -- pairing -----------------------------------------------------------
     def pair(self, p) -> tuple[np.ndarray, np.ndarray]:
-        """Re-pair the used test modes at `p`: window indices and MACs (optimal assignment).
+        """Re-pair the used test modes at `p`: window indices and MACs (`pair_modes`, same window).
 
         Indexed by test mode; unused test modes get window index 0 and MAC 0.
+        Every used test mode keeps a partner (the residual has one length): one
+        whose admissible partners are all taken gets the best remaining model
+        mode by MAC, outside the window.
         """
         lam_w, phi_w = (np.asarray(a) for a in _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window))
         z_w = phi_w[self.rows]
@@ -301,11 +320,21 @@ class ModalProblem:
             macs = np.zeros(self.n_slots)
             macs[self.test] = np.nan
             return self._pairs0.copy(), macs
-        pr = pair_modes(self.z_test[:, self.test], z_w, None, None, mac_threshold=0.0)
+        f_w = np.sqrt(np.maximum(lam_w, 0.0)) / (2.0 * np.pi)
+        f_t = np.sqrt(self.lam_test[self.test]) / (2.0 * np.pi)
+        pr = pair_modes(self.z_test[:, self.test], z_w, f_t, f_w, mac_threshold=0.0, freq_window=self.freq_window)
+        self._remember_turns(p, pr.clusters)
+        t_idx, m_idx, macs_k = list(pr.test), list(pr.model), list(pr.mac)
+        if pr.unpaired_test.size:
+            rest = np.asarray(pr.unpaired_model)
+            extra = pair_modes(self.z_test[:, self.test[pr.unpaired_test]], z_w[:, rest], mac_threshold=0.0)
+            t_idx += list(pr.unpaired_test[extra.test])
+            m_idx += list(rest[extra.model])
+            macs_k += list(extra.mac)
         out = np.zeros(self.n_slots, dtype=np.int64)
         macs = np.zeros(self.n_slots)
-        out[self.test[pr.test]] = pr.model
-        macs[self.test[pr.test]] = pr.mac
+        out[self.test[t_idx]] = m_idx
+        macs[self.test[t_idx]] = macs_k
         return out, macs
 
     @property
@@ -321,6 +350,10 @@ class ModalProblem:
         """
         j = self._j
         _, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
+        turns = self._turns.get(np.asarray(p_ref, dtype=np.float64).tobytes())
+        if turns:
+            # in a cluster the pairs track the basis the pairing turned to the test shapes
+            phi_w = jnp.asarray(Pairing.rotate_columns(np.asarray(phi_w), turns))
         return DistanceArgs(
             model=self.model,
             phi_ref=phi_w[:, jnp.asarray(pairs)],

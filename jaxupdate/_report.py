@@ -127,6 +127,17 @@ def _opening(data: ReportData) -> list[str]:
     return out
 
 
+def _alternative_lines(selected: list[dict]) -> list[str]:
+    """One sentence per parameter with equally good alternatives: the data point to a region, not one place."""
+    out = []
+    for r in selected:
+        alts = [a["name"] for a in r.get("alternatives", [])]
+        if alts:
+            out.append(f"{r['name']}, or {' or '.join(alts)}: the data cannot tell (refitted in its place, "
+                       "each explains the data within the chi2(1) quantile of the pick).")
+    return out
+
+
 def _figures(folder: Path, data: ReportData) -> list[tuple[str, str, str]]:
     """Draw every figure the data allow; returns `(file, heading, caption)`."""
     figs = []
@@ -254,8 +265,11 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
             flagged = {f["name"] for f in data.flags}
             rows = [{**r, "check": "flagged" if r["name"] in flagged else ""} for r in data.selected]
             parts.append("<h2>Identified parameters</h2>")
-            parts.append(_table(rows, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"), ("unit", "unit", ""),
-                                       ("std_note", "note", ""), ("check", "check", "")]))
+            rows = [{**r, "equally_good": ", ".join(a["name"] for a in r.get("alternatives", [])) or "-"} for r in rows]
+            parts.append(_table(rows, [("name", "parameter", ""), ("value", "value", ".6g"), ("std", "standard deviation", ".3g"),
+                                       ("unit", "unit", ""), ("std_note", "note", ""),
+                                       ("equally_good", "equally good alternatives", ""), ("check", "check", "")]))
+            parts += [f"<p>{html.escape(line)}</p>" for line in _alternative_lines(data.selected)]
         parts.append("<h2>Correlation before updating</h2>" + _table(_pairs(data.before_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         parts.append("<h2>Correlation after updating</h2>" + _table(_pairs(data.after_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         for file, heading, caption in figs:

@@ -10,7 +10,7 @@ import numpy as np
 from ._arguments import count, fraction
 from ._checks import unit_slip_message
 from ._constants import EXTRA_MODES, MAC_THRESHOLD
-from ._correlation import comac, correlation_table, mac, pair_modes
+from ._correlation import FREQ_WINDOW, comac, correlation_table, mac, pair_modes
 from ._modal import Modes, modal_analysis
 from ._model import LoadedModel, sensor_rows
 from ._measured import MeasuredModes
@@ -25,7 +25,11 @@ class Correlation:
     `pairs` are the JSON-ready rows of `correlation_table` (1-based mode
     numbers, model modes counted among the elastic ones), `mac_matrix` is
     `(test, model)`, `unpaired_test` are 1-based test mode numbers left without
-    a partner, `comac` is per sensor over the pairs.
+    a partner, `comac` is per sensor over the pairs. Where the model has
+    clusters of repeated frequencies, its shapes there are the basis the
+    pairing turned to the test shapes (`Pairing.clusters`), in `mac_matrix`
+    and `comac` too; `out_of_window` are the 1-based test modes refused a
+    MAC partner for its frequency.
     """
 
     pairs: list[dict]
@@ -35,11 +39,13 @@ class Correlation:
     model_frequencies_hz: np.ndarray
     modes: Modes
     rows: np.ndarray
+    out_of_window: list[int] = dataclasses.field(default_factory=list)
 
     def to_json(self, sensors) -> dict:
         return {
             "pairs": self.pairs,
             "unpaired_test": self.unpaired_test,
+            "out_of_window_test": self.out_of_window,
             "mac_matrix": np.round(self.mac_matrix, 6).tolist(),
             "model_frequencies_hz": self.model_frequencies_hz.tolist(),
             "comac": [{"sensor": [int(n), d], "comac": float(c)} for (n, d), c in zip(sensors, self.comac)],
@@ -53,11 +59,14 @@ def correlate(
     *,
     n_model_modes: int | None = None,
     mac_threshold: float = DEFAULT_MAC_THRESHOLD,
+    freq_window: float | None = FREQ_WINDOW,
 ) -> Correlation:
     """Pair the model's elastic modes with the measured ones and compute the correlation.
 
-    By default the model gives `n_test + EXTRA_MODES` (6) elastic modes to pair
-    from (all when it has fewer), so that swapped and missing modes find their partner.
+    By default the model gives `n_test + EXTRA_MODES` (6) elastic modes to pair from (all when
+    it has fewer), so that swapped and missing modes find their partner. The
+    pairing rule (MAC within a relative frequency window `freq_window`, unless
+    the MAC is overwhelming; clusters rotated) is `pair_modes`'.
     """
     mac_threshold = fraction(mac_threshold, "mac_threshold")
     n_model_modes = None if n_model_modes is None else count(n_model_modes, "n_model_modes")
@@ -69,7 +78,10 @@ def correlate(
     slip = unit_slip_message(measured.frequencies_hz, f_model, measured.source)
     if slip:
         warnings.warn(slip, UserWarning, stacklevel=2)
-    pairing = pair_modes(measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold)
+    pairing = pair_modes(
+        measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold, freq_window=freq_window
+    )
+    phi_model = pairing.rotate(phi_model)
     pairs = correlation_table(measured.shapes, phi_model, measured.frequencies_hz, f_model, pairing)
     if pairing.n_pairs:
         c = np.asarray(comac(phi_model[:, pairing.model], measured.shapes[:, pairing.test]))
@@ -83,4 +95,5 @@ def correlate(
         model_frequencies_hz=f_model,
         modes=modes,
         rows=rows,
+        out_of_window=[int(t) + 1 for t in pairing.out_of_window],
     )
