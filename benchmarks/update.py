@@ -19,7 +19,6 @@ eigensolve. The check: the hidden member is the first one named, so that
 speed is never bought with a wrong answer.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/update.py --cases demo,1e3 --json out.json
-    OPENBLAS_NUM_THREADS=1 python benchmarks/update.py --cold   # without the persistent compilation cache
 
 Reports the peak resident memory of the child (`ru_maxrss`).
 """
@@ -195,15 +194,13 @@ STAGES = (("correlating the initial", "correlation"), ("localizing", "localizati
           ("correlating the updated", "correlation"), ("writing the report", "report"))
 
 
-def run_case(name: str, cold: bool) -> dict:
+def run_case(name: str) -> dict:
     folder = Path(tempfile.mkdtemp(prefix=f"jaxupdate-bench-{name}-"))
     model, measured, extra, hidden = write_case(name, folder)
     stats = folder / "stats.json"
     argv = ["update", str(model), str(measured), *extra, "--out", str(folder / "updated.toml"),
             "--json", str(folder / "update.json"), "--report", str(folder / "report")]
     env = dict(os.environ)
-    if cold:
-        env["JAXUPDATE_CACHE_DIR"] = ""
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, __file__, "--child", str(stats), *argv], stderr=subprocess.PIPE,
                             stdout=subprocess.DEVNULL, text=True, env=env)
@@ -230,7 +227,6 @@ def run_case(name: str, cold: bool) -> dict:
         "stages_s": split, "eigensolves": s["eigensolves"], "pinned_factorizations": s["pinned_factorizations"],
         "one_eigensolve_s": t_eig, "ratio_to_one_eigensolve": wall / t_eig, "peak_memory_mb": s["maxrss_mb"],
         "first_named": first, "hidden": hidden, "selected": [r["name"] for r in doc["selected"]],
-        "compilation_cache": not cold,
     }
     if hidden is not None:
         out["named_first"] = first == hidden
@@ -240,7 +236,6 @@ def run_case(name: str, cold: bool) -> dict:
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default="demo,1e3,1e4")
-    ap.add_argument("--cold", action="store_true", help="turn the persistent compilation cache off")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     from jaxupdate import enable_x64
@@ -248,7 +243,7 @@ def main(argv=None) -> list[dict]:
     enable_x64()
     results = []
     for name in args.cases.split(","):
-        r = run_case(name, args.cold)
+        r = run_case(name)
         results.append(r)
         st = r["stages_s"]
         print(f"{name}: {r['dof']} DOF, {r['candidates']} candidates: {r['wall_s']:.1f} s "

@@ -6,6 +6,7 @@ The library never changes JAX's configuration; enable float64 first:
 
 from importlib.metadata import PackageNotFoundError, version
 
+from ._affine import AbstractAffineModel as AbstractAffineModel
 from ._affine import AffineModel as AffineModel
 from ._affine import make_affine as make_affine
 from ._batch import batched_fit as batched_fit
@@ -13,6 +14,7 @@ from ._batch import batched_sensitivity as batched_sensitivity
 from ._config import check_x64 as check_x64
 from ._config import enable_x64 as enable_x64
 from ._correction import correct as correct
+from ._correction import fit_parameters as fit_parameters
 from ._correction import CorrectionResult as CorrectionResult
 from ._correlation import auto_mac as auto_mac
 from ._correlation import comac as comac
@@ -24,6 +26,7 @@ from ._correlation import pair_modes as pair_modes
 from ._correlation import Pairing as Pairing
 from ._correlation import shape_error_pct as shape_error_pct
 from ._correlation import shape_norm_error_pct as shape_norm_error_pct
+from ._distance import ModalProblem as ModalProblem
 from ._eigen import condensed_eigh as condensed_eigh
 from ._eigen import generalized_eigh as generalized_eigh
 from ._errors import InputError as InputError
@@ -59,6 +62,7 @@ from ._structure import frame_from_spec as frame_from_spec
 from ._study import Study as Study
 from ._study_run import study as study
 from ._study_run import StudyResult as StudyResult
+from ._tracked import tracked_modes as tracked_modes
 from ._update import update as update
 from ._update import UpdateResult as UpdateResult
 from ._workflow import correlate as correlate

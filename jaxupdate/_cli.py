@@ -507,11 +507,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from ._config import enable_compilation_cache, enable_x64
+    from ._config import enable_x64
     from ._progress import show_progress
 
     enable_x64()
-    enable_compilation_cache()
     _QUIET["on"] = args.quiet
     with warnings.catch_warnings(record=True) as caught, show_progress(not args.quiet):
         warnings.simplefilter("always")

@@ -103,9 +103,9 @@ MAX_STEPS = 100
 #: The step limit of a screening fit (a second compilation, shared by every
 #: screening fit): a candidate is scored by where a few damped steps take the
 #: chi-square, not by a converged fit (the chosen one gets that).
-SCREEN_STEPS = 10
+SCREEN_STEPS = 16
 #: The relative tolerance of a screening fit on `theta` and the chi-square.
-SCREEN_RTOL = 1e-3
+SCREEN_RTOL = 1e-6
 
 
 class _Slots:
