@@ -125,12 +125,14 @@ def storey_frame(bays: int, storeys: int, per_member: int, bay=6.0, height=3.5):
     ))
 
 
+#: `loss` of the hidden column's EI, the noise half-widths `eig_pct` (frequencies) and `shape_pct` (shapes),
+#: stated as they are. The 1e4 case's single column among 330 needs a larger loss and a better test to be
+#: detectable at all (with -0.35 and 0.2 % the nominal model's chi-square was 270 on 720 dof: nothing to find).
 CASES = {
     "demo": None,
-    "1e3": dict(bays=3, storeys=10, per=5, hidden="C1_2.EI", n_modes=8),
-    "1e4": dict(bays=10, storeys=30, per=6, hidden="C2_4.EI", n_modes=8),
+    "1e3": dict(bays=3, storeys=10, per=5, hidden="C1_2.EI", n_modes=8, loss=-0.35, f_pct=0.2, z_pct=2.0),
+    "1e4": dict(bays=10, storeys=30, per=6, hidden="C1_6.EI", n_modes=8, loss=-0.6, f_pct=0.02, z_pct=1.0),
 }
-LOSS = -0.35
 
 
 def write_case(name: str, folder: Path):
@@ -151,7 +153,7 @@ def write_case(name: str, folder: Path):
     spec = storey_frame(c["bays"], c["storeys"], c["per"])
     write_model_file(spec, model)
     truth = load_model(model, params=[c["hidden"]])
-    modes = modal_analysis(truth.affine, np.array([LOSS]), count=c["n_modes"])
+    modes = modal_analysis(truth.affine, np.array([c["loss"]]), count=c["n_modes"])
     # three translational accelerometers per floor (both horizontal ends and the middle, ux) plus uy at mid-beams
     height, bay = 3.5, 6.0
     xs = {node[1] for node in spec.nodes}
@@ -165,10 +167,11 @@ def write_case(name: str, folder: Path):
         sensors.append((at[(round(bay * (c["per"] // 2) / c["per"], 6), y)], "uy"))  # a node inside the first beam
     rows = [truth.affine.dof_index(f"{n}:{d}") for n, d in sensors]
     rng = np.random.default_rng(1)
-    f = modes.elastic_frequencies_hz * (1.0 + 0.002 * rng.uniform(-1, 1, modes.elastic_frequencies_hz.size))
-    z = modes.elastic_shapes[rows] * (1.0 + 0.02 * rng.uniform(-1, 1, (len(rows), f.size)))
-    write_modes_json(MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=0.2,
-                                   shape_pct=2.0), measured)
+    f = modes.elastic_frequencies_hz * (1.0 + c["f_pct"] / 100 * rng.uniform(-1, 1, modes.elastic_frequencies_hz.size))
+    z = modes.elastic_shapes[rows]
+    z = z + c["z_pct"] / 100 * np.max(np.abs(z), axis=0) * rng.uniform(-1, 1, z.shape)
+    write_modes_json(MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=c["f_pct"],
+                                   shape_pct=c["z_pct"]), measured)
     return model, measured, [], c["hidden"]
 
 

@@ -37,7 +37,7 @@ _STIFFNESS_KINDS = ("EA", "EI", "EIy", "EIz", "GJ", "A")
 
 def describe_parameter(row: dict) -> str:
     """One parameter's identified value in words, e.g. `bending stiffness of C1 31 % lower (+/- 2 %)`."""
-    name, value, std = row["name"], float(row["value"]), float(row.get("std", math.nan))
+    name, value, std = row["name"], _num(row.get("value")), _num(row.get("std"))
     parts = name.split(".")
     unit = row.get("unit", "")
     if parts[0] == "mass":
@@ -52,6 +52,11 @@ def describe_parameter(row: dict) -> str:
         pm = f" (+/- {100 * std:.1f} %)" if math.isfinite(std) else ""
         return f"{what} of {parts[0]} {100 * abs(value):.1f} % {sense}{pm}"
     return f"{name} = {value:.4g}" + _pm(std, unit)
+
+
+def _num(x) -> float:
+    """A float of a table value; `None` (not determined, with a note beside it) is NaN."""
+    return math.nan if x is None else float(x)
 
 
 def _pm(std: float, unit: str) -> str:
@@ -97,7 +102,7 @@ def implausible(rows: list[dict], refs: dict[str, float] | None = None) -> list[
     """
     out = []
     for r in rows:
-        name, value, std = r["name"], float(r["value"]), float(r.get("std", math.nan))
+        name, value, std = r["name"], _num(r.get("value")), _num(r.get("std"))
         parts = name.split(".")
         why = []
         relative = len(parts) == 2 and parts[0] not in ("mass",)

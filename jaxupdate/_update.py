@@ -84,9 +84,8 @@ class UpdateResult:
         return out
 
     def to_json(self, sensors) -> dict:
-        # an unknown standard deviation (a paired mode in a cluster at the
-        # solution) is written as null, not as NaN, which JSON does not have
-        sel = [{**r, "std": r["std"] if np.isfinite(r["std"]) else None} for r in self.selected()]
+        # a standard deviation that is not determined is already null with its note (`CorrectionResult.selected`)
+        sel = self.selected()
         out = {
             "selected": sel,
             "before": self.before.to_json(sensors),

@@ -140,8 +140,9 @@ def test_update_select_all_marks_undetermined_std_in_table_json_and_report(porta
         "--hold-out", "none", "--out", str(tmp_path / "u.toml"), "--json", str(tmp_path / "u.json"),
         "--report", str(tmp_path / "rep"),
     ])
-    out = capsys.readouterr().out
-    assert code == 0
+    captured = capsys.readouterr()
+    out = captured.out
+    assert code == 0, captured.err[-600:]
     assert NOT_DETERMINED in out and "cannot see" in out
     doc = json.loads((tmp_path / "u.json").read_text())
     c1 = {r["name"]: r for r in doc["selected"]}
