@@ -17,50 +17,29 @@ from pathlib import Path
 import numpy as np
 
 from ._constants import EXTRA_MODES, MAC_THRESHOLD
-from ._errors import InputError, NumericalError
+from ._arguments import count, fraction, open_fraction
+from ._errors import InputError, NumericalError, excerpt
 from ._output import fmt, json_safe
 from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
 from ._tables import table
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+def _option(parse, check, what: str):
+    """An argparse type: `parse` the text, then the library's own check (`_arguments`), one message."""
+
+    def convert(text: str):
+        try:
+            return check(parse(text), "option")
+        except ValueError:  # a parse error, or the check's InputError (a ValueError)
+            raise argparse.ArgumentTypeError(f"expected {what}, got {excerpt(text)}") from None
+
+    return convert
 
 
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
-    return value
-
-
-def _open_fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text[:60]!r}") from None
-    if not 0.0 < value < 1.0:  # NaN fails too
-        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text[:60]!r}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text[:60]!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text[:60]!r}")
-    return value
+_positive_int = _option(int, count, "a positive integer")
+_fraction = _option(float, fraction, "a number in [0, 1]")
+_open_fraction = _option(float, open_fraction, "a number strictly between 0 and 1")
+_seed = _option(int, lambda value, name: count(value, name, minimum=0), "an integer >= 0")
 
 
 def _write_json(path, data, inputs) -> None:
