@@ -90,9 +90,8 @@ def assign_slots(overlap: np.ndarray, use: np.ndarray) -> np.ndarray:
     if used.size:
         r, c = scipy.optimize.linear_sum_assignment(score[used], maximize=True)
         out[used[r]] = c
-    free = [j for j in range(n_win) if j not in set(out[out >= 0].tolist())]
     rest = np.flatnonzero(out < 0)
-    out[rest] = free[: rest.size]
+    out[rest] = np.setdiff1d(np.arange(n_win), out[out >= 0])[: rest.size]
     return out
 
 
@@ -100,19 +99,24 @@ def _overlap(phi_ref, mphi_w):
     return np.abs(np.asarray(phi_ref).T @ mphi_w)
 
 
-def _host_primal(problem, count, window, phi_ref, use):
+def _host_modes(problem, count, window, phi_ref, use):
+    """The known modes, `M phi` of the window modes, and the slots' assignment."""
     lam, phi, scale = problem.eigs(count)
-    phi_w = phi[:, window]
-    slots = assign_slots(_overlap(phi_ref, problem.mass_times(phi_w)), use)
-    return lam, phi, np.float64(scale), slots
+    mphi_w = problem.mass_times(phi[:, window])
+    slots = assign_slots(_overlap(phi_ref, mphi_w), use)
+    return lam, phi, np.float64(scale), slots, mphi_w
+
+
+def _host_primal(problem, count, window, phi_ref, use):
+    return _host_modes(problem, count, window, phi_ref, use)[:4]
 
 
 def _host_rule(problem, count, window, sensors, phi_ref, use):
-    lam, phi, scale, slots = _host_primal(problem, count, window, phi_ref, use)
+    lam, phi, scale, slots, mphi_w = _host_modes(problem, count, window, phi_ref, use)
     modes = window[slots]
     pm = phi[:, modes]
     pins = np.argmax(np.abs(pm), axis=0)
-    mphi = problem.mass_times(pm)
+    mphi = mphi_w[:, slots]  # M phi of the slots' modes: columns of the window's
     W = problem.solve_pinned(lam[modes], pins, _host.adjoint_rhs(mphi, sensors))
     return lam, phi, scale, slots, W, mphi
 
@@ -131,14 +135,14 @@ def _known_and_slots(model, p, phi_ref, use, window, solver, with_adjoint, senso
     win = np.asarray(window)
     if solver == "jax":
         lam_k, phi_k, scale = known_modes(model, p, window, "jax")
-        overlap = jnp.abs(phi_ref.T @ mass_times(model, p, phi_k[:, win]))
-        slots = _assign_callback(overlap, use)
+        mphi_w = mass_times(model, p, phi_k[:, win])
+        slots = _assign_callback(jnp.abs(phi_ref.T @ mphi_w), use)
         if not with_adjoint:
             return lam_k, phi_k, scale, slots, None
         modes = jnp.asarray(win)[slots]
         pm = phi_k[:, modes]
         pins = jnp.argmax(jnp.abs(pm), axis=0)
-        mphi = mass_times(model, p, pm)
+        mphi = mphi_w[:, slots]
         E = jnp.zeros((n, ns), p.dtype).at[jnp.asarray(sensors), jnp.arange(ns)].set(1.0)
         rhs = jnp.concatenate([jnp.broadcast_to(E, (n_slot, n, ns)), mphi.T[:, :, None]], axis=2)
         rhs = jnp.where((jnp.arange(n)[None, :] == pins[:, None])[:, :, None], 0.0, rhs)
