@@ -17,8 +17,33 @@ from ._errors import InputError, excerpt
 from ._units import MAX_COORDINATE_M, check_coordinate, check_density, check_modulus, unit_system
 
 
+class SpecTopology:
+    """Lookups every frame spec (2-D or 3-D) derives from its `nodes`, `elements`, `supports` and
+    its class's `dofs` (the DOF names per node)."""
+
+    @property
+    def node_index(self) -> dict[int, int]:
+        return {nid: k for k, (nid, *_rest) in enumerate(self.nodes)}
+
+    @property
+    def element_index(self) -> dict[int, int]:
+        return {eid: k for k, (eid, *_rest) in enumerate(self.elements)}
+
+    @property
+    def fixed(self) -> dict[int, set[str]]:
+        out: dict[int, set[str]] = {}
+        for node, dofs in self.supports:
+            out.setdefault(node, set()).update(dofs)
+        return out
+
+    def free_dofs(self) -> list[tuple[int, str]]:
+        """`(node id, dof)` of every unconstrained DOF, in global order."""
+        fixed = self.fixed
+        return [(nid, d) for nid, *_ in self.nodes for d in self.dofs if d not in fixed.get(nid, ())]
+
+
 @dataclasses.dataclass(frozen=True)
-class FrameSpec:
+class FrameSpec(SpecTopology):
     """A plane frame: nodes, elements, supports, springs, point masses, subdomains.
 
     Ids are positive integers chosen by the user; materials and sections are
@@ -42,25 +67,7 @@ class FrameSpec:
     units: str = "SI"
 
     # ---- derived views -------------------------------------------------
-    @property
-    def node_index(self) -> dict[int, int]:
-        return {nid: k for k, (nid, _, _) in enumerate(self.nodes)}
-
-    @property
-    def element_index(self) -> dict[int, int]:
-        return {eid: k for k, (eid, *_rest) in enumerate(self.elements)}
-
-    @property
-    def fixed(self) -> dict[int, set[str]]:
-        out: dict[int, set[str]] = {}
-        for node, dofs in self.supports:
-            out.setdefault(node, set()).update(dofs)
-        return out
-
-    def free_dofs(self) -> list[tuple[int, str]]:
-        """`(node id, dof)` of every unconstrained DOF, in global order."""
-        fixed = self.fixed
-        return [(nid, d) for nid, _, _ in self.nodes for d in FRAME2D_DOFS if d not in fixed.get(nid, ())]
+    dofs = FRAME2D_DOFS
 
     def replace(self, **changes) -> "FrameSpec":
         return dataclasses.replace(self, **changes)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ._dofs import FRAME3D_DOFS
 from ._errors import InputError
-from ._frame import MAX_COORDINATE, MIN_RELATIVE_LENGTH, _positive
+from ._frame import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, _positive
 
 BEAMS = ("euler-bernoulli", "timoshenko")
 #: Subdomain parameter kinds of a `frame3d` model, in the contract's order.
@@ -26,7 +26,7 @@ FRAME3D_KINDS = ("EA", "EIy", "EIz", "EI", "GJ", "rhoA", "A")
 
 
 @dataclasses.dataclass(frozen=True)
-class Frame3DSpec:
+class Frame3DSpec(SpecTopology):
     """A space frame.
 
     `nodes` are `(id, x, y, z)`, `elements` `(id, node_i, node_j, material,
@@ -55,26 +55,6 @@ class Frame3DSpec:
 
     kind = "frame3d"
     dofs = FRAME3D_DOFS
-
-    @property
-    def node_index(self) -> dict[int, int]:
-        return {nid: k for k, (nid, *_rest) in enumerate(self.nodes)}
-
-    @property
-    def element_index(self) -> dict[int, int]:
-        return {eid: k for k, (eid, *_rest) in enumerate(self.elements)}
-
-    @property
-    def fixed(self) -> dict[int, set[str]]:
-        out: dict[int, set[str]] = {}
-        for node, dofs in self.supports:
-            out.setdefault(node, set()).update(dofs)
-        return out
-
-    def free_dofs(self) -> list[tuple[int, str]]:
-        """`(node id, dof)` of every unconstrained DOF (dependent DOFs of rigid links included)."""
-        fixed = self.fixed
-        return [(nid, d) for nid, *_ in self.nodes for d in FRAME3D_DOFS if d not in fixed.get(nid, ())]
 
     def dependent_dofs(self) -> set[tuple[int, str]]:
         """The DOFs that rigid links make follow their master node."""
