@@ -25,7 +25,7 @@ demo: $(STAMP)
 	@echo "report: $(DEMO)/report/index.html (updated model: $(DEMO)/garteur_updated.toml)"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sensitivity.py
