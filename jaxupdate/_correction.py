@@ -152,7 +152,7 @@ def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS):
 def _fit_residual(theta, args):
     idx, codes, refs, p_base, dist_args = args
     p = p_base.at[idx].set(to_parameters(theta, codes, refs), mode="drop")
-    return whitened_distance(p, dist_args)
+    return whitened_distance(p, dist_args, active=idx)
 
 
 _fit_residual_jit = eqx.filter_jit(_fit_residual)

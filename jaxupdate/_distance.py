@@ -151,18 +151,19 @@ class DistanceArgs(eqx.Module):
     sensors: tuple[int, ...] = eqx.field(static=True)
 
 
-def _modes(p, args: DistanceArgs, rule: str):
+def _modes(p, args: DistanceArgs, rule: str, active=None):
     return tracked_modes(args.model, p, args.phi_ref, args.use, window=args.window, sensors=args.sensors,
-                         solver=MODE_SOLVER, rule=rule)
+                         solver=MODE_SOLVER, rule=rule, active=active)
 
 
-def whitened_distance(p, args: DistanceArgs, rule: str = "directional"):
+def whitened_distance(p, args: DistanceArgs, rule: str = "directional", active=None):
     """The weighted dimensionless distance `b(p)` (measured minus model), shape rows first.
 
     `rule`: the derivative rule of `tracked_modes` (`"directional"` for fits of
-    a few parameters, `"products"` for the full sensitivity matrix).
+    a few parameters, `"products"` for the full sensitivity matrix); `active`:
+    the fitted parameters' indices, outside which `p` has no tangent (`tracked_modes`).
     """
-    lam, z, _, _ = _modes(p, args, rule)
+    lam, z, _, _ = _modes(p, args, rule, active)
     used = args.use > 0
     zs = args.z_t * modal_scale_factor(z, args.z_t)[None, :]
     scale = jnp.max(jnp.abs(z), axis=0)

@@ -176,22 +176,38 @@ def _outputs(lam_k, phi_k, scale, slots, window, sensors, cluster_rtol):
 
 
 @eqx.filter_custom_jvp
-def _tracked(model, p, phi_ref, use, *, window, sensors, cluster_rtol, solver, rule):
+def _tracked(model, p, phi_ref, use, active, *, window, sensors, cluster_rtol, solver, rule):
     known = _known_and_slots(model, p, phi_ref, use, window, solver, with_adjoint=False)
     return _outputs(*known[:4], window, sensors, cluster_rtol)[0]
 
 
-def directional_rows(model, t, lam, phi, z, W, mphi):
+def _influence_entries(model, t, active):
+    """`(rows, cols, t K_j entries, t M_j entries)`, flat, of the parameters `active` (all when `None`).
+
+    `active` `(k,)` are parameter indices, an index `>= n_params` standing for
+    none (it gathers zero values): a fit's tangents are zero outside its own
+    parameters, so the segment sums run over their entries only, not over
+    every parameter's (the bundled frame: 9 instead of 173 parameters' entries).
+    """
+    if active is None:
+        return model.rows.ravel(), model.cols.ravel(), (t[:, None] * model.k_vals).ravel(), (t[:, None] * model.m_vals).ravel()
+
+    def take(a):
+        return a.at[active].get(mode="fill", fill_value=0)
+
+    ta = take(t)[:, None]
+    return take(model.rows).ravel(), take(model.cols).ravel(), (ta * take(model.k_vals)).ravel(), (ta * take(model.m_vals)).ravel()
+
+
+def directional_rows(model, t, lam, phi, z, W, mphi, active=None):
     """`(dlam, dz)` of the slots' modes along the parameter direction `t` (module notes; simple modes).
 
     `lam` `(slot,)`, `phi` `(dof, slot)`, `z` `(sensor, slot)`, `W` `(slot, dof, sensor + 1)`,
-    `mphi` `(dof, slot)`.
+    `mphi` `(dof, slot)`; `active`: as for `tracked_modes`.
     """
     n, ns = model.n_dof, z.shape[0]
-    rows, cols = model.rows.ravel(), model.cols.ravel()
+    rows, cols, kt, mt = _influence_entries(model, t, active)
     gathered = phi[cols]  # (entry, slot)
-    kt = (t[:, None] * model.k_vals).ravel()
-    mt = (t[:, None] * model.m_vals).ravel()
     ktphi = jax.ops.segment_sum(kt[:, None] * gathered, rows, num_segments=n)
     mtphi = jax.ops.segment_sum(mt[:, None] * gathered, rows, num_segments=n)
     qk = jnp.sum(phi * ktphi, axis=0)
@@ -214,19 +230,19 @@ def product_rows(model, lam, phi, z, W, mphi):
 
 @_tracked.def_jvp
 def _tracked_jvp(primals, tangents, *, window, sensors, cluster_rtol, solver, rule):
-    model, p, phi_ref, use = primals
-    t_model, t_p, t_ref, _ = tangents
+    model, p, phi_ref, use, active = primals
+    t_model, t_p, t_ref, _, _ = tangents
     if jax.tree_util.tree_leaves(t_model) or jax.tree_util.tree_leaves(t_ref):
         raise ValueError("tracked_modes differentiates with respect to the parameters p only")
     kw = dict(window=window, sensors=sensors, cluster_rtol=cluster_rtol, solver=solver, rule=rule)
     if t_p is None:
-        return _tracked(model, p, phi_ref, use, **kw), (None, None, None, None)
+        return _tracked(model, p, phi_ref, use, active, **kw), (None, None, None, None)
     lam_k, phi_k, scale, slots, (W, mphi) = _known_and_slots(model, p, phi_ref, use, window, solver, True, sensors)
     out, modes = _outputs(lam_k, phi_k, scale, slots, window, sensors, cluster_rtol)
     lam, z, _, flags = out
     phi = phi_k[:, modes]
     if rule == "directional":
-        dlam, dz = directional_rows(model, t_p, lam, phi, z, W, mphi)
+        dlam, dz = directional_rows(model, t_p, lam, phi, z, W, mphi, active)
     else:
         # Computed once for all parameters (they do not depend on the tangent), then contracted.
         dlam_all, dz_all = product_rows(model, lam, phi, z, W, mphi)
@@ -243,7 +259,8 @@ def _tracked_jvp(primals, tangents, *, window, sensors, cluster_rtol, solver, ru
 
 
 def tracked_modes(model, p, phi_ref, use, *, window: tuple[int, ...], sensors: tuple[int, ...],
-                  cluster_rtol: float = CLUSTER_RTOL, solver: str = "auto", rule: str = "directional"):
+                  cluster_rtol: float = CLUSTER_RTOL, solver: str = "auto", rule: str = "directional",
+                  active=None):
     r"""Eigenvalues and sensor rows of the window modes that track `phi_ref`, one per slot.
 
     **Arguments:**
@@ -258,6 +275,11 @@ def tracked_modes(model, p, phi_ref, use, *, window: tuple[int, ...], sensors: t
       products: for fits of a few parameters) or `"products"` (the products
       with every parameter formed once and contracted after: for the full
       sensitivity matrix). Both are exact; they differ in cost only.
+    - `active`: optional `(k,)` parameter indices (an index `>= n_params`
+      stands for none) outside which the caller promises every tangent of `p`
+      is zero, as in a fit of those parameters (`p = p_base.at[idx].set(...)`):
+      the directional rule then sums their influence entries only. A tangent
+      outside `active` gets a wrong derivative; leave it `None` otherwise.
 
     **Returns:** `(lam, z, slots, flags)`: `(slot,)` eigenvalues, `(sensor, slot)`
     sensor rows of the mass-normalized shapes, `(slot,)` window positions
@@ -271,5 +293,7 @@ def tracked_modes(model, p, phi_ref, use, *, window: tuple[int, ...], sensors: t
         raise ValueError(f"{phi_ref.shape[1]} slots cannot be tracked in a window of {len(window)} modes")
     if rule not in RULES:
         raise ValueError(f"rule must be one of {', '.join(RULES)}, got {rule!r}")
-    return _tracked(model, p, phi_ref, jnp.asarray(use), window=window, sensors=sensors,
+    if active is not None:
+        active = jnp.asarray(active, dtype=jnp.int32)
+    return _tracked(model, p, phi_ref, jnp.asarray(use), active, window=window, sensors=sensors,
                     cluster_rtol=float(cluster_rtol), solver=solver, rule=rule)

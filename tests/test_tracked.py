@@ -131,3 +131,27 @@ def test_slots_follow_their_modes_and_stay_one_to_one(setup):
     # NaN overlaps rank last
     out = assign_slots(np.array([[np.nan, 0.2], [0.3, 0.1]]), np.ones(2))
     assert out.tolist() == [1, 0]
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+def test_active_parameters_give_the_full_rule_on_their_tangents(setup, sparse):
+    # A fit's tangents live on its own parameters: with `active` the rule sums
+    # only their influence entries, and must give the reference derivative
+    # (jacfwd through eigh) in those directions; a padding index stands for none.
+    model, p, phi_ref, use = setup
+    m = sparse_from_dense(model) if sparse else model
+    idx = jnp.asarray([2, 7, 11, model.n_params, model.n_params], dtype=jnp.int32)
+    theta = jnp.asarray([0.01, -0.02, 0.03, 0.5, 0.5])
+
+    def fit_space(tracked):
+        return lambda th: tracked(p.at[idx].add(th, mode="drop"))
+
+    def ours(q):
+        lam, z, _, _ = tracked_modes(m, q, phi_ref, use, window=WINDOW, sensors=SENSORS, active=idx)
+        return lam, z
+
+    dlam, dz = jax.jit(jax.jacfwd(fit_space(ours)))(theta)
+    dlam_r, dz_r = jax.jacfwd(fit_space(lambda q: _eigh_reference(model, q, SLOT_MODES)))(theta)
+    np.testing.assert_allclose(dlam, dlam_r, atol=1e-9 * float(jnp.max(jnp.abs(dlam_r))))
+    np.testing.assert_allclose(dz, dz_r, atol=1e-9 * float(jnp.max(jnp.abs(dz_r))))
+    assert float(jnp.max(jnp.abs(dz[..., 3:]))) == 0.0  # the padding columns
