@@ -91,18 +91,20 @@ WORSE_RTOL = 1e-8
 
 #: The fitted vector is padded to a multiple of this many slots (unused slots
 #: scatter nowhere and have zero Jacobian columns), so that one compilation of
-#: the Levenberg-Marquardt solve serves every set of up to that many parameters.
-SLOTS = 8
+#: the Levenberg-Marquardt solve serves every set of up to that many
+#: parameters. The derivative rule sums only the fitted parameters' influence
+#: entries (`tracked_modes(active=...)`), so a padded slot costs little; 16
+#: covers the stepwise method's sets on the bundled frame (up to 9) in one size.
+SLOTS = 16
 
 
-#: The one static step limit of every Levenberg-Marquardt solve (screening
-#: fits, fits between steps, the final correction), so that one compilation of
-#: `optimistix.least_squares` per problem size serves them all; tolerances are
-#: traced arrays for the same reason.
+#: The default step limit of a Levenberg-Marquardt pass (fits between steps, the
+#: final correction). Step limits and tolerances are traced arrays: one
+#: compilation of the solve per problem size serves screening fits and full
+#: fits alike.
 MAX_STEPS = 100
-#: The step limit of a screening fit (a second compilation, shared by every
-#: screening fit): a candidate is scored by where a few damped steps take the
-#: chi-square, not by a converged fit (the chosen one gets that).
+#: The step limit of a screening fit: a candidate is scored by where a few
+#: damped steps take the chi-square, not by a converged fit (the chosen one gets that).
 SCREEN_STEPS = 16
 #: The relative tolerance of a screening fit on `theta` and the chi-square.
 SCREEN_RTOL = 1e-6
@@ -143,10 +145,64 @@ class _Slots:
         return p
 
 
-def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS):
+class _Pass(eqx.Module):
+    """The end of one Levenberg-Marquardt pass: `value`, optimistix's `result`, `num_steps`."""
+
+    value: jax.Array
+    result: optx.RESULTS
+    num_steps: jax.Array
+
+
+@eqx.filter_jit
+def _lm_loop(theta, args, rtol, atol, max_steps):
+    """`optimistix.LevenbergMarquardt` iterated as `optimistix.least_squares` does, with a traced step limit.
+
+    `least_squares` takes its step limit as a static Python integer, so each
+    limit is its own compilation of the whole solve (about 2.5 s on the bundled
+    frame); this loop drives the same solver through its public
+    `init`/`step`/`terminate`/`postprocess` interface in a `lax.while_loop`
+    whose condition reads `max_steps` as an array. The iterates, the
+    termination test and the result codes are those of `least_squares`
+    (`optimistix/_iterate.py`); no reverse-mode derivative of the solve is
+    needed here, so the plain `while_loop` suffices.
+    """
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+
+    def fn(y, a):
+        return _fit_residual(y, a), None
+
+    f_struct = jax.eval_shape(lambda y: fn(y, args)[0], theta)
+    tags = frozenset()
+    state0 = solver.init(fn, theta, args, {}, f_struct, None, tags)
+    dynamic0, static = eqx.partition(state0, eqx.is_array)
+
+    def verdict(y, state):
+        done, result = solver.terminate(fn, y, args, {}, state, tags)
+        return done, optx.RESULTS.where(jnp.all(jnp.isfinite(y)), result, optx.RESULTS.nonfinite)
+
+    def cond(carry):
+        _, steps, _, done, result = carry
+        return ~done & (result == optx.RESULTS.successful) & (steps < max_steps)
+
+    def body(carry):
+        y, steps, dynamic, _, _ = carry
+        state = eqx.combine(static, dynamic)
+        y_new, state_new, _ = solver.step(fn, y, args, {}, state, tags)
+        done, result = verdict(y, state_new)
+        return y_new, steps + 1, eqx.partition(state_new, eqx.is_array)[0], done, result
+
+    done0, result0 = verdict(theta, state0)
+    y, steps, dynamic, done, result = jax.lax.while_loop(cond, body, (theta, jnp.array(0), dynamic0, done0, result0))
+    result = optx.RESULTS.where((result == optx.RESULTS.successful) & ~done, optx.RESULTS.nonlinear_max_steps_reached,
+                                result)
+    y, _, _ = solver.postprocess(fn, y, None, args, {}, eqx.combine(static, dynamic), tags, result)
+    return _Pass(y, result, steps)
+
+
+def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS) -> _Pass:
     """One Levenberg-Marquardt solve from `theta` (optimistix; Marquardt 1963, More 1978)."""
-    solver = optx.LevenbergMarquardt(rtol=jnp.asarray(rtol, dtype=jnp.float64), atol=jnp.asarray(atol, dtype=jnp.float64))
-    return optx.least_squares(_fit_residual, solver, theta, args=args, max_steps=max_steps, throw=False)
+    f64 = jnp.float64
+    return _lm_loop(theta, args, jnp.asarray(rtol, f64), jnp.asarray(atol, f64), jnp.asarray(max_steps, jnp.int32))
 
 
 def _fit_residual(theta, args):
@@ -330,7 +386,7 @@ def fit_parameters(
     for outer in range(1, max_outer + 1):
         args = slots.args(problem.jax_args(pairs, p_ref))
         sol = _lm_pass(theta, args, rtol, atol, max_steps)
-        iterations += int(sol.stats["num_steps"])
+        iterations += int(sol.num_steps)
         ok = sol.result == optx.RESULTS.successful
         message = "successful" if ok else "not converged: " + " ".join(str(sol.result).split())[:160]
         if np.all(np.isfinite(np.asarray(sol.value))):
