@@ -214,11 +214,6 @@ def _fit_residual(theta, args):
 _fit_residual_jit = eqx.filter_jit(_fit_residual)
 
 
-@eqx.filter_jit
-def _fit_jacobian(theta, args):
-    return _fit_residual(theta, args), jax.jacfwd(_fit_residual)(theta, args)
-
-
 @dataclasses.dataclass(frozen=True)
 class CorrectionResult:
     """The identified values of a set of parameters.
@@ -409,11 +404,12 @@ def fit_parameters(
     if last_worse:
         converged = False
         message += " (kept the best state: the last pass, after the modes re-paired, ended worse than an earlier state)"
-    args = slots.args(problem.jax_args(pairs, p_now))
-    r, J = (np.asarray(a) for a in _fit_jacobian(theta, args))
-    J = J[:, :k]
+    # The residual's Jacobian in theta from the full sensitivity matrix (the
+    # program the localization compiles anyway): dr/dtheta = -S[:, idx] dp/dtheta.
+    r, S = problem.distance_and_sensitivity(p_now, pairs)
     th = np.asarray(theta)[:k]
     D = np.where(codes == PLAIN, 1.0, np.where(codes == RELATIVE, np.exp(th), refs * np.exp(th)))
+    J = -S[:, idx] * D[None, :]
     unc = parameter_uncertainty(J, D, names)
     if unc.rank is None:
         converged = False

@@ -164,6 +164,11 @@ def whitened_distance(p, args: DistanceArgs, rule: str = "directional", active=N
     the fitted parameters' indices, outside which `p` has no tangent (`tracked_modes`).
     """
     lam, z, _, _ = _modes(p, args, rule, active)
+    return distance_of_modes(lam, z, args)
+
+
+def distance_of_modes(lam, z, args: DistanceArgs):
+    """`b` from the slots' eigenvalues `lam` `(slot,)` and sensor rows `z` `(sensor, slot)`."""
     used = args.use > 0
     zs = args.z_t * modal_scale_factor(z, args.z_t)[None, :]
     scale = jnp.max(jnp.abs(z), axis=0)
@@ -174,10 +179,17 @@ def whitened_distance(p, args: DistanceArgs, rule: str = "directional", active=N
 
 
 @eqx.filter_jit
-def _distance_and_jacobian(p, args: DistanceArgs):
-    b = whitened_distance(p, args, "products")
-    J = jax.jacfwd(whitened_distance)(p, args, "products")
-    return b, J
+def _distance_by_chain(lam, z, dlam, dz, args: DistanceArgs):
+    """`b` and `db/dp` from the modes and their derivatives (`dlam` `(slot, param)`, `dz` `(sensor, slot, param)`).
+
+    The chain rule through `distance_of_modes`, a small program of its own:
+    the full sensitivity matrix and the paper's system then share one
+    compilation of the modal derivatives (`_raw_and_jacobian`).
+    """
+    def along(dl, dzz):
+        return jax.jvp(lambda l, zz: distance_of_modes(l, zz, args), (lam, z), (dl, dzz))[1]
+
+    return distance_of_modes(lam, z, args), jax.vmap(along, in_axes=(1, 2), out_axes=1)(dlam, dz)
 
 
 @eqx.filter_jit
@@ -378,7 +390,9 @@ class ModalProblem:
 
         Rows of unused test modes are zero (they keep the shapes fixed).
         """
-        b, J = _distance_and_jacobian(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p))
+        args = self.jax_args(pairs, p)
+        (lam, z), (dlam, dz) = _raw_and_jacobian(jnp.asarray(p, dtype=jnp.float64), args)
+        b, J = _distance_by_chain(lam, z, dlam, dz, args)
         return np.asarray(b), -np.asarray(J)
 
     def chi2(self, p, pairs, p_ref=None) -> float:

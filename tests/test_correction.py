@@ -2,6 +2,7 @@
 
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -9,7 +10,8 @@ import pytest
 from test_localization import multibay_frame, simulate
 
 from jaxupdate._correction import (
-    _fit_jacobian,
+    SLOTS,
+    _fit_residual,
     correct,
     fit_parameters,
     screening_fit,
@@ -76,7 +78,7 @@ def test_jacobian_matches_finite_differences(spec, model):
     names = ["C10.EI", "mass.20", "spring.2.rz"]
     idx = np.array([prob.names.index(n) for n in names])
     codes, refs = prob.transform_codes()[idx], prob.refs[idx]
-    pad = 8 - len(names)
+    pad = SLOTS - len(names)
     args = (
         jnp.asarray(np.concatenate([idx, np.full(pad, len(prob.names))])),
         jnp.asarray(np.concatenate([codes, np.zeros(pad, dtype=codes.dtype)])),
@@ -85,9 +87,12 @@ def test_jacobian_matches_finite_differences(spec, model):
         prob.jax_args(prob.nominal_pairs, np.zeros(len(prob.names))),
     )
     th = np.concatenate([to_theta(np.array([-0.1, 5.0, 1e5]), codes, refs), np.zeros(pad)])
-    r, J = (np.asarray(a) for a in _fit_jacobian(jnp.asarray(th), args))
+    # The fits' Jacobian: jacfwd through the residual (the active-parameter rule).
+    J = np.asarray(jax.jit(jax.jacfwd(_fit_residual))(jnp.asarray(th), args))
+    residual = jax.jit(_fit_residual)
+
     def res(t):
-        return np.asarray(_fit_jacobian(jnp.asarray(t), args)[0])
+        return np.asarray(residual(jnp.asarray(t), args))
 
     for k in range(len(names)):
         e = np.zeros_like(th)
@@ -99,6 +104,14 @@ def test_jacobian_matches_finite_differences(spec, model):
         fd = (8.0 * (res(th + e) - res(th - e)) - (res(th + 2 * e) - res(th - 2 * e))) / 12e-3
         np.testing.assert_allclose(J[:, k], fd, atol=2e-5 * np.abs(fd).max())
     assert np.all(J[:, len(names):] == 0.0)
+    # The covariance's Jacobian (fit_parameters): -S[:, idx] dp/dtheta from the full sensitivity matrix.
+    p = to_parameters(th[: len(names)], codes, refs, np)
+    full = np.zeros(len(prob.names))
+    full[idx] = p
+    b, S = prob.distance_and_sensitivity(full, prob.nominal_pairs)
+    np.testing.assert_allclose(b, res(th), atol=1e-10 * np.abs(b).max())
+    D = np.where(codes == RELATIVE, np.exp(th[: len(names)]), refs * np.exp(th[: len(names)]))
+    np.testing.assert_allclose(-S[:, idx] * D, J[:, : len(names)], atol=1e-8 * np.abs(J).max())
 
 
 # The covariance against the scatter over noise seeds: see
