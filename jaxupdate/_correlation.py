@@ -24,6 +24,7 @@ References:
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -47,9 +48,30 @@ __all__ = [
 ]
 
 
+def _traced(*arrays) -> bool:
+    return any(isinstance(a, jax.core.Tracer) for a in arrays)
+
+
+def _kernel(f):
+    """Run the kernel `f(*arrays, xp=...)` with `jax.numpy` inside a trace, with numpy otherwise.
+
+    Eager calls (the correlation tables, the pairing, the report) then compile
+    nothing: a jitted kernel compiled once per shape, which on a job's many
+    shapes cost about 3 s of the bundled frame's `update`.
+    """
+
+    @functools.wraps(f)
+    def run(*arrays):
+        if _traced(*arrays):
+            return f(*arrays, xp=jnp)
+        return f(*(np.asarray(a) for a in arrays), xp=np)
+
+    return run
+
+
 def _columns(phi, name: str):
     """`phi` as a 2-D `(sensor, mode)` array; a vector is one mode."""
-    phi = jnp.asarray(phi)
+    phi = phi if _traced(phi) else np.asarray(phi)
     if phi.ndim == 1:
         phi = phi[:, None]
     if phi.ndim != 2:
@@ -74,23 +96,23 @@ def _same_shape(a, x, name_a: str, name_x: str) -> None:
         )
 
 
-def _normalize_columns(phi):
+def _normalize_columns(phi, xp=jnp):
     # Every quantity here is invariant to the scale of a column; dividing by the
     # largest component first keeps products of tiny or huge shapes (unscaled
     # test data, mass-normalized shapes of a heavy model) away from under/overflow.
-    scale = jnp.max(jnp.abs(phi), axis=0)
-    safe = jnp.where(scale > 0, scale, 1.0)
+    scale = xp.max(xp.abs(phi), axis=0)
+    safe = xp.where(scale > 0, scale, 1.0)
     return phi / safe
 
 
-def _safe_divide(num, den):
+def _safe_divide(num, den, xp=jnp):
     """`num / den`, and 0 where `den` is 0 (so zero vectors give 0, not NaN, in value and gradient)."""
     ok = den > 0
-    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+    return xp.where(ok, num / xp.where(ok, den, 1.0), 0.0)
 
 
-def _colnorm2(phi):
-    return jnp.real(jnp.sum(jnp.conj(phi) * phi, axis=0))
+def _colnorm2(phi, xp=jnp):
+    return xp.real(xp.sum(xp.conj(phi) * phi, axis=0))
 
 
 def mac(phi_a, phi_x) -> Float[Array, "mode_a mode_x"]:
@@ -121,14 +143,12 @@ def mac(phi_a, phi_x) -> Float[Array, "mode_a mode_x"]:
     return out[0, 0] if vectors else out
 
 
-# The kernels are jitted so that eager calls compile once per shape rather than
-# once per primitive; inside a caller's `jit` they are simply inlined.
-@jax.jit
-def _mac(a, x):
-    a = _normalize_columns(a)
-    x = _normalize_columns(x)
-    cross = jnp.abs(jnp.conj(a).T @ x) ** 2
-    return _safe_divide(cross, _colnorm2(a)[:, None] * _colnorm2(x)[None, :])
+@_kernel
+def _mac(a, x, xp):
+    a = _normalize_columns(a, xp)
+    x = _normalize_columns(x, xp)
+    cross = xp.abs(xp.conj(a).T @ x) ** 2
+    return _safe_divide(cross, _colnorm2(a, xp)[:, None] * _colnorm2(x, xp)[None, :], xp)
 
 
 def auto_mac(phi) -> Float[Array, "mode mode"]:
@@ -174,13 +194,13 @@ def modal_scale_factor(phi_a, phi_x) -> Float[Array, " mode"]:
     return out[0] if vectors else out
 
 
-@jax.jit
-def _msf(a, x):
+@_kernel
+def _msf(a, x, xp):
     # Scale out x's size before the ratio (it cancels) to keep x^H x representable.
-    sx = jnp.max(jnp.abs(x), axis=0)
-    sx = jnp.where(sx > 0, sx, 1.0)
+    sx = xp.max(xp.abs(x), axis=0)
+    sx = xp.where(sx > 0, sx, 1.0)
     xn = x / sx
-    return _safe_divide(jnp.sum(jnp.conj(xn) * a, axis=0), _colnorm2(xn)) / sx
+    return _safe_divide(xp.sum(xp.conj(xn) * a, axis=0), _colnorm2(xn, xp), xp) / sx
 
 
 def comac(phi_a, phi_x) -> Float[Array, " sensor"]:
@@ -216,13 +236,13 @@ def comac(phi_a, phi_x) -> Float[Array, " sensor"]:
     return _comac(a, x)
 
 
-@jax.jit
-def _comac(a, x):
-    a = _normalize_columns(a)
+@_kernel
+def _comac(a, x, xp):
+    a = _normalize_columns(a, xp)
     x = x * _msf(a, x)[None, :]
-    num = jnp.sum(jnp.abs(a * x), axis=1) ** 2
-    den = jnp.sum(jnp.abs(a) ** 2, axis=1) * jnp.sum(jnp.abs(x) ** 2, axis=1)
-    return _safe_divide(num, den)
+    num = xp.sum(xp.abs(a * x), axis=1) ** 2
+    den = xp.sum(xp.abs(a) ** 2, axis=1) * xp.sum(xp.abs(x) ** 2, axis=1)
+    return _safe_divide(num, den, xp)
 
 
 def frequency_error_pct(f_test, f_model, *, absolute: bool = False):
@@ -244,10 +264,11 @@ def frequency_error_pct(f_test, f_model, *, absolute: bool = False):
 
     An array like the broadcast of the arguments.
     """
-    f_test = jnp.asarray(f_test)
-    f_model = jnp.asarray(f_model)
+    xp = jnp if _traced(f_test, f_model) else np
+    f_test = xp.asarray(f_test)
+    f_model = xp.asarray(f_model)
     err = (f_model - f_test) / f_test * 100.0
-    return jnp.abs(err) if absolute else err
+    return xp.abs(err) if absolute else err
 
 
 def _paired_columns(z_test, z_model):
@@ -257,19 +278,20 @@ def _paired_columns(z_test, z_model):
     return z_s, z_m
 
 
-def _norm(z):
+def _norm(z, xp=jnp):
     # sqrt with a zero-safe derivative (the gradient of sqrt at 0 is inf).
-    n2 = _colnorm2(z)
+    n2 = _colnorm2(z, xp)
     ok = n2 > 0
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, n2, 1.0)), 0.0)
+    return xp.where(ok, xp.sqrt(xp.where(ok, n2, 1.0)), 0.0)
 
 
-@jax.jit
-def _shape_errors(z_s, z_m):
+@_kernel
+def _shape_errors(z_s, z_m, xp):
     """(Err_ev, Errn_ev) in percent, the test shape `z_s` first scaled to `z_m` by the MSF."""
     z_s = z_s * _msf(z_m, z_s)[None, :]
-    n_s = _norm(z_s)
-    return _safe_divide(_norm(z_s - z_m), n_s) * 100.0, _safe_divide(n_s - _norm(z_m), n_s) * 100.0
+    n_s = _norm(z_s, xp)
+    return (_safe_divide(_norm(z_s - z_m, xp), n_s, xp) * 100.0,
+            _safe_divide(n_s - _norm(z_m, xp), n_s, xp) * 100.0)
 
 
 def shape_error_pct(z_test, z_model) -> Float[Array, " mode"]:
