@@ -146,15 +146,34 @@ class _Slots:
 
 
 class _Pass(eqx.Module):
-    """The end of one Levenberg-Marquardt pass: `value`, optimistix's `result`, `num_steps`."""
+    """The end of one Levenberg-Marquardt pass: `value`, optimistix's `result`, `num_steps`, and the
+    solver's array state (`state`), from which `_lm_pass(..., resume=)` continues the same iteration."""
 
     value: jax.Array
     result: optx.RESULTS
     num_steps: jax.Array
+    state: object
+
+
+def _lm_parts(theta, args, rtol, atol):
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+
+    def fn(y, a):
+        return _fit_residual(y, a), None
+
+    f_struct = jax.eval_shape(lambda y: fn(y, args)[0], theta)
+    state0 = solver.init(fn, theta, args, {}, f_struct, None, frozenset())
+    return solver, fn, state0
 
 
 @eqx.filter_jit
-def _lm_loop(theta, args, rtol, atol, max_steps):
+def _lm_start(theta, args, rtol, atol):
+    """The solver's initial array state (`init` evaluates nothing: a trivial program)."""
+    return eqx.partition(_lm_parts(theta, args, rtol, atol)[2], eqx.is_array)[0]
+
+
+@eqx.filter_jit
+def _lm_loop(theta, dynamic, args, rtol, atol, max_steps):
     """`optimistix.LevenbergMarquardt` iterated as `optimistix.least_squares` does, with a traced step limit.
 
     `least_squares` takes its step limit as a static Python integer, so each
@@ -164,17 +183,14 @@ def _lm_loop(theta, args, rtol, atol, max_steps):
     whose condition reads `max_steps` as an array. The iterates, the
     termination test and the result codes are those of `least_squares`
     (`optimistix/_iterate.py`); no reverse-mode derivative of the solve is
-    needed here, so the plain `while_loop` suffices.
+    needed here, so the plain `while_loop` suffices. `dynamic` is the
+    solver's array state to start from (`_lm_start`, or a previous pass's
+    `state`: its damping and trust region carry on, which a restart from the
+    same point would reset).
     """
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-
-    def fn(y, a):
-        return _fit_residual(y, a), None
-
-    f_struct = jax.eval_shape(lambda y: fn(y, args)[0], theta)
+    solver, fn, state0 = _lm_parts(theta, args, rtol, atol)
+    static = eqx.partition(state0, eqx.is_array)[1]
     tags = frozenset()
-    state0 = solver.init(fn, theta, args, {}, f_struct, None, tags)
-    dynamic0, static = eqx.partition(state0, eqx.is_array)
 
     def verdict(y, state):
         done, result = solver.terminate(fn, y, args, {}, state, tags)
@@ -185,24 +201,26 @@ def _lm_loop(theta, args, rtol, atol, max_steps):
         return ~done & (result == optx.RESULTS.successful) & (steps < max_steps)
 
     def body(carry):
-        y, steps, dynamic, _, _ = carry
-        state = eqx.combine(static, dynamic)
-        y_new, state_new, _ = solver.step(fn, y, args, {}, state, tags)
+        y, steps, dyn, _, _ = carry
+        y_new, state_new, _ = solver.step(fn, y, args, {}, eqx.combine(static, dyn), tags)
         done, result = verdict(y, state_new)
         return y_new, steps + 1, eqx.partition(state_new, eqx.is_array)[0], done, result
 
-    done0, result0 = verdict(theta, state0)
-    y, steps, dynamic, done, result = jax.lax.while_loop(cond, body, (theta, jnp.array(0), dynamic0, done0, result0))
+    done0, result0 = verdict(theta, eqx.combine(static, dynamic))
+    y, steps, dynamic, done, result = jax.lax.while_loop(cond, body, (theta, jnp.array(0), dynamic, done0, result0))
     result = optx.RESULTS.where((result == optx.RESULTS.successful) & ~done, optx.RESULTS.nonlinear_max_steps_reached,
                                 result)
     y, _, _ = solver.postprocess(fn, y, None, args, {}, eqx.combine(static, dynamic), tags, result)
-    return _Pass(y, result, steps)
+    return _Pass(y, result, steps, dynamic)
 
 
-def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS) -> _Pass:
-    """One Levenberg-Marquardt solve from `theta` (optimistix; Marquardt 1963, More 1978)."""
+def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS, resume: _Pass | None = None) -> _Pass:
+    """One Levenberg-Marquardt solve from `theta` (optimistix; Marquardt 1963, More 1978), or the
+    continuation of the pass `resume` (then `theta` is its `value`)."""
     f64 = jnp.float64
-    return _lm_loop(theta, args, jnp.asarray(rtol, f64), jnp.asarray(atol, f64), jnp.asarray(max_steps, jnp.int32))
+    rtol, atol = jnp.asarray(rtol, f64), jnp.asarray(atol, f64)
+    dynamic = _lm_start(theta, args, rtol, atol) if resume is None else resume.state
+    return _lm_loop(theta, dynamic, args, rtol, atol, jnp.asarray(max_steps, jnp.int32))
 
 
 def _fit_residual(theta, args):
@@ -438,6 +456,18 @@ def fit_parameters(
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class Screening:
+    """A screening fit's end: `chi2` reached, full parameter vector `p`, and what `screening_fit(resume=)`
+    needs to continue the same Levenberg-Marquardt iteration (`converged`: it terminated)."""
+
+    chi2: float
+    p: np.ndarray
+    converged: bool
+    lm: _Pass
+    start: tuple[float, jax.Array]
+
+
 def screening_fit(
     problem: ModalProblem,
     names: Sequence[str],
@@ -448,7 +478,8 @@ def screening_fit(
     bounds: bool = True,
     rtol: float = SCREEN_RTOL,
     max_steps: int = SCREEN_STEPS,
-) -> tuple[float, np.ndarray]:
+    resume: Screening | None = None,
+) -> Screening:
     """A quick fit for scoring candidates: one Levenberg-Marquardt solve, no re-pairing.
 
     The same optimistix solve as each pass of `fit_parameters` (same residual,
@@ -457,20 +488,27 @@ def screening_fit(
     the covariance. Used by the stepwise localization to compare candidates by
     a nonlinear fit; the chosen set is then fitted by `fit_parameters`. A
     solve that ends worse than its start (or not finite) returns the start.
+    `resume`: a previous `Screening` of the same parameters, `p_base` and
+    `pairs`, continued for `max_steps` more steps (`start` is then ignored).
 
-    **Returns:** `(chi2, p)`: the chi-square reached and the full parameter vector.
+    **Returns:** a `Screening`.
     """
     slots = _Slots(problem, tuple(names), bounds, p_base)
     args = slots.args(problem.jax_args(pairs, slots.p_base))
-    theta0 = slots.theta(np.asarray(start, dtype=np.float64))
-    chi0 = float(np.sum(np.asarray(_fit_residual_jit(theta0, args)) ** 2))
-    sol = _lm_pass(theta0, args, rtol, rtol, max_steps)
+    if resume is None:
+        theta0 = slots.theta(np.asarray(start, dtype=np.float64))
+        chi0 = float(np.sum(np.asarray(_fit_residual_jit(theta0, args)) ** 2))
+        sol = _lm_pass(theta0, args, rtol, rtol, max_steps)
+    else:
+        chi0, theta0 = resume.start
+        sol = _lm_pass(resume.lm.value, args, rtol, rtol, max_steps, resume=resume.lm)
     theta = sol.value
     chi = float(np.sum(np.asarray(_fit_residual_jit(theta, args)) ** 2)) if np.all(np.isfinite(theta)) else np.inf
     if not (np.isfinite(chi) and chi <= chi0):
         theta, chi = theta0, chi0  # never worse than the start
     report_fit("screening", slots.k)
-    return chi, slots.p(theta)
+    converged = bool(sol.result == optx.RESULTS.successful)
+    return Screening(chi, slots.p(theta), converged, sol, (chi0, theta0))
 
 
 def correct(

@@ -13,7 +13,8 @@ nonlinearly, modes re-paired):
 2. *refit* (`_refit_shortlist`): the best `shortlist` candidates, and the best
    `per_family` of each family (subdomain parameters, point masses, springs,
    so that a saturating extension is not lost to its linear score), are
-   refitted nonlinearly with the selected set (`screening_fit`); the one with
+   refitted nonlinearly with the selected set (`screening_fit`, in two stages:
+   `SCREEN_FIRST`); the one with
    the smallest chi-square is fitted properly (`fit_parameters`);
 3. *test* (`_test_step`): the pick is kept when its improvement is
    significant (below); else the rule fires;
@@ -65,7 +66,7 @@ import dataclasses
 import numpy as np
 import scipy.stats
 
-from ._correction import CorrectionResult, fit_parameters, screening_fit
+from ._correction import SCREEN_STEPS, CorrectionResult, Screening, fit_parameters, screening_fit
 from ._distance import ModalProblem
 
 #: Tolerances of the fits between steps (the final fit uses
@@ -73,6 +74,17 @@ from ._distance import ModalProblem
 #: their standard deviations, and the chi-square they reach agrees to about
 #: 1e-8 relative while the Levenberg-Marquardt tail takes a third of the steps.
 STEP_FIT = {"rtol": 1e-5, "atol": 1e-5}
+#: The shortlist's screening fits run in two stages: every candidate takes
+#: `SCREEN_FIRST` Levenberg-Marquardt steps, and the contenders (a chi-square
+#: within `SCREEN_MARGIN` of the best, relative, or within twice the chi2(1)
+#: quantile) continue from there to the full `SCREEN_STEPS`. The candidates
+#: far behind after a few steps are not worth the rest (the bundled frame:
+#: the order of the leaders at 4, 6, 8, 11 and 16 steps was the same at every
+#: step), while a slow one near the lead can still overtake it (the symmetric
+#: cross of tests/test_stepwise.py: the true arm trails by 2 % after 8 steps
+#: and leads by 9 % after 16).
+SCREEN_FIRST = 8
+SCREEN_MARGIN = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,9 +213,9 @@ class _Setup:
         return fit_parameters(self.problem, [self.names[i] for i in idx], start=start, p_base=p_base, pairs=pairs,
                               bounds=self.bounds, **kw)
 
-    def screen(self, idx, start, p_base, pairs) -> tuple[float, np.ndarray]:
+    def screen(self, idx, start, p_base, pairs, max_steps: int = SCREEN_STEPS, resume=None) -> Screening:
         return screening_fit(self.problem, [self.names[i] for i in idx], start=start, p_base=p_base, pairs=pairs,
-                             bounds=self.bounds)
+                             bounds=self.bounds, max_steps=max_steps, resume=resume)
 
 
 def _families(kinds) -> np.ndarray:
@@ -330,6 +342,25 @@ def _linear_scores(setup: _Setup, state: _State):
     return order, score, dp_lin, b, warns
 
 
+def _screen_in_stages(setup: _Setup, jobs: dict, pairs) -> dict:
+    """Screening fits of `jobs` (`key -> (indices, start, p_base)`) in the two stages of `SCREEN_FIRST`.
+
+    Every job takes `SCREEN_FIRST` steps; those that did not terminate and
+    are within the margin of the lowest chi-square continue the same
+    iteration for the rest of `SCREEN_STEPS`. **Returns:** `key -> Screening`.
+    """
+    fits = {key: setup.screen(idx, start, p_base, pairs, max_steps=SCREEN_FIRST) for key, (idx, start, p_base) in jobs.items()}
+    lead = min((f.chi2 for f in fits.values() if np.isfinite(f.chi2)), default=np.inf)
+    if not np.isfinite(lead):
+        return fits
+    margin = max(SCREEN_MARGIN * lead, 2.0 * float(scipy.stats.chi2.ppf(1.0 - setup.alpha, 1)))
+    for key, f in fits.items():
+        if not f.converged and f.chi2 - lead <= margin:
+            idx, _, p_base = jobs[key]
+            fits[key] = setup.screen(idx, None, p_base, pairs, max_steps=SCREEN_STEPS - SCREEN_FIRST, resume=f)
+    return fits
+
+
 def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_cluster: bool = False):
     """Step 2: refit the shortlist; `(tried, best)` with `best = (j, chi2, start)` or `None`.
 
@@ -342,7 +373,7 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_clus
     short = order[: setup.shortlist]
     for f in np.unique(fam):
         short += [j for j in order if fam[j] == f and j not in short][: setup.per_family]
-    tried, best = [], None
+    jobs = {}
     for j in short:
         trial = state.selected + [j]
         start = state.p[trial].copy()
@@ -354,10 +385,13 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_clus
             start[-1] = state.p[j] + dp_lin[j]
         elif at_cluster:
             start[-1] = state.p[j] + float(np.clip(dp_lin[j], -0.5, 0.5))
-        chi_j, p_j = setup.screen(trial, start, state.p, state.pairs)
-        tried.append(Trial(setup.names[j], float(score[j]), float(dp_lin[j]), float(chi_j)))
-        if np.isfinite(chi_j) and (best is None or chi_j < best[1]):
-            best = (j, chi_j, p_j[trial])
+        jobs[j] = (trial, start, state.p)
+    fits = _screen_in_stages(setup, jobs, state.pairs)
+    tried, best = [], None
+    for j, f in fits.items():
+        tried.append(Trial(setup.names[j], float(score[j]), float(dp_lin[j]), float(f.chi2)))
+        if np.isfinite(f.chi2) and (best is None or f.chi2 < best[1]):
+            best = (j, f.chi2, f.p[state.selected + [j]])
     return tuple(tried), best
 
 
@@ -387,13 +421,13 @@ def _backward(setup: _Setup, state: _State, max_removals: int) -> list[Step]:
     keep = float(scipy.stats.chi2.ppf(1.0 - setup.alpha, 1))
     steps: list[Step] = []
     while len(state.selected) > 1 and len(steps) < max_removals:
-        costs = []
+        jobs = {}
         for i in state.selected[:-1]:
             rest = [s for s in state.selected if s != i]
             p_rest = state.p.copy()
             p_rest[i] = 0.0
-            chi_r, _ = setup.screen(rest, state.p[rest], p_rest, state.pairs)
-            costs.append((chi_r - state.chi2, i))
+            jobs[i] = (rest, state.p[rest], p_rest)
+        costs = [(f.chi2 - state.chi2, i) for i, f in _screen_in_stages(setup, jobs, state.pairs).items()]
         cost, i = min(costs)
         if cost >= keep:
             break
@@ -426,7 +460,8 @@ def _alternatives(setup: _Setup, state: _State, steps) -> tuple[tuple[Alternativ
             start = p_base[trial].copy()
             if setup.problem.kinds[j] in ("mass", "spring"):
                 start[trial.index(j)] = max(t.linear_step, 0.0)
-            chi_j, p_j = setup.screen(trial, start, p_base, state.pairs)
+            screened = setup.screen(trial, start, p_base, state.pairs)
+            chi_j, p_j = screened.chi2, screened.p
             if np.isfinite(chi_j) and chi_j - state.chi2 <= limit:
                 found.append(Alternative(t.name, float(chi_j - state.chi2), float(p_j[j])))
         out.append(tuple(sorted(found, key=lambda a: a.chi2_increase)))

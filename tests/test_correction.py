@@ -124,10 +124,26 @@ def test_screening_fit_agrees_with_the_full_fit(spec, model):
     measured = simulate(spec, {"mass.20": 30.0}, 2)
     prob = ModalProblem(model.affine, measured)
     p0 = np.zeros(len(prob.names))
-    chi_s, p_s = screening_fit(prob, ["mass.20"], start=np.array([20.0]), p_base=p0, pairs=prob.nominal_pairs)
+    screened = screening_fit(prob, ["mass.20"], start=np.array([20.0]), p_base=p0, pairs=prob.nominal_pairs)
     full = fit_parameters(prob, ["mass.20"], start=np.array([20.0]))
-    assert chi_s == pytest.approx(full.chi2, rel=1e-3)
-    assert p_s[prob.names.index("mass.20")] == pytest.approx(full.values[0], rel=1e-2)
+    assert screened.chi2 == pytest.approx(full.chi2, rel=1e-3)
+    assert screened.p[prob.names.index("mass.20")] == pytest.approx(full.values[0], rel=1e-2)
+
+
+def test_a_resumed_screening_continues_the_same_iteration(spec, model):
+    # Two stages of 3 steps (the second resuming the first's solver state:
+    # damping and trust region) must retrace one pass of 6 steps exactly; a
+    # plain restart from the first stage's point would reset the damping.
+    measured = simulate(spec, {"C10.EI": -0.4, "F1.rhoA": 0.2}, 3)
+    prob = ModalProblem(model.affine, measured)
+    p0 = np.zeros(len(prob.names))
+    kw = dict(start=np.zeros(2), p_base=p0, pairs=prob.nominal_pairs, rtol=1e-12)
+    one = screening_fit(prob, ["C10.EI", "F1.rhoA"], max_steps=6, **kw)
+    first = screening_fit(prob, ["C10.EI", "F1.rhoA"], max_steps=3, **kw)
+    two = screening_fit(prob, ["C10.EI", "F1.rhoA"], max_steps=3, resume=first, **kw)
+    assert int(first.lm.num_steps) == 3 and not first.converged
+    np.testing.assert_allclose(two.p, one.p, rtol=1e-12, atol=1e-14)
+    assert two.chi2 == pytest.approx(one.chi2, rel=1e-12)
 
 
 def test_a_start_that_reorders_modes_tracks_them_from_the_base(spec, model):
