@@ -47,11 +47,10 @@ EIG_PCT, SHAPE_PCT = 1.0, 10.0
 
 
 def _case():
-    from jaxupdate._frame import FrameSpec, validate
-    from jaxupdate._structure import frame_affine_model
+    from jaxupdate import FrameSpec, frame_affine_model, validate_frame
 
     n_el = 6
-    spec = validate(FrameSpec(
+    spec = validate_frame(FrameSpec(
         name="cantilever", mass="consistent",
         materials={"steel": {"E": 2.1e11, "rho": 7850.0}}, sections={"bar": {"A": 6.0e-3, "I": 7.56e-6}},
         nodes=tuple((k + 1, 2.0 * k / n_el, 0.0) for k in range(n_el + 1)),
@@ -73,10 +72,7 @@ def _gaussian_noise(frequencies_hz, shapes, eig_pct, shape_pct, rng):
 
 def coverage(n_seeds: int = 200, first_seed: int = 0, level: float = 0.95, noise: str = "gaussian") -> dict:
     """Fit `TRUTH`'s parameters for `n_seeds` noise seeds; the fraction of intervals holding the truth."""
-    from jaxupdate import MeasuredModes
-    from jaxupdate._correction import fit_parameters
-    from jaxupdate._distance import ModalProblem
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate import fit_parameters, MeasuredModes, ModalProblem, modal_analysis
     from jaxupdate.examples.garteur import add_noise
 
     spec, model = _case()
@@ -122,7 +118,7 @@ def main(argv=None) -> int:
     parser.add_argument("--noise", choices=["gaussian", "uniform"], default="gaussian")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
-    from jaxupdate._config import enable_x64
+    from jaxupdate import enable_x64
 
     enable_x64()
     out = coverage(args.seeds, noise=args.noise)

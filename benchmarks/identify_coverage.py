@@ -24,8 +24,7 @@ import time
 
 import numpy as np
 
-from jaxupdate._frf_data import MeasuredFRF
-from jaxupdate._identify import HALF_WIDTH_SIGMAS, INTERVAL_COVERAGE, identify
+from jaxupdate import HALF_WIDTH_SIGMAS, identify, INTERVAL_COVERAGE, MeasuredFRF
 
 
 def run(seeds: int, noise: float, multiplicative: bool = False, coherence: bool = False) -> dict:

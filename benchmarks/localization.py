@@ -104,10 +104,7 @@ def _selection_counts(selected, truth_sd, truth_p):
 def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dict:
     """Every method on one seed (see the module notes)."""
     _setup()
-    from jaxupdate._correction import correct
-    from jaxupdate._localization import localize
-    from jaxupdate._update import default_hold_out
-    from jaxupdate._workflow import correlate
+    from jaxupdate import correct, correlate, default_hold_out, localize
     from jaxupdate.examples.garteur import (
         garteur_measured,
         garteur_model,
@@ -190,7 +187,7 @@ def _detectable_counts(loc, rule_sel, truth_sd, detectable) -> dict:
 
 def oracle(model, data, meas, pert, used, held) -> dict:
     """`garteur_oracle` (the truly perturbed parameters fitted; per-subdomain detectability) and its update."""
-    from jaxupdate._workflow import correlate
+    from jaxupdate import correlate
     from jaxupdate.examples.garteur import garteur_oracle
 
     t0 = time.perf_counter()
@@ -396,7 +393,7 @@ def main(argv=None) -> int:
         # per worker in flight so that --budget-s can stop starting new ones.
         from distributed import Client, as_completed
 
-        from jaxupdate._study_run import local_cluster
+        from jaxupdate import local_cluster
 
         cluster = None if args.scheduler else local_cluster(args.workers)
         client = Client(args.scheduler or cluster)

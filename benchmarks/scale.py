@@ -42,7 +42,7 @@ SIZES = {"1e3": (5, 11, 4), "1e4": (16, 34, 4), "1e5": (52, 106, 4)}  # bays, st
 
 def storey_frame(bays: int, storeys: int, per_member: int, n_groups: int = 200, bay=6.0, height=3.5):
     """A `FrameSpec` of a meshed multi-storey frame and its `n_groups` subdomains."""
-    from jaxupdate._frame import FrameSpec
+    from jaxupdate import FrameSpec
 
     nodes, elements, ids = [], [], {}
 
@@ -93,8 +93,7 @@ def child(size: str, n_modes: int, n_sensors: int, repeats: int) -> dict:
     import numpy as np
     import scipy.sparse.linalg
 
-    from jaxupdate._sensitivity import sensitivity_array
-    from jaxupdate._sparse import sparse_frame_affine_model
+    from jaxupdate import sensitivity_array, sparse_frame_affine_model
 
     t0 = time.perf_counter()
     spec = storey_frame(*SIZES[size])

@@ -45,8 +45,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from jaxupdate._host import sign_normalize  # noqa: E402
-from jaxupdate._sensitivity import sensitivity_array, sensor_indices  # noqa: E402
+from jaxupdate import sensitivity_array, sensor_indices, sign_normalize  # noqa: E402
 from jaxupdate.examples.garteur import garteur_model, garteur_sensors  # noqa: E402
 
 
@@ -87,7 +86,7 @@ def main(argv=None) -> dict:
     if args.frame:
         from scale import storey_frame
 
-        from jaxupdate._structure import frame_affine_model
+        from jaxupdate import frame_affine_model
 
         bays, storeys, per = (int(x) for x in args.frame.lower().split("x"))
         model = frame_affine_model(storey_frame(bays, storeys, per, n_groups=33), kinds=("A", "EI"))

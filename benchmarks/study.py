@@ -78,9 +78,8 @@ def main(argv=None) -> int:
 
     from distributed import Client, as_completed
 
-    from jaxupdate import study
-    from jaxupdate._study_run import local_cluster
-    from jaxupdate.io._study_file import read_study
+    from jaxupdate import local_cluster, study
+    from jaxupdate.io import read_study
 
     tmp = Path(tempfile.mkdtemp(prefix="jaxupdate-study-bench-"))
     spec = tmp / "study.toml"

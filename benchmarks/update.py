@@ -54,8 +54,9 @@ def child(stats_path: str, argv: list[str]) -> int:
             compile_s[0] += duration
 
     jax.monitoring.register_event_duration_secs_listener(on_duration)
+    # Instrumentation, not use: the counts wrap the host solvers' private classes.
     from jaxupdate import _host, _sparse
-    from jaxupdate._cli import main
+    from jaxupdate.cli import main
 
     counts = {"eigensolves": 0, "pinned_factorizations": 0}
 
@@ -88,7 +89,7 @@ def child(stats_path: str, argv: list[str]) -> int:
 
 def storey_frame(bays: int, storeys: int, per_member: int, bay=6.0, height=3.5):
     """A meshed plane storey frame; each column and beam is one subdomain (`C<s>_<c>`, `B<s>_<b>`)."""
-    from jaxupdate._frame import FrameSpec, validate
+    from jaxupdate import FrameSpec, validate_frame
 
     nodes, elements, ids, subdomains = [], [], {}, {}
 
@@ -116,7 +117,7 @@ def storey_frame(bays: int, storeys: int, per_member: int, bay=6.0, height=3.5):
         for b in range(bays):
             member(f"B{s + 1}_{b + 1}", (b * bay, (s + 1) * height), ((b + 1) * bay, (s + 1) * height), "beam")
     base = [ids[(round(c * bay, 9), 0.0)] for c in range(bays + 1)]
-    return validate(FrameSpec(
+    return validate_frame(FrameSpec(
         name=f"storey frame {bays}x{storeys}", mass="consistent",
         materials={"steel": {"E": 2.1e11, "rho": 7850.0}},
         sections={"column": {"A": 1.2e-2, "I": 2.5e-4}, "beam": {"A": 8e-3, "I": 1.5e-4}},
@@ -139,8 +140,7 @@ def write_case(name: str, folder: Path):
     """Model and measured files of a case; returns `(model, measured, extra CLI args, hidden parameter)`."""
     import numpy as np
 
-    from jaxupdate import MeasuredModes
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate import MeasuredModes, modal_analysis
     from jaxupdate.examples import garteur_measured, garteur_nominal
     from jaxupdate.io import load_model, write_model_file, write_modes_json
 
@@ -179,7 +179,7 @@ def eigensolve_time(model_path: Path, n_modes: int, extra=(), repeats: int = 5) 
     """Median time of one subset eigensolve of the nominal model (the baseline), its DOFs and candidates."""
     import numpy as np
 
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate import modal_analysis
     from jaxupdate.io import load_model
 
     loaded = load_model(model_path, kinds=tuple(extra[1].split(",")) if extra else ("EA", "EI", "rhoA", "mass", "spring"))

@@ -2,20 +2,82 @@
 
 The library never changes JAX's configuration; enable float64 first:
 `jax.config.update("jax_enable_x64", True)` (the `jaxupdate` command does).
+
+The names below come in three layers (see `docs/architecture.md`):
+
+- **workflows**: one call from a model and measured data to a result
+  (`correlate`, `localize`, `correct`, `update`, `identify`, `study`) and the
+  result types;
+- **building blocks**: the model and data types, their construction and
+  checks, the problem a fit solves (`ModalProblem`, `fit_parameters`), mode
+  tracking, pairing and correlation measures, FRF synthesis, text tables;
+- **kernels**: the numerical methods underneath (eigensolves, Nelson's rule,
+  sensitivity matrices, the paper's fuzzy selection).
+
+Besides these: `jaxupdate.io` (file readers and writers), `jaxupdate.plots`
+(figures, matplotlib imported on first use), `jaxupdate.cli` (the command line
+as a function) and `jaxupdate.examples` (the bundled structures).
 """
 
 from importlib.metadata import PackageNotFoundError, version
 
+# --- workflows ----------------------------------------------------------------------------------
+from ._correction import correct as correct
+from ._correction import CorrectionResult as CorrectionResult
+from ._identify import identify as identify
+from ._identify import IdentifiedModes as IdentifiedModes
+from ._localization import localize as localize
+from ._localization import LocalizationResult as LocalizationResult
+from ._study import Study as Study
+from ._study_run import local_cluster as local_cluster
+from ._study_run import study as study
+from ._study_run import StudyResult as StudyResult
+from ._update import default_hold_out as default_hold_out
+from ._update import update as update
+from ._update import UpdateResult as UpdateResult
+from ._workflow import correlate as correlate
+from ._workflow import Correlation as Correlation
+
+# --- building blocks ----------------------------------------------------------------------------
+# models and their construction
 from ._affine import AbstractAffineModel as AbstractAffineModel
 from ._affine import AffineModel as AffineModel
 from ._affine import make_affine as make_affine
+from ._frame import FrameSpec as FrameSpec
+from ._frame import validate as validate_frame
+from ._frame3d import Frame3DSpec as Frame3DSpec
+from ._frame3d import validate3d as validate_frame3d
+from ._model import LoadedModel as LoadedModel
+from ._sparse import make_sparse_affine as make_sparse_affine
+from ._sparse import select_model as select_model
+from ._sparse import sparse_frame_affine_model as sparse_frame_affine_model
+from ._sparse import sparse_from_dense as sparse_from_dense
+from ._sparse import SparseAffineModel as SparseAffineModel
+from ._structure import assemble as assemble
+from ._structure import candidate_names as candidate_names
+from ._structure import Frame2D as Frame2D
+from ._structure import frame_affine_model as frame_affine_model
+from ._structure import frame_from_spec as frame_from_spec
+
+# measured data
+from ._frf_data import MeasuredFRF as MeasuredFRF
+from ._identify import HALF_WIDTH_SIGMAS as HALF_WIDTH_SIGMAS
+from ._identify import INTERVAL_COVERAGE as INTERVAL_COVERAGE
+from ._measured import MeasuredModes as MeasuredModes
+from ._sensitivity import sensor_indices as sensor_indices
+
+# modes, problems and fits
 from ._batch import batched_fit as batched_fit
 from ._batch import batched_sensitivity as batched_sensitivity
-from ._config import check_x64 as check_x64
-from ._config import enable_x64 as enable_x64
-from ._correction import correct as correct
 from ._correction import fit_parameters as fit_parameters
-from ._correction import CorrectionResult as CorrectionResult
+from ._distance import ModalProblem as ModalProblem
+from ._modal import eigenpairs as eigenpairs
+from ._modal import modal_analysis as modal_analysis
+from ._modal import Modes as Modes
+from ._sparse import sparse_eigenpairs as sparse_eigenpairs
+from ._tracked import tracked_modes as tracked_modes
+
+# correlation, FRFs and tables
 from ._correlation import auto_mac as auto_mac
 from ._correlation import comac as comac
 from ._correlation import correlation_table as correlation_table
@@ -26,47 +88,27 @@ from ._correlation import pair_modes as pair_modes
 from ._correlation import Pairing as Pairing
 from ._correlation import shape_error_pct as shape_error_pct
 from ._correlation import shape_norm_error_pct as shape_norm_error_pct
-from ._distance import ModalProblem as ModalProblem
-from ._eigen import condensed_eigh as condensed_eigh
-from ._eigen import generalized_eigh as generalized_eigh
+from ._frac import frac as frac
+from ._frf import frequency_grid as frequency_grid
+from ._frf import receptance as receptance
+from ._tables import table as table
+
+# precision and errors
+from ._config import check_x64 as check_x64
+from ._config import enable_x64 as enable_x64
 from ._errors import InputError as InputError
 from ._errors import NumericalError as NumericalError
-from ._frame import FrameSpec as FrameSpec
-from ._frac import frac as frac
-from ._frf_data import MeasuredFRF as MeasuredFRF
-from ._identify import identify as identify
-from ._identify import IdentifiedModes as IdentifiedModes
-from ._localization import localize as localize
-from ._measured import MeasuredModes as MeasuredModes
-from ._model import LoadedModel as LoadedModel
-from ._localization import LocalizationResult as LocalizationResult
-from ._modal import eigenpairs as eigenpairs
-from ._modal import modal_analysis as modal_analysis
-from ._modal import Modes as Modes
+
+# --- kernels ------------------------------------------------------------------------------------
+from ._eigen import condensed_eigh as condensed_eigh
+from ._eigen import generalized_eigh as generalized_eigh
+from ._fuzzy import fuzzy_selection as fuzzy_selection
+from ._host import sign_normalize as sign_normalize
 from ._nelson import mode_subset as mode_subset
 from ._sensitivity import residual_vector as residual_vector
 from ._sensitivity import sensitivity_array as sensitivity_array
 from ._sensitivity import sensitivity_matrix as sensitivity_matrix
 from ._sensitivity import SensitivityMatrix as SensitivityMatrix
-from ._sparse import make_sparse_affine as make_sparse_affine
-from ._sparse import select_model as select_model
-from ._sparse import sparse_eigenpairs as sparse_eigenpairs
-from ._sparse import sparse_frame_affine_model as sparse_frame_affine_model
-from ._sparse import sparse_from_dense as sparse_from_dense
-from ._sparse import SparseAffineModel as SparseAffineModel
-from ._structure import assemble as assemble
-from ._structure import candidate_names as candidate_names
-from ._structure import Frame2D as Frame2D
-from ._structure import frame_affine_model as frame_affine_model
-from ._structure import frame_from_spec as frame_from_spec
-from ._study import Study as Study
-from ._study_run import study as study
-from ._study_run import StudyResult as StudyResult
-from ._tracked import tracked_modes as tracked_modes
-from ._update import update as update
-from ._update import UpdateResult as UpdateResult
-from ._workflow import correlate as correlate
-from ._workflow import Correlation as Correlation
 
 try:
     __version__ = version("jaxupdate")

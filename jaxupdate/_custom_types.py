@@ -1,12 +1,8 @@
 """Array type aliases with named axes (jaxtyping)."""
 
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Float
 
-Matrix = Float[Array, "dof dof"]
-Vector = Float[Array, " dof"]
+#: Mode shapes, one column per mode (as in sdypy's `MAC(phi_X, phi_A)`).
 Shapes = Float[Array, "dof mode"]
-Eigenvalues = Float[Array, " mode"]
-Params = Float[Array, " param"]
-Sensitivity = Float[Array, "row param"]
 
-__all__ = ["Array", "Float", "Int", "Matrix", "Vector", "Shapes", "Eigenvalues", "Params", "Sensitivity"]
+__all__ = ["Array", "Float", "Shapes"]

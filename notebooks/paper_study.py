@@ -58,14 +58,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np
 
-from jaxupdate import _plots
-from jaxupdate._correction import correct
-from jaxupdate._frf import frequency_grid, receptance
-from jaxupdate._localization import localize
-from jaxupdate._modal import modal_analysis
-from jaxupdate._tables import table
-from jaxupdate._update import default_hold_out
-from jaxupdate._workflow import correlate
+from jaxupdate import correct, correlate, default_hold_out, frequency_grid, localize, modal_analysis, plots, receptance, table
 from jaxupdate.examples.garteur import (
     garteur_measured,
     garteur_model,
@@ -109,8 +102,8 @@ print(f"{len(spec.nodes)} nodes, {len(spec.elements)} elements, {affine.n_dof} D
       f"{len(spec.subdomains)} subdomains, {affine.n_params} parameters")
 print(f"perturbed subdomains ({len(TRUE_SD)}): {', '.join(TRUE_SD)}")
 print(f"perturbed parameters ({len(TRUE_P)}): {', '.join(TRUE_P)}")
-_plots.frame_drawing(FIG / "fig06_subdomains_perturbed.png", spec, {sd: sd for sd in TRUE_SD}, {},
-                     "perturbed subdomains (red) of the reconstructed frame")
+plots.frame_drawing(FIG / "fig06_subdomains_perturbed.png", spec, {sd: sd for sd in TRUE_SD}, {},
+                    "perturbed subdomains (red) of the reconstructed frame")
 
 # %% [markdown]
 # ## Table 1 and Table 2: the initial model against the test
@@ -123,7 +116,7 @@ _plots.frame_drawing(FIG / "fig06_subdomains_perturbed.png", spec, {sd: sd for s
 # %%
 P0 = np.zeros(affine.n_params)
 before = correlate(model, measured, P0)
-_plots.mac_matrices(FIG / "table1_mac_initial.png", {"initial model": before.mac_matrix})
+plots.mac_matrices(FIG / "table1_mac_initial.png", {"initial model": before.mac_matrix})
 rows = []
 for t in range(before.mac_matrix.shape[0]):
     rows.append([t + 1] + [f"{100 * v:.2f}" if v >= 0.6 else "" for v in before.mac_matrix[t, :10]])
@@ -184,9 +177,9 @@ def frf_of(modes, row):
 
 H_TRUTH = frf_of(truth_modes, TRUTH.affine.dof_index(f"{node}:{dof}"))
 ROW = affine.dof_index(f"{node}:{dof}")
-_plots.frf_overlay(FIG / "fig05_frf_initial.png", f_grid,
-                   {"structure (perturbed frame)": H_TRUTH, "initial model": frf_of(before.modes, ROW)},
-                   f"receptance at sensor {node}:{dof}")
+plots.frf_overlay(FIG / "fig05_frf_initial.png", f_grid,
+                  {"structure (perturbed frame)": H_TRUTH, "initial model": frf_of(before.modes, ROW)},
+                  f"receptance at sensor {node}:{dof}")
 
 # %% [markdown]
 # ## Fig. 7: the traditional approach (best subspace), residual-error path
@@ -223,8 +216,8 @@ print(table(["step", "parameter", "perturbed", "linear value"], selection_table(
             title="selected (* perturbed parameter, (sd) other parameter of a perturbed subdomain)"))
 hp, hs = hits(loc_sub.selected)
 print(f"perturbed parameters among the 13: {hp} (paper: 4); perturbed subdomains named: {hs} of 8")
-_plots.selection_path(FIG / "fig07_subspace_path.png", list(loc_sub.selected), np.asarray(loc_sub.path)[1:],
-                      "residual error eps_d", set(TRUE_P))
+plots.selection_path(FIG / "fig07_subspace_path.png", list(loc_sub.selected), np.asarray(loc_sub.path)[1:],
+                     "residual error eps_d", set(TRUE_P))
 
 # %% [markdown]
 # ## Fig. 8: the fuzzy approach, average-surface path
@@ -245,14 +238,13 @@ print(table(["step", "parameter", "perturbed", "peak value"], selection_table(lo
             title="selected (* perturbed parameter, (sd) other parameter of a perturbed subdomain)"))
 hp, hs = hits(loc_fz.selected)
 print(f"perturbed parameters among the 13: {hp} (paper: 4); perturbed subdomains named: {hs} of 8")
-_plots.selection_path(FIG / "fig08_fuzzy_path.png", list(loc_fz.selected), np.asarray(loc_fz.path),
-                      "average surface of the fuzzy residual", set(TRUE_P))
+plots.selection_path(FIG / "fig08_fuzzy_path.png", list(loc_fz.selected), np.asarray(loc_fz.path),
+                     "average surface of the fuzzy residual", set(TRUE_P))
 cuts = {n: np.stack([np.asarray(c["lower"]), np.asarray(c["upper"])], axis=1) for n, c in loc_fz.fuzzy["cuts"].items()}
-_plots.membership_triangles(FIG / "fig08b_fuzzy_corrections.png", cuts, np.asarray(loc_fz.fuzzy["alphas"]))
+plots.membership_triangles(FIG / "fig08b_fuzzy_corrections.png", cuts, np.asarray(loc_fz.fuzzy["alphas"]))
 
 # A check of the note above: the same ranking with the discrepancy removed (b_c = 0).
-from jaxupdate._distance import ModalProblem  # noqa: E402
-from jaxupdate._fuzzy import fuzzy_selection  # noqa: E402
+from jaxupdate import fuzzy_selection, ModalProblem  # noqa: E402
 
 prob = ModalProblem(affine, data, weighting="unit")
 S_pap, b_pap, _, _ = prob.paper_system(P0, prob.nominal_pairs)
@@ -298,9 +290,9 @@ def show_update(tag, title, corr, fig_no):
     print(table(HEAD, rows, title=f"\n{title}"))
     print(summary_line(corr, title))
     labels = [f"{r['test']}-{r['model']}" + ("*" if r["test"] in HELD else "") for r in corr.pairs]
-    _plots.per_mode_comparison(FIG / f"fig{fig_no}_{tag}_per_mode.png", labels,
-                               [1 - r["mac"] for r in corr.pairs], [r["frequency_error_pct"] for r in corr.pairs],
-                               [r["shape_error_pct"] for r in corr.pairs], f"{title} (* held out)")
+    plots.per_mode_comparison(FIG / f"fig{fig_no}_{tag}_per_mode.png", labels,
+                              [1 - r["mac"] for r in corr.pairs], [r["frequency_error_pct"] for r in corr.pairs],
+                              [r["shape_error_pct"] for r in corr.pairs], f"{title} (* held out)")
 
 
 UPDATED = {}
@@ -314,13 +306,13 @@ for method, loc, nos in (("subspace", loc_sub, ("09", "11")), ("fuzzy", loc_fz, 
           f"{time.perf_counter() - t0:.1f} s, converged {fit.converged}")
     show_update(f"{method}_linear", f"{method}, linear update (the paper's)", corr_lin, nos[1])
     show_update(f"{method}_nonlinear", f"{method}, nonlinear refit of the same 13", corr_nl, nos[1])
-    _plots.mac_matrices(FIG / f"table{3 if method == 'subspace' else 4}_mac_{method}.png",
-                        {"initial": before.mac_matrix, "linear update": corr_lin.mac_matrix,
+    plots.mac_matrices(FIG / f"table{3 if method == 'subspace' else 4}_mac_{method}.png",
+                       {"initial": before.mac_matrix, "linear update": corr_lin.mac_matrix,
                          "nonlinear refit": corr_nl.mac_matrix})
-    _plots.frf_overlay(FIG / f"fig{nos[0]}_frf_{method}.png", f_grid,
-                       {"structure": H_TRUTH, "initial model": frf_of(before.modes, ROW),
+    plots.frf_overlay(FIG / f"fig{nos[0]}_frf_{method}.png", f_grid,
+                      {"structure": H_TRUTH, "initial model": frf_of(before.modes, ROW),
                         "linear update": frf_of(corr_lin.modes, ROW), "nonlinear refit": frf_of(corr_nl.modes, ROW)},
-                       f"receptance at sensor {node}:{dof}, {method}")
+                      f"receptance at sensor {node}:{dof}, {method}")
     UPDATED[method] = {"linear": corr_lin, "nonlinear": corr_nl, "fit": fit}
 
 print("\nthe paper: largest frequency error after updating 20.91 % (traditional), 13.86 % (fuzzy); "
@@ -376,16 +368,16 @@ print(table(["step", "parameter", "perturbed", "value", "std"], selection_table(
             title="selected (* perturbed parameter, (sd) other parameter of a perturbed subdomain)"))
 hp, hs = hits(loc_sw.selected)
 print(f"{len(loc_sw.selected)} selected; perturbed parameters among them: {hp}; perturbed subdomains named: {hs} of 8")
-_plots.selection_path(FIG / "fig_default_path.png", list(loc_sw.selected), np.asarray(loc_sw.path)[1 : 1 + len(loc_sw.selected)],
-                      "chi-square of the fit", set(TRUE_P))
+plots.selection_path(FIG / "fig_default_path.png", list(loc_sw.selected), np.asarray(loc_sw.path)[1 : 1 + len(loc_sw.selected)],
+                     "chi-square of the fit", set(TRUE_P))
 corr_sw = correlate(model, measured, np.asarray(loc_sw.correction.p))
 show_update("default", "default method", corr_sw, "_default")
-_plots.mac_matrices(FIG / "table_default_mac.png", {"initial": before.mac_matrix, "default method": corr_sw.mac_matrix})
-_plots.frf_overlay(FIG / "fig_default_frf.png", f_grid,
-                   {"structure": H_TRUTH, "initial model": frf_of(before.modes, ROW), "default method": frf_of(corr_sw.modes, ROW)},
-                   f"receptance at sensor {node}:{dof}, default method")
-_plots.frame_drawing(FIG / "fig_default_selected.png", spec,
-                     {n.split(".")[0]: n for n in loc_sw.selected}, {}, "subdomains selected by the default method")
+plots.mac_matrices(FIG / "table_default_mac.png", {"initial": before.mac_matrix, "default method": corr_sw.mac_matrix})
+plots.frf_overlay(FIG / "fig_default_frf.png", f_grid,
+                  {"structure": H_TRUTH, "initial model": frf_of(before.modes, ROW), "default method": frf_of(corr_sw.modes, ROW)},
+                  f"receptance at sensor {node}:{dof}, default method")
+plots.frame_drawing(FIG / "fig_default_selected.png", spec,
+                    {n.split(".")[0]: n for n in loc_sw.selected}, {}, "subdomains selected by the default method")
 print(table(["mode", "default"], [[f"{t}" + ("*" if t in HELD else ""), grade(corr_sw, t)] for t in TEST_MODES],
             title="confidence per test mode, default method (* held out)"))
 

@@ -29,10 +29,7 @@ import dataclasses
 
 import numpy as np
 
-from .._affine import AffineModel
-from .._frame import FrameSpec, validate
-from .._modal import modal_analysis
-from .._structure import frame_affine_model
+from jaxupdate import AffineModel, FrameSpec, frame_affine_model, modal_analysis, validate_frame
 
 A_JOINT = 1.0
 H_JOINT = 1.0
@@ -104,7 +101,7 @@ def _mesh() -> _Mesh:
         elements=tuple(elements),
         subdomains=subdomains,
     )
-    return _Mesh(validate(spec), member_nodes, member_elements)
+    return _Mesh(validate_frame(spec), member_nodes, member_elements)
 
 
 _MESH = _mesh()
@@ -214,8 +211,7 @@ def garteur_oracle(model, measured, perturbation, *, significance: float = 0.01,
     """
     import scipy.stats
 
-    from .._correction import fit_parameters
-    from .._distance import ModalProblem
+    from jaxupdate import fit_parameters, ModalProblem
 
     affine = getattr(model, "affine", model)
     problem = ModalProblem(affine, measured)
@@ -238,7 +234,7 @@ def garteur_oracle(model, measured, perturbation, *, significance: float = 0.01,
 def garteur_truth_model(perturbation=None):
     """The perturbed structure itself as a `LoadedModel` without parameters (its correlation with
     the test data is the noise floor)."""
-    from .._model import LoadedModel
+    from jaxupdate import LoadedModel
 
     spec = garteur_truth(perturbation)
     return LoadedModel(frame_affine_model(spec, params=[]), spec, "garteur truth")
@@ -260,7 +256,7 @@ def garteur_truth(perturbation=None) -> FrameSpec:
             elements.append((eid, a, b, mat, name))
         else:
             elements.append((eid, a, b, mat, sec))
-    return validate(spec.replace(name="GARTEUR-like frame, perturbed (simulated test structure)", sections=sections, elements=tuple(elements)))
+    return validate_frame(spec.replace(name="GARTEUR-like frame, perturbed (simulated test structure)", sections=sections, elements=tuple(elements)))
 
 
 def add_noise(frequencies_hz, shapes, eig_pct: float, shape_pct: float, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -276,10 +272,10 @@ def add_noise(frequencies_hz, shapes, eig_pct: float, shape_pct: float, rng) -> 
 def garteur_measured(seed: int = 0, n_modes: int = 9, *, perturbation=None, eig_pct: float = 1.0, shape_pct: float = 10.0):
     """Simulated test data: 9 modes of the perturbed frame at the sensors, with the paper's noise.
 
-    **Returns:** a `jaxupdate.io.MeasuredModes` with the uncertainty block set
+    **Returns:** a `jaxupdate.MeasuredModes` with the uncertainty block set
     to the noise levels (frequency imprecision = half the eigenvalue one).
     """
-    from .._measured import MeasuredModes
+    from jaxupdate import MeasuredModes
 
     truth = frame_affine_model(garteur_truth(perturbation), params=[])
     modes = modal_analysis(truth, count=n_modes)

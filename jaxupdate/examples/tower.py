@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._frame3d import Frame3DSpec, validate3d
-from .._modal import modal_analysis
-from .._structure import frame_affine_model
+from jaxupdate import Frame3DSpec, frame_affine_model, modal_analysis, validate_frame3d
 
 N_STOREYS, H, AX, AY = 4, 3.0, 4.0, 3.0
 FLOOR_MASS = 6000.0
@@ -77,7 +75,7 @@ def tower_nominal(n_storeys: int = N_STOREYS) -> Frame3DSpec:
         nodes=tuple(nodes), elements=tuple(els), supports=tuple(supports), rigid_links=tuple(links),
         point_masses=tuple(masses), subdomains=subs,
     )
-    return validate3d(spec, "tower example")
+    return validate_frame3d(spec, "tower example")
 
 
 def tower_sensors(n_storeys: int = N_STOREYS) -> list[tuple[int, str]]:
@@ -87,7 +85,7 @@ def tower_sensors(n_storeys: int = N_STOREYS) -> list[tuple[int, str]]:
 
 def tower_measured(seed: int = 0, n_modes: int = 8, hidden=HIDDEN, n_storeys: int = N_STOREYS):
     """Simulated test data of the damaged tower (`hidden`: parameter name and value)."""
-    from .._measured import MeasuredModes
+    from jaxupdate import MeasuredModes
     from .garteur import add_noise
 
     spec = tower_nominal(n_storeys)

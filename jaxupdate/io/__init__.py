@@ -1,4 +1,4 @@
-"""File input and output: model files, matrix models, measured modes (JSON, Universal File 55), FRFs (.npz, Universal File 58).
+"""File input and output: model files, matrix models, measured modes (JSON, Universal File 55), FRFs (.npz, Universal File 58), study files.
 
 Readers build the core types (`jaxupdate.LoadedModel`, `jaxupdate.MeasuredModes`);
 nothing outside `io` imports from here but the command line.
@@ -20,3 +20,4 @@ from ._modes_json import read_modes_json as read_modes_json
 from ._modes_json import write_modes_json as write_modes_json
 from ._modes_uff import read_modes_uff as read_modes_uff
 from ._modes_uff import write_modes_uff as write_modes_uff
+from ._study_file import read_study as read_study
