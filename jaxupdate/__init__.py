@@ -78,14 +78,14 @@ from ._sparse import sparse_eigenpairs as sparse_eigenpairs
 from ._tracked import tracked_modes as tracked_modes
 
 # correlation, FRFs and tables
+from ._correlation import correlation_table as correlation_table
+from ._correlation import pair_modes as pair_modes
+from ._correlation import Pairing as Pairing
 from ._correlation import auto_mac as auto_mac
 from ._correlation import comac as comac
-from ._correlation import correlation_table as correlation_table
 from ._correlation import frequency_error_pct as frequency_error_pct
 from ._correlation import mac as mac
 from ._correlation import modal_scale_factor as modal_scale_factor
-from ._correlation import pair_modes as pair_modes
-from ._correlation import Pairing as Pairing
 from ._correlation import shape_error_pct as shape_error_pct
 from ._correlation import shape_norm_error_pct as shape_norm_error_pct
 from ._frac import frac as frac
@@ -109,6 +109,91 @@ from ._sensitivity import residual_vector as residual_vector
 from ._sensitivity import sensitivity_array as sensitivity_array
 from ._sensitivity import sensitivity_matrix as sensitivity_matrix
 from ._sensitivity import SensitivityMatrix as SensitivityMatrix
+
+__all__ = [
+    # workflows
+    "correct",
+    "CorrectionResult",
+    "identify",
+    "IdentifiedModes",
+    "localize",
+    "LocalizationResult",
+    "Study",
+    "local_cluster",
+    "study",
+    "StudyResult",
+    "default_hold_out",
+    "update",
+    "UpdateResult",
+    "correlate",
+    "Correlation",
+    # building blocks
+    # models and their construction
+    "AbstractAffineModel",
+    "AffineModel",
+    "make_affine",
+    "FrameSpec",
+    "validate_frame",
+    "Frame3DSpec",
+    "validate_frame3d",
+    "LoadedModel",
+    "make_sparse_affine",
+    "select_model",
+    "sparse_frame_affine_model",
+    "sparse_from_dense",
+    "SparseAffineModel",
+    "assemble",
+    "candidate_names",
+    "Frame2D",
+    "frame_affine_model",
+    "frame_from_spec",
+    # measured data
+    "MeasuredFRF",
+    "HALF_WIDTH_SIGMAS",
+    "INTERVAL_COVERAGE",
+    "MeasuredModes",
+    "sensor_indices",
+    # modes, problems and fits
+    "batched_fit",
+    "batched_sensitivity",
+    "fit_parameters",
+    "ModalProblem",
+    "eigenpairs",
+    "modal_analysis",
+    "Modes",
+    "sparse_eigenpairs",
+    "tracked_modes",
+    # correlation, FRFs and tables
+    "correlation_table",
+    "pair_modes",
+    "Pairing",
+    "auto_mac",
+    "comac",
+    "frequency_error_pct",
+    "mac",
+    "modal_scale_factor",
+    "shape_error_pct",
+    "shape_norm_error_pct",
+    "frac",
+    "frequency_grid",
+    "receptance",
+    "table",
+    # precision and errors
+    "check_x64",
+    "enable_x64",
+    "InputError",
+    "NumericalError",
+    # kernels
+    "condensed_eigh",
+    "generalized_eigh",
+    "fuzzy_selection",
+    "sign_normalize",
+    "mode_subset",
+    "residual_vector",
+    "sensitivity_array",
+    "sensitivity_matrix",
+    "SensitivityMatrix",
+]
 
 try:
     __version__ = version("jaxupdate")
