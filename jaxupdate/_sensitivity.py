@@ -61,7 +61,7 @@ import scipy.linalg
 
 from ._affine import AffineModel
 from ._config import check_x64
-from ._correlation import modal_scale_factor
+from ._mac import modal_scale_factor
 from ._eigen import condensation_sets, condensed_eigh
 from ._errors import NumericalError
 from ._host import sign_normalize

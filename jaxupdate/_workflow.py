@@ -10,7 +10,8 @@ import numpy as np
 from ._arguments import count, fraction
 from ._checks import unit_slip_message
 from ._constants import EXTRA_MODES, MAC_THRESHOLD
-from ._correlation import FREQ_WINDOW, comac, correlation_table, mac, pair_modes
+from ._correlation import FREQ_WINDOW, correlation_table, pair_modes
+from ._mac import comac, mac
 from ._modal import Modes, modal_analysis
 from ._model import LoadedModel, sensor_rows
 from ._measured import MeasuredModes

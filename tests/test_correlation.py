@@ -9,15 +9,13 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from jaxupdate._correlation import (  # noqa: E402
-    Pairing,
+from jaxupdate._correlation import Pairing, correlation_table, pair_modes  # noqa: E402
+from jaxupdate._mac import (  # noqa: E402
     auto_mac,
     comac,
-    correlation_table,
     frequency_error_pct,
     mac,
     modal_scale_factor,
-    pair_modes,
     shape_error_pct,
     shape_norm_error_pct,
 )
