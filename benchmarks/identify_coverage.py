@@ -1,7 +1,8 @@
 """Coverage of the stated frequency intervals of `jaxupdate identify` over noise seeds.
 
 Known modes (30, 62, 130 Hz; damping 1, 3, 5 %), 4 sensors, one excitation at
-a sensor, complex Gaussian noise of a given fraction of each FRF's peak. For
+a sensor (`jaxupdate.examples.three_modes`, the data `tests/test_identify.py`
+checks the coverage on), complex Gaussian noise of a given fraction of each FRF's peak. For
 each seed the modes are identified in 5-190 Hz and the true frequency is
 checked against the stated interval f (1 +- frequency_pct / 100), the
 half-width being sqrt(3) standard deviations (nominal coverage 0.917 for
@@ -18,31 +19,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import time
 
 import numpy as np
 
-from jaxupdate import HALF_WIDTH_SIGMAS, identify, INTERVAL_COVERAGE, MeasuredFRF
+from jaxupdate import HALF_WIDTH_SIGMAS, identify, INTERVAL_COVERAGE
+from jaxupdate.examples.three_modes import FREQUENCIES_HZ, three_mode_frf
 
 
 def run(seeds: int, noise: float, multiplicative: bool = False, coherence: bool = False) -> dict:
-    fr = np.array([30.0, 62.0, 130.0])
-    zeta = np.array([0.01, 0.03, 0.05])
-    phi = np.random.default_rng(99).normal(size=(4, 3))
-    phi[0] = 1.0
-    f = np.linspace(0.0, 200.0, 601)
-    w, wr = 2 * np.pi * f[:, None], 2 * np.pi * fr
-    h0 = np.einsum("or,ir,fr->oif", phi, phi[:1], 1.0 / (wr**2 - w**2 + 2j * zeta * wr * w))
+    fr = np.asarray(FREQUENCIES_HZ)
     stated, with_orders, z, missed, t = [], [], [], 0, time.perf_counter()
     for seed in range(seeds):
-        rng = np.random.default_rng(seed)
-        e = (rng.normal(size=h0.shape) + 1j * rng.normal(size=h0.shape)) / math.sqrt(2)
-        h = h0 * (1 + noise * e) if multiplicative else h0 + noise * np.abs(h0).max(axis=2, keepdims=True) * e
-        # The coherence that says so: |gamma| / sqrt(1 - gamma^2) = 1 / noise.
-        coh = np.full(h.shape, 1 / (1 + noise**2)) if coherence else None
-        data = MeasuredFRF(f, h, [(k + 1, "uy") for k in range(4)], [(1, "uy")], coherence=coh)
+        data = three_mode_frf(noise, seed, multiplicative=multiplicative, coherence=coherence)
         ident = identify(data, (5.0, 190.0), max_order=24)
         if ident.frequencies_hz.size != 3:
             missed += 1

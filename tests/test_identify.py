@@ -16,6 +16,7 @@ from jaxupdate._errors import InputError
 from jaxupdate._frac import frac
 from jaxupdate._frf_data import MeasuredFRF
 from jaxupdate._identify import INTERVAL_COVERAGE, identify, real_mode
+from jaxupdate.examples.three_modes import FREQUENCIES_HZ, three_mode_frf
 
 from _frames import beam, portal
 from _frf_sim import simulated_frf
@@ -155,18 +156,10 @@ def test_frac_is_one_for_a_scaled_frf_and_drops_for_a_shifted_peak():
 @pytest.mark.slow
 def test_stated_interval_covers_as_stated():
     """Over 50 noise seeds the true frequency lies inside f (1 +- frequency_pct/100) about INTERVAL_COVERAGE of the time."""
-    fr = np.array([30.0, 62.0, 130.0])
-    zeta = np.array([0.01, 0.03, 0.05])
-    phi = np.random.default_rng(99).normal(size=(4, 3))
-    phi[0] = 1.0
-    f = np.linspace(0.0, 200.0, 601)
-    w, wr = 2 * np.pi * f[:, None], 2 * np.pi * fr
-    h0 = np.einsum("or,ir,fr->oif", phi, phi[:1], 1.0 / (wr**2 - w**2 + 2j * zeta * wr * w))
+    fr = np.asarray(FREQUENCIES_HZ)
     inside, z = [], []
     for seed in range(50):
-        rng = np.random.default_rng(seed)
-        h = h0 + 3e-3 * np.abs(h0).max(axis=2, keepdims=True) * (rng.normal(size=h0.shape) + 1j * rng.normal(size=h0.shape)) / np.sqrt(2)
-        ident = identify(MeasuredFRF(f, h, [(k + 1, "uy") for k in range(4)], [(1, "uy")]), (5.0, 190.0), max_order=24)
+        ident = identify(three_mode_frf(3e-3, seed), (5.0, 190.0), max_order=24)
         assert ident.frequencies_hz.size == 3
         err = ident.frequencies_hz - fr
         inside.append(np.abs(err) <= ident.frequencies_hz * ident.frequency_pct / 100)
@@ -178,8 +171,6 @@ def test_stated_interval_covers_as_stated():
     # Unkind: noise of 2 % of |H| on every line (largest at the peaks), no coherence to say so.
     z = []
     for seed in range(20):
-        rng = np.random.default_rng(100 + seed)
-        h = h0 * (1 + 0.02 * (rng.normal(size=h0.shape) + 1j * rng.normal(size=h0.shape)) / np.sqrt(2))
-        ident = identify(MeasuredFRF(f, h, [(k + 1, "uy") for k in range(4)], [(1, "uy")]), (5.0, 190.0), max_order=24)
+        ident = identify(three_mode_frf(0.02, 100 + seed, multiplicative=True), (5.0, 190.0), max_order=24)
         z.append((ident.frequencies_hz - fr) / ident.frequency_std_hz)
     assert float(np.max(np.std(z, axis=0))) <= 1.6

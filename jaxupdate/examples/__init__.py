@@ -1,4 +1,4 @@
-"""Bundled examples."""
+"""Bundled examples: the GARTEUR-like plane frame (`garteur`), a 3-D tower (`tower`), FRFs of three known modes (`three_modes`)."""
 
 from .garteur import (
     garteur_measured as garteur_measured,
