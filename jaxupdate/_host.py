@@ -33,7 +33,7 @@ import scipy.sparse
 from scipy.linalg.lapack import dgbsv
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from ._eigen import SIGN_TIE_RTOL
+from ._eigen import SIGN_TIE_RTOL, condensation_sets
 
 #: Use the banded LU when `(2 b + 1) * BAND_RATIO <= n` (half-bandwidth `b`).
 BAND_RATIO = 4
@@ -49,11 +49,6 @@ def sign_normalize(phi: np.ndarray) -> np.ndarray:
     k = np.argmax(a >= (1.0 - SIGN_TIE_RTOL) * a.max(axis=0), axis=0)
     s = np.sign(phi[k, np.arange(phi.shape[1])])
     return phi * np.where(s == 0, 1.0, s)
-
-
-def condensation_sets(n: int, massless) -> tuple[np.ndarray, np.ndarray]:
-    m = np.asarray(sorted(massless), dtype=np.int64)
-    return np.setdiff1d(np.arange(n), m), m
 
 
 def rayleigh_scale(kdiag: np.ndarray, mdiag: np.ndarray) -> float:
@@ -166,6 +161,39 @@ def pattern_plan(mask: np.ndarray) -> _BandPlan:
     return plan
 
 
+def host_eigh(K, M, massless=(), subset: tuple[int, int] | None = None, *, check_finite: bool = True):
+    """Eigenpairs of dense `K phi = lambda M phi` by LAPACK (`scipy.linalg.eigh`), massless DOFs condensed.
+
+    The host's one condensed eigensolve (`DenseProblem.eigs`, the finite
+    differences and `scipy_modes` of `_sensitivity`): the static condensation
+    of `_eigen.condensed_eigh` (Guyan 1965), `phi_m = G phi_t` with
+    `G = -K_mm^-1 K_mt`, then the reduced problem on the DOFs with mass.
+
+    **Arguments:** `massless`: DOF indices whose rows of `M` are zero;
+    `subset`: `(first, last)` mode indices (`subset_by_index`), all when `None`.
+
+    **Returns:** `(lam, phi, scale)`: ascending eigenvalues, shapes on all DOFs
+    (mass-normalized, sign-normalized) and `rayleigh_scale` of the (reduced)
+    problem.
+    """
+    n = K.shape[0]
+    if massless:
+        t, m = condensation_sets(n, massless)
+        Kmt = K[np.ix_(m, t)]
+        G = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(K[np.ix_(m, m)], lower=True), Kmt)
+        Kr = K[np.ix_(t, t)] + Kmt.T @ G
+        Kr = 0.5 * (Kr + Kr.T)
+        Mt = M[np.ix_(t, t)]
+        lam, pt = scipy.linalg.eigh(Kr, Mt, subset_by_index=subset, check_finite=check_finite)
+        phi = np.zeros((n, lam.size))
+        phi[t], phi[m] = pt, G @ pt
+        scale = rayleigh_scale(np.diag(Kr), np.diag(Mt))
+    else:
+        lam, phi = scipy.linalg.eigh(K, M, subset_by_index=subset, check_finite=check_finite)
+        scale = rayleigh_scale(np.diag(K), np.diag(M))
+    return lam, sign_normalize(phi), scale
+
+
 class DenseProblem:
     """`K phi = lambda M phi` with dense `K`, `M` on the host."""
 
@@ -178,23 +206,7 @@ class DenseProblem:
 
     def eigs(self, count: int):
         """The lowest `count` eigenpairs `(lam, phi, scale)`, `phi` mass-normalized, sign-normalized."""
-        K, M, n = self.K, self.M, self.n
-        sub = [0, count - 1]
-        if self.massless:
-            t, m = condensation_sets(n, self.massless)
-            Kmt = K[np.ix_(m, t)]
-            G = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(K[np.ix_(m, m)], lower=True), Kmt)
-            Kr = K[np.ix_(t, t)] + Kmt.T @ G
-            Kr = 0.5 * (Kr + Kr.T)
-            Mt = M[np.ix_(t, t)]
-            lam, pt = scipy.linalg.eigh(Kr, Mt, subset_by_index=sub, check_finite=False)
-            phi = np.zeros((n, count))
-            phi[t], phi[m] = pt, G @ pt
-            scale = rayleigh_scale(np.diag(Kr), np.diag(Mt))
-        else:
-            lam, phi = scipy.linalg.eigh(K, M, subset_by_index=sub, check_finite=False)
-            scale = rayleigh_scale(np.diag(K), np.diag(M))
-        return lam, sign_normalize(phi), scale
+        return host_eigh(self.K, self.M, self.massless, (0, count - 1), check_finite=False)
 
     def mass_times(self, x: np.ndarray) -> np.ndarray:
         return self.M @ x

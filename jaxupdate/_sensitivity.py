@@ -57,14 +57,13 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
-import scipy.linalg
 
 from ._affine import AffineModel
 from ._config import check_x64
 from ._mac import modal_scale_factor
 from ._eigen import condensation_sets, condensed_eigh
 from ._errors import NumericalError
-from ._host import sign_normalize
+from ._host import host_eigh
 from ._nelson import (
     CLUSTER_RTOL,
     RIGID_RTOL,
@@ -270,17 +269,8 @@ def scipy_modes(model: AffineModel, p=None, subset: tuple[int, int] | None = Non
 
 
 def _scipy_eigh(K, M, massless, subset=None):
-    n = K.shape[0]
-    t, m = condensation_sets(n, massless)
-    if len(m):
-        G = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(K[np.ix_(m, m)], lower=True), K[np.ix_(m, t)])
-        Kr = K[np.ix_(t, t)] + K[np.ix_(m, t)].T @ G
-        lam, pt = scipy.linalg.eigh(0.5 * (Kr + Kr.T), M[np.ix_(t, t)], subset_by_index=subset)
-        phi = np.zeros((n, lam.size))
-        phi[t], phi[m] = pt, G @ pt
-    else:
-        lam, phi = scipy.linalg.eigh(K, M, subset_by_index=subset)
-    return lam, sign_normalize(phi)
+    lam, phi, _ = host_eigh(K, M, tuple(massless), subset)
+    return lam, phi
 
 
 _BLOCKS = {"nelson": _nelson_blocks, "jacfwd": _jacfwd_blocks, "modal": _modal_blocks, "fd": _fd_blocks}
