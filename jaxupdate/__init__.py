@@ -64,7 +64,7 @@ from ._frf_data import MeasuredFRF as MeasuredFRF
 from ._identify import HALF_WIDTH_SIGMAS as HALF_WIDTH_SIGMAS
 from ._identify import INTERVAL_COVERAGE as INTERVAL_COVERAGE
 from ._measured import MeasuredModes as MeasuredModes
-from ._sensitivity import sensor_indices as sensor_indices
+from ._model import sensor_indices as sensor_indices
 
 # modes, problems and fits
 from ._batch import batched_fit as batched_fit

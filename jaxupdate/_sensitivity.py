@@ -61,6 +61,7 @@ import numpy as np
 from ._affine import AffineModel
 from ._config import check_x64
 from ._mac import modal_scale_factor
+from ._model import sensor_indices
 from ._eigen import condensation_sets, condensed_eigh
 from ._errors import NumericalError
 from ._host import host_eigh
@@ -332,26 +333,6 @@ def _sensitivity_array(model, p, modes, sensors, method, solver):
 # ---------------------------------------------------------------------------
 # The public entry point
 # ---------------------------------------------------------------------------
-
-
-def sensor_indices(model: AffineModel, sensors) -> tuple[int, ...]:
-    """Free-DOF indices of sensors given as indices, `"<node>:<dof>"` labels or `(node, dof)` pairs."""
-    out = []
-    for k, s in enumerate(sensors):
-        if isinstance(s, (int, np.integer)):
-            i = int(s)
-            if not 0 <= i < model.n_dof:
-                raise ValueError(f"sensors[{k}]: DOF index {i} outside [0, {model.n_dof})")
-        else:
-            label = f"{s[0]}:{s[1]}" if isinstance(s, tuple) else str(s)
-            try:
-                i = model.dof_index(label)
-            except KeyError:
-                raise ValueError(f"sensors[{k}]: {label!r} is not a free DOF of the model") from None
-        out.append(i)
-    if not out:
-        raise ValueError("sensors: at least one sensor DOF is needed")
-    return tuple(out)
 
 
 def sensitivity_matrix(
