@@ -44,6 +44,7 @@ from ._affine import AbstractAffineModel, AffineModel, make_affine, pad_coo
 from ._config import check_x64
 from ._errors import NumericalError
 from ._host import rayleigh_scale, sign_normalize
+from ._structure import DEFAULT_KINDS
 
 #: Size (DOF) from which `select_model` builds a `SparseAffineModel`.
 SPARSE_THRESHOLD = 2000
@@ -283,7 +284,7 @@ def sparse_from_dense(model: AffineModel) -> SparseAffineModel:
     return make_sparse_affine(K0, M0, entries, model.param_names, model.dof_labels, model.expected_rigid)
 
 
-def sparse_frame_affine_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "mass", "spring"), source=None):
+def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=None):
     """The `SparseAffineModel` of a frame: as `frame_affine_model`, never forming a dense `n x n`.
 
     Element matrices come from the same element routine; `K0`, `M0` are
@@ -335,7 +336,7 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "
     )
 
 
-def select_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "mass", "spring"), threshold=SPARSE_THRESHOLD,
+def select_model(spec, params=None, *, kinds=DEFAULT_KINDS, threshold=SPARSE_THRESHOLD,
                  source=None):
     """`frame_affine_model` below `threshold` free DOFs, `sparse_frame_affine_model` from it."""
     from ._structure import frame_affine_model

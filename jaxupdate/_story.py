@@ -15,6 +15,7 @@ import re
 
 from ._correction import THETA_RANGE
 from ._distance import POSITIVE, RELATIVE
+from ._structure import SUBDOMAIN_KINDS
 
 #: A stiffness found this much above the model is flagged (a model is rarely that soft).
 STIFFNESS_INCREASE_FLAG = 0.5
@@ -32,7 +33,8 @@ _KIND_WORDS = {
     "rhoA": "mass",
     "A": "section area (axial stiffness and mass)",
 }
-_STIFFNESS_KINDS = ("EA", "EI", "EIy", "EIz", "GJ", "A")
+#: The subdomain kinds that scale a stiffness (all but the mass alone).
+_STIFFNESS_KINDS = tuple(k for k in SUBDOMAIN_KINDS if k != "rhoA")
 
 
 def describe_parameter(row: dict) -> str:

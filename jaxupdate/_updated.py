@@ -18,6 +18,7 @@ import numpy as np
 
 from ._errors import InputError
 from ._frame import FrameSpec, validate
+from ._structure import FRAME2D_KINDS
 
 
 def updated_spec(spec: FrameSpec, names, values, *, name_suffix: str = " (updated)") -> FrameSpec:
@@ -45,7 +46,7 @@ def updated_spec(spec: FrameSpec, names, values, *, name_suffix: str = " (update
                 f["m"] += value
             if kind == "EI":
                 f["b"] += value
-            if kind not in ("EA", "EI", "rhoA", "A"):
+            if kind not in FRAME2D_KINDS:
                 raise InputError(f"unknown parameter kind {kind!r}", source="argument", field=name)
         else:
             raise InputError(f"unknown parameter {name!r}", source="argument", field=name)
