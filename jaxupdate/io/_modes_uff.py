@@ -119,6 +119,48 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
         raise InputError(message, source=src, field=field)
 
     _check_uff_blocks(src, fail)
+    where, dsets = _mode_datasets(src, fail)
+    nodes: list[int] | None = None
+    freqs: list[float] = []
+    columns: list[np.ndarray] = []
+    unc = {}
+    assumed = False
+    for i, d in zip(where, dsets):
+        here = f"dataset[{i}]"
+        node_nums, freq, spec_type = _mode_header(d, here, fail)
+        if spec_type in UNKNOWN_SPEC_TYPES:
+            if not assumed:
+                warnings.warn(
+                    f"{src}: {here}.spec_data_type: specific data type {spec_type} ({SPEC_TYPE_NAMES[spec_type]}); "
+                    "the values are read as displacement mode shapes",
+                    UserWarning,
+                    stacklevel=2,
+                )
+            assumed = True
+        nodes = _same_nodes(node_nums, nodes, here, fail)
+        if not math.isfinite(freq) or freq <= 0.0:
+            fail(f"frequency must be a positive finite number, got {freq}", f"{here}.freq")
+        freqs.append(freq)
+        columns.append(_mode_components(d, node_nums, nodes, here, fail))
+        if not unc:
+            unc = _uncertainty(d, here, fail)
+
+    if nodes is None or not columns:
+        fail("no mode shape could be read from the datasets 55")
+    all_sensors = [(n, dof) for n in nodes for dof in UFF_DOFS]
+    shapes = np.stack(columns, axis=1)
+    keep = _kept_rows(shapes, all_sensors, sensors, fail)
+    return MeasuredModes(
+        sensors=tuple(all_sensors[k] for k in keep),
+        frequencies_hz=np.asarray(freqs),
+        shapes=shapes[np.asarray(keep, dtype=int), :],
+        source=src,
+        **unc,
+    )
+
+
+def _mode_datasets(src: str, fail: Callable) -> tuple[list[int], list[dict]]:
+    """The indices of the datasets 55 in the file and their contents, as `pyuff` reads them."""
     pyuff = _pyuff()
     try:
         with warnings.catch_warnings():
@@ -135,114 +177,106 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
         fail("not a Universal File: no dataset found (expected datasets 55 with mode shapes)")
     if not where:
         fail(f"no dataset 55 (data at nodes) with mode shapes; found datasets {sorted(set(types))}")
+    return where, dsets
 
-    nodes: list[int] | None = None
-    freqs: list[float] = []
-    columns: list[np.ndarray] = []
-    unc = {}
-    assumed = False
-    for i, d in zip(where, dsets):
-        here = f"dataset[{i}]"
+
+def _mode_header(d: dict, here: str, fail: Callable) -> tuple[list[int], float, int]:
+    """`(node numbers, frequency, specific data type)` of one dataset 55, refused unless a real normal mode."""
+    try:
+        analysis = int(d["analysis_type"])
+        data_type = int(d.get("data_type", 2))
+        node_nums = [int(n) for n in np.atleast_1d(d["node_nums"])]
+        freq = float(d["freq"]) if analysis == 2 else None
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        fail(f"incomplete dataset 55 ({exc})", here)
+    if analysis != 2:
+        fail(f"dataset 55 of analysis type {analysis}; only normal modes (analysis type 2) are read", here)
+    if data_type != 2:
+        fail("complex mode shapes (data type 5); only real normal modes are read", here)
+    try:
+        spec_type = int(d.get("spec_data_type", 8))
+    except (TypeError, ValueError, OverflowError):
+        fail(f"specific data type is not an integer: {str(d.get('spec_data_type'))[:40]!r}", f"{here}.spec_data_type")
+    if spec_type not in UNKNOWN_SPEC_TYPES and spec_type not in SHAPE_SPEC_TYPES:
+        fail(
+            f"specific data type {spec_type} ({SPEC_TYPE_NAMES.get(spec_type, 'not a known type')}) is not a mode "
+            "shape; expected displacement (8), velocity (11) or acceleration (12)",
+            f"{here}.spec_data_type",
+        )
+    return node_nums, freq, spec_type
+
+
+def _same_nodes(node_nums: list[int], nodes: list[int] | None, here: str, fail: Callable) -> list[int]:
+    """The first mode's node list, checked against this mode's (distinct, positive, the same set)."""
+    if len(set(node_nums)) != len(node_nums):
+        fail("a node appears twice", f"{here}.node_nums")
+    if any(n <= 0 for n in node_nums):
+        fail("node numbers must be positive", f"{here}.node_nums")
+    if nodes is None:
+        return node_nums
+    if set(node_nums) != set(nodes):
+        fail(
+            f"node list differs from the first mode's (nodes {sorted(set(node_nums) ^ set(nodes))[:5]} "
+            "in one but not the other); every mode must be given at the same nodes",
+            f"{here}.node_nums",
+        )
+    return nodes
+
+
+def _mode_components(d: dict, node_nums: list[int], nodes: list[int], here: str, fail: Callable) -> np.ndarray:
+    """One mode's `r1..r6` at `nodes` (in the first mode's order), flattened node by node."""
+    order = {n: k for k, n in enumerate(node_nums)}
+    rows = [order[n] for n in nodes]
+    comp = np.zeros((len(nodes), len(UFF_DOFS)))
+    for c in range(len(UFF_DOFS)):
+        values = d.get(f"r{c + 1}")
+        if values is None:
+            continue
         try:
-            analysis = int(d["analysis_type"])
-            data_type = int(d.get("data_type", 2))
-            node_nums = [int(n) for n in np.atleast_1d(d["node_nums"])]
-            freq = float(d["freq"]) if analysis == 2 else None
-        except (KeyError, TypeError, ValueError, OverflowError) as exc:
-            fail(f"incomplete dataset 55 ({exc})", here)
-        if analysis != 2:
-            fail(f"dataset 55 of analysis type {analysis}; only normal modes (analysis type 2) are read", here)
-        if data_type != 2:
-            fail("complex mode shapes (data type 5); only real normal modes are read", here)
-        try:
-            spec_type = int(d.get("spec_data_type", 8))
+            values = np.atleast_1d(np.asarray(values, dtype=np.float64))
         except (TypeError, ValueError, OverflowError):
-            fail(f"specific data type is not an integer: {str(d.get('spec_data_type'))[:40]!r}", f"{here}.spec_data_type")
-        if spec_type in UNKNOWN_SPEC_TYPES:
-            if not assumed:
-                warnings.warn(
-                    f"{src}: {here}.spec_data_type: specific data type {spec_type} ({SPEC_TYPE_NAMES[spec_type]}); "
-                    "the values are read as displacement mode shapes",
-                    UserWarning,
-                    stacklevel=2,
-                )
-            assumed = True
-        elif spec_type not in SHAPE_SPEC_TYPES:
-            fail(
-                f"specific data type {spec_type} ({SPEC_TYPE_NAMES.get(spec_type, 'not a known type')}) is not a mode "
-                "shape; expected displacement (8), velocity (11) or acceleration (12)",
-                f"{here}.spec_data_type",
-            )
-        if len(set(node_nums)) != len(node_nums):
-            fail("a node appears twice", f"{here}.node_nums")
-        if any(n <= 0 for n in node_nums):
-            fail("node numbers must be positive", f"{here}.node_nums")
-        if nodes is None:
-            nodes = node_nums
-        elif set(node_nums) != set(nodes):
-            fail(
-                f"node list differs from the first mode's (nodes {sorted(set(node_nums) ^ set(nodes))[:5]} "
-                "in one but not the other); every mode must be given at the same nodes",
-                f"{here}.node_nums",
-            )
-        if not math.isfinite(freq) or freq <= 0.0:
-            fail(f"frequency must be a positive finite number, got {freq}", f"{here}.freq")
-        order = {n: k for k, n in enumerate(node_nums)}
-        rows = [order[n] for n in nodes]
-        comp = np.zeros((len(nodes), len(UFF_DOFS)))
-        for c in range(len(UFF_DOFS)):
-            values = d.get(f"r{c + 1}")
-            if values is None:
-                continue
-            try:
-                values = np.atleast_1d(np.asarray(values, dtype=np.float64))
-            except (TypeError, ValueError, OverflowError):
-                fail(f"r{c + 1} is not a list of real numbers", f"{here}.r{c + 1}")
-            if values.size != len(node_nums):
-                fail(f"r{c + 1} has {values.size} values for {len(node_nums)} nodes", f"{here}.r{c + 1}")
-            comp[:, c] = values[rows]
-        if not np.all(np.isfinite(comp)):
-            fail("shape contains NaN or inf", here)
-        freqs.append(freq)
-        columns.append(comp.reshape(-1))
-        if not unc:
-            match = _UNC_LINE.search(str(d.get("id2", "")))
-            if match:
-                try:
-                    unc = {"frequency_pct": float(match.group(1)), "shape_pct": float(match.group(2))}
-                except ValueError:
-                    fail(f"cannot read the uncertainty in ID line 2: {match.group(0)!r}", f"{here}.id2")
+            fail(f"r{c + 1} is not a list of real numbers", f"{here}.r{c + 1}")
+        if values.size != len(node_nums):
+            fail(f"r{c + 1} has {values.size} values for {len(node_nums)} nodes", f"{here}.r{c + 1}")
+        comp[:, c] = values[rows]
+    if not np.all(np.isfinite(comp)):
+        fail("shape contains NaN or inf", here)
+    return comp.reshape(-1)
 
-    if nodes is None or not columns:
-        fail("no mode shape could be read from the datasets 55")
-    all_sensors = [(n, dof) for n in nodes for dof in UFF_DOFS]
-    shapes = np.stack(columns, axis=1)
+
+def _uncertainty(d: dict, here: str, fail: Callable) -> dict:
+    """The uncertainty block `write_modes_uff` keeps in ID line 2, `{}` when there is none."""
+    match = _UNC_LINE.search(str(d.get("id2", "")))
+    if not match:
+        return {}
+    try:
+        return {"frequency_pct": float(match.group(1)), "shape_pct": float(match.group(2))}
+    except ValueError:
+        fail(f"cannot read the uncertainty in ID line 2: {match.group(0)!r}", f"{here}.id2")
+
+
+def _kept_rows(shapes: np.ndarray, all_sensors: list, sensors, fail: Callable):
+    """Rows of `shapes` to keep: the requested `sensors` in their order, or every row not zero in all modes."""
     if sensors is None:
         keep = np.flatnonzero(np.any(shapes != 0.0, axis=1))
         if keep.size == 0:
             fail("every mode shape is zero at every node")
-    else:
-        index = {s: k for k, s in enumerate(all_sensors)}
-        keep = []
-        for k, entry in enumerate(sensors):
-            try:
-                key = (int(entry[0]), str(entry[1]))
-            except (TypeError, ValueError, IndexError):
-                raise InputError(f"a sensor is a (node, dof) pair, got {excerpt(entry)}", source="argument",
-                                 field=f"sensors[{k}]") from None
-            if key[1] not in UFF_DOFS:
-                raise InputError(f"{key[1]!r} is not a Universal File component; expected one of "
-                                 f"{', '.join(UFF_DOFS)}", source="argument", field=f"sensors[{k}]")
-            if key not in index:
-                fail(f"sensor [{key[0]}, {key[1]!r}]: node {key[0]} is not in the file", f"sensors[{k}]")
-            keep.append(index[key])
-    return MeasuredModes(
-        sensors=tuple(all_sensors[k] for k in keep),
-        frequencies_hz=np.asarray(freqs),
-        shapes=shapes[np.asarray(keep, dtype=int), :],
-        source=src,
-        **unc,
-    )
+        return keep
+    index = {s: k for k, s in enumerate(all_sensors)}
+    keep = []
+    for k, entry in enumerate(sensors):
+        try:
+            key = (int(entry[0]), str(entry[1]))
+        except (TypeError, ValueError, IndexError):
+            raise InputError(f"a sensor is a (node, dof) pair, got {excerpt(entry)}", source="argument",
+                             field=f"sensors[{k}]") from None
+        if key[1] not in UFF_DOFS:
+            raise InputError(f"{key[1]!r} is not a Universal File component; expected one of "
+                             f"{', '.join(UFF_DOFS)}", source="argument", field=f"sensors[{k}]")
+        if key not in index:
+            fail(f"sensor [{key[0]}, {key[1]!r}]: node {key[0]} is not in the file", f"sensors[{k}]")
+        keep.append(index[key])
+    return keep
 
 
 def write_modes_uff(data: MeasuredModes, path) -> None:
