@@ -26,14 +26,15 @@ _UNCERTAINTY_KEYS = ("frequency_pct", "shape_pct", "per_mode")
 _PER_MODE_KEYS = ("frequency_pct", "shape_pct")
 
 
-def _warn_unknown(obj: dict, known: Sequence[str], source: str, where: str) -> None:
+def _warn_unknown(obj: dict, known: Sequence[str], source: str, where: str, stacklevel: int = 3) -> None:
+    # stacklevel: the warning points at the caller of `read_modes_json` (3 from it, 4 from its helpers).
     unknown = [k for k in obj if k not in known]
     if unknown:
         warnings.warn(
             f"{source}: {where}: unknown key(s) {', '.join(map(repr, unknown))} ignored "
             f"(known: {', '.join(known)})",
             UserWarning,
-            stacklevel=3,
+            stacklevel=stacklevel,
         )
 
 
@@ -69,23 +70,7 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
     positive, bad or duplicate sensors, a negative uncertainty, no modes.
     """
     src = str(path)
-    p = check_readable(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"not a UTF-8 text file ({exc.reason} at byte {exc.start})", source=src) from None
-    except OSError as exc:
-        raise InputError(f"cannot read the file: {exc.strerror or exc}", source=src) from None
-    try:
-        doc = json.loads(text, object_pairs_hook=lambda pairs: _no_duplicate_keys(pairs, src))
-    except json.JSONDecodeError as exc:
-        raise InputError(
-            f"JSON syntax error: {exc.msg} (line {exc.lineno}, column {exc.colno})",
-            source=src,
-            field=f"line {exc.lineno}",
-        ) from None
-    except RecursionError:
-        raise InputError("JSON nested too deeply", source=src) from None
+    doc = _load_json(check_readable(path), src)
 
     def fail(message, field=None):
         raise InputError(message, source=src, field=field)
@@ -107,9 +92,40 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
     for k, entry in enumerate(raw_sensors):
         if not isinstance(entry, list) or len(entry) != 2:
             fail(f"a sensor is a [node, dof] pair, got {json.dumps(entry)}", f"sensors[{k}]")
-    n_sensors = len(raw_sensors)
 
-    # Modes.
+    freqs, shapes = _read_modes(doc, len(raw_sensors), src, fail)
+    data = MeasuredModes(
+        sensors=tuple(tuple(s) for s in raw_sensors),
+        frequencies_hz=freqs,
+        shapes=shapes,
+        source=src,
+        **_read_uncertainty(doc, freqs.size, src, fail),
+    )
+    return data if sensors is None else data.select_sensors(sensors)
+
+
+def _load_json(p, src: str):
+    """The parsed document; unreadable text, syntax errors and repeated keys are `InputError`s."""
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not a UTF-8 text file ({exc.reason} at byte {exc.start})", source=src) from None
+    except OSError as exc:
+        raise InputError(f"cannot read the file: {exc.strerror or exc}", source=src) from None
+    try:
+        return json.loads(text, object_pairs_hook=lambda pairs: _no_duplicate_keys(pairs, src))
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"JSON syntax error: {exc.msg} (line {exc.lineno}, column {exc.colno})",
+            source=src,
+            field=f"line {exc.lineno}",
+        ) from None
+    except RecursionError:
+        raise InputError("JSON nested too deeply", source=src) from None
+
+
+def _read_modes(doc: dict, n_sensors: int, src: str, fail) -> tuple[np.ndarray, np.ndarray]:
+    """`modes`: the frequencies `(mode,)` and shapes `(sensor, mode)`, in file order."""
     if "modes" not in doc:
         fail("missing key; expected a list of {\"frequency_hz\": .., \"shape\": [..]}", "modes")
     raw_modes = doc["modes"]
@@ -123,7 +139,7 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
         here = f"modes[{j}]"
         if not isinstance(mode, dict):
             fail(f"a mode is an object {{\"frequency_hz\": .., \"shape\": [..]}}, got {json.dumps(mode)}", here)
-        _warn_unknown(mode, _MODE_KEYS, src, here)
+        _warn_unknown(mode, _MODE_KEYS, src, here, stacklevel=4)
         for key in _MODE_KEYS:
             if key not in mode:
                 fail("missing key", f"{here}.{key}")
@@ -140,12 +156,15 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
             if not _is_number(v):
                 fail(f"component {i} is {json.dumps(v)}, not a number", f"{here}.shape")
         shapes[:, j] = shape
+    return freqs, shapes
 
-    # Uncertainty.
+
+def _read_uncertainty(doc: dict, n_modes: int, src: str, fail) -> dict:
+    """`uncertainty`: the scalar percentages (defaults where left out) and the optional per-mode ones."""
     unc = doc.get("uncertainty", {})
     if not isinstance(unc, dict):
         fail(f"must be an object {{\"frequency_pct\": .., \"shape_pct\": ..}}, got {json.dumps(unc)}", "uncertainty")
-    _warn_unknown(unc, _UNCERTAINTY_KEYS, src, "uncertainty")
+    _warn_unknown(unc, _UNCERTAINTY_KEYS, src, "uncertainty", stacklevel=4)
     pct = {}
     for key, default in (("frequency_pct", DEFAULT_FREQUENCY_PCT), ("shape_pct", DEFAULT_SHAPE_PCT)):
         value = unc.get(key, default)
@@ -153,16 +172,8 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
             fail(f"must be a number, got {json.dumps(value)}", f"uncertainty.{key}")
         pct[key] = value
     if "per_mode" in unc:
-        pct.update(_per_mode(unc["per_mode"], freqs.size, src, fail))
-
-    data = MeasuredModes(
-        sensors=tuple(tuple(s) for s in raw_sensors),
-        frequencies_hz=freqs,
-        shapes=shapes,
-        source=src,
-        **pct,
-    )
-    return data if sensors is None else data.select_sensors(sensors)
+        pct.update(_per_mode(unc["per_mode"], n_modes, src, fail))
+    return pct
 
 
 def _per_mode(rows, n_modes: int, src: str, fail) -> dict:
