@@ -96,6 +96,27 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
     if spec.mass not in ("consistent", "lumped"):
         raise InputError(f"must be 'consistent' or 'lumped', got {excerpt(spec.mass)}", source=source, field="mass")
     system = unit_system(spec.units, source)
+    _check_properties(spec, system, source)
+    if not spec.nodes:
+        raise InputError("no nodes", source=source, field="nodes")
+    if not spec.elements:
+        raise InputError("no elements", source=source, field="elements")
+    seen = _check_nodes(spec, system, source)
+    eseen = _check_elements(spec, seen, source)
+    _check_lengths(spec, source)
+    nodes_used = {n for _, ni, nj, _, _ in spec.elements for n in (ni, nj)}
+    for k, (nid, _, _) in enumerate(spec.nodes):
+        if nid not in nodes_used:
+            raise InputError(f"node {nid} is connected to no element", source=source, field=f"nodes[{k}]")
+    _check_supports_springs_masses(spec, seen, source)
+    _check_subdomains(spec, set(eseen), source)
+    _check_candidates(spec, seen, source)
+    _check_connected(spec, source)
+    return spec
+
+
+def _check_properties(spec: FrameSpec, system, source: str | None) -> None:
+    """Materials (`E`, `rho`) and sections (`A`, `I`): present, positive, plausible in the unit system."""
     for name, mat in spec.materials.items():
         for key in ("E", "rho"):
             if key not in mat:
@@ -108,10 +129,10 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
             if key not in sec:
                 raise InputError(f"missing {key!r}", source=source, field=f"sections.{name}")
             _positive(sec[key], source, f"sections.{name}.{key}")
-    if not spec.nodes:
-        raise InputError("no nodes", source=source, field="nodes")
-    if not spec.elements:
-        raise InputError("no elements", source=source, field="elements")
+
+
+def _check_nodes(spec: FrameSpec, system, source: str | None) -> dict[int, int]:
+    """Finite coordinates, distinct ids and positions. **Returns:** node id -> its index in `nodes`."""
     seen: dict[int, int] = {}
     coords: dict[tuple[float, float], int] = {}
     for k, (nid, x, y) in enumerate(spec.nodes):
@@ -127,6 +148,11 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
                 f"node {nid} lies on node {coords[(x, y)]} (same coordinates)", source=source, field=f"nodes[{k}]"
             )
         coords[(x, y)] = nid
+    return seen
+
+
+def _check_elements(spec: FrameSpec, seen: dict[int, int], source: str | None) -> set[int]:
+    """Distinct ids, known end nodes (two different), material and section. **Returns:** the element ids."""
     eseen: set[int] = set()
     for k, (eid, ni, nj, mat, sec) in enumerate(spec.elements):
         field = f"elements[{k}]"
@@ -142,11 +168,11 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
             raise InputError(f"element {eid} refers to unknown material {mat!r}", source=source, field=field)
         if sec not in spec.sections:
             raise InputError(f"element {eid} refers to unknown section {sec!r}", source=source, field=field)
-    _check_lengths(spec, source)
-    nodes_used = {n for _, ni, nj, _, _ in spec.elements for n in (ni, nj)}
-    for k, (nid, _, _) in enumerate(spec.nodes):
-        if nid not in nodes_used:
-            raise InputError(f"node {nid} is connected to no element", source=source, field=f"nodes[{k}]")
+    return eseen
+
+
+def _check_supports_springs_masses(spec: FrameSpec, seen: dict[int, int], source: str | None) -> None:
+    """Supports, springs and point masses at known nodes and DOFs; something left free to move."""
     for k, (node, dofs) in enumerate(spec.supports):
         field = f"supports[{k}]"
         if node not in seen:
@@ -173,7 +199,10 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
         if node not in seen:
             raise InputError(f"unknown node {node}", source=source, field=field)
         _positive(m, source, field)
-    elem_ids = set(eseen)
+
+
+def _check_subdomains(spec: FrameSpec, elem_ids: set[int], source: str | None) -> None:
+    """Named, non-empty subdomains of known elements, each element in one subdomain at most."""
     owner: dict[int, str] = {}
     for name, elems in spec.subdomains.items():
         field = f"subdomains.{name}"
@@ -187,9 +216,6 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
             if e in owner:
                 raise InputError(f"element {e} is already in subdomain {owner[e]!r}", source=source, field=field)
             owner[e] = name
-    _check_candidates(spec, seen, source)
-    _check_connected(spec, source)
-    return spec
 
 
 def _check_candidates(spec: FrameSpec, nodes, source: str | None) -> None:
