@@ -205,29 +205,7 @@ def study(
         for r in todo:
             sink(run_realization(st, r))
     elif todo:
-        from distributed import Client
-
-        own = None
-        if client is None:
-            if scheduler is not None:
-                client = own = Client(scheduler)
-                engine = f"dask scheduler {scheduler}"
-            else:
-                say(f"starting a local Dask cluster of {workers or os.cpu_count()} worker processes")
-                cluster = local_cluster(workers)
-                client = own = Client(cluster)
-                engine = f"dask LocalCluster, {len(cluster.workers)} workers"
-        else:
-            engine = f"dask {client.scheduler.address}"
-        try:
-            say(f"{len(todo)} tasks on {len(client.scheduler_info()['workers'])} workers")
-            lost = run_dask(st, todo, client, sink)
-        finally:
-            if own is not None:
-                cluster = own.cluster
-                own.close()
-                if cluster is not None:
-                    cluster.close()
+        lost, engine = _on_dask(st, todo, sink, say, scheduler, workers, client)
     records = [done.get(r.id) or new[r.id] for r in st.realizations if r.id in done or r.id in new]
     summary = summarize(records)
     paths = {}
@@ -237,6 +215,34 @@ def study(
     return StudyResult(st, records, summary, [r.id for r in todo if r.id in new], resumed, lost, paths,
                        time.perf_counter() - t0, engine)
 
+
+
+def _on_dask(st: Study, todo, sink, say, scheduler, workers, client) -> tuple[list[str], str]:
+    """Run `todo` on Dask: `client` (left open), else a client of `scheduler` or of a local cluster of
+    `workers` processes (both closed at the end). **Returns:** `(lost realization ids, engine in words)`."""
+    from distributed import Client
+
+    own = None
+    if client is None:
+        if scheduler is not None:
+            client = own = Client(scheduler)
+            engine = f"dask scheduler {scheduler}"
+        else:
+            say(f"starting a local Dask cluster of {workers or os.cpu_count()} worker processes")
+            cluster = local_cluster(workers)
+            client = own = Client(cluster)
+            engine = f"dask LocalCluster, {len(cluster.workers)} workers"
+    else:
+        engine = f"dask {client.scheduler.address}"
+    try:
+        say(f"{len(todo)} tasks on {len(client.scheduler_info()['workers'])} workers")
+        return run_dask(st, todo, client, sink), engine
+    finally:
+        if own is not None:
+            cluster = own.cluster
+            own.close()
+            if cluster is not None:
+                cluster.close()
 
 # ---- the `jaxupdate study` command (hooked into `_cli.build_parser`) ----
 
