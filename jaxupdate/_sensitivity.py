@@ -335,6 +335,31 @@ def _sensitivity_array(model, p, modes, sensors, method, solver):
 # ---------------------------------------------------------------------------
 
 
+def _clusters_and_gaps(lam, lam_all, which, flags, cluster_rtol, scale):
+    """The clusters (tuples of mode indices) of the flagged wanted modes, and each wanted mode's
+    relative gap to its nearest other eigenvalue."""
+    close = np.asarray(
+        close_matrix(jnp.asarray(lam), jnp.asarray(lam_all), jnp.asarray(lam_all), cluster_rtol, scale=scale)
+    )
+    clusters = tuple(sorted({tuple(int(j) for j in np.nonzero(close[a])[0]) for a in range(len(which)) if flags[a]}))
+    others = np.abs(lam[:, None] - lam_all[None, :])
+    others[np.arange(len(which)), list(which)] = np.inf
+    gaps = others.min(axis=1) / np.maximum(np.abs(lam), np.finfo(float).tiny)
+    return clusters, gaps
+
+
+def _cluster_message(clusters, lam_all, cluster_rtol, method) -> str:
+    text = "; ".join(
+        "modes " + ", ".join(str(j) for j in c) + " (eigenvalues " + ", ".join(f"{lam_all[j]:.6g}" for j in c) + ")"
+        for c in clusters
+    )
+    return (
+        f"wanted modes lie in clusters of close eigenvalues (relative gap < {cluster_rtol:g}): {text}; "
+        "their shape derivatives do not exist (rows set to NaN)"
+        + ("" if method in ("nelson", "modal") else f", and method {method!r} gives no eigenvalue derivatives there")
+    )
+
+
 def sensitivity_matrix(
     model: AffineModel,
     p=None,
@@ -386,26 +411,12 @@ def sensitivity_matrix(
     rigid = [i for i in which if i < n_rigid]
     if rigid:
         raise ValueError(f"modes: {rigid} are rigid-body modes (the model has {n_rigid}); ask for elastic modes")
-    close = np.asarray(
-        close_matrix(jnp.asarray(lam), jnp.asarray(lam_all), jnp.asarray(lam_all), cluster_rtol, scale=scale)
-    )
-    clusters = tuple(sorted({tuple(int(j) for j in np.nonzero(close[a])[0]) for a in range(len(which)) if flags[a]}))
-    others = np.abs(lam[:, None] - lam_all[None, :])
-    others[np.arange(len(which)), list(which)] = np.inf
-    gaps = others.min(axis=1) / np.maximum(np.abs(lam), np.finfo(float).tiny)
+    clusters, gaps = _clusters_and_gaps(lam, lam_all, which, flags, cluster_rtol, scale)
     if method in ("jacfwd", "fd"):
         dlam = np.where(flags[:, None], np.nan, dlam)
     dphi_s = np.where(flags[None, :, None], np.nan, dphi_s)
     if clusters:
-        text = "; ".join(
-            "modes " + ", ".join(str(j) for j in c) + " (eigenvalues " + ", ".join(f"{lam_all[j]:.6g}" for j in c) + ")"
-            for c in clusters
-        )
-        msg = (
-            f"wanted modes lie in clusters of close eigenvalues (relative gap < {cluster_rtol:g}): {text}; "
-            "their shape derivatives do not exist (rows set to NaN)"
-            + ("" if method in ("nelson", "modal") else f", and method {method!r} gives no eigenvalue derivatives there")
-        )
+        msg = _cluster_message(clusters, lam_all, cluster_rtol, method)
         if throw:
             raise NumericalError(msg)
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
