@@ -75,6 +75,24 @@ def _candidate_surfaces(S_sel, S_cand, lo, hi, alphas, solver):
     return jax.vmap(one, in_axes=1)(S_cand)
 
 
+def _selected_cuts(S, selected, lo, hi, alphas, solver, variant, names, refs):
+    """The fuzzy least squares of the selected columns: `(peak values, the "fuzzy" block)` in
+    contract units (`(np.zeros(0), None)` when nothing is selected)."""
+    if not selected:
+        return np.zeros(0), None
+    x_lo, x_hi, _, _ = (np.asarray(a) for a in fuzzy_lstsq(jnp.asarray(S[:, selected]), lo, hi, alphas, solver=solver))
+    r = np.asarray(refs)[selected]
+    x_lo, x_hi = x_lo * r[None, :], x_hi * r[None, :]
+    values = 0.5 * (x_lo[-1] + x_hi[-1])
+    fuzzy = {
+        "alphas": np.asarray(alphas).tolist(),
+        "solver": solver,
+        "variant": variant,
+        "cuts": {names[j]: {"lower": x_lo[:, k].tolist(), "upper": x_hi[:, k].tolist()} for k, j in enumerate(selected)},
+    }
+    return values, fuzzy
+
+
 def fuzzy_selection(
     S,
     b,
@@ -139,19 +157,7 @@ def fuzzy_selection(
         areas.append(float(x_area[k]))
     if stop_index is None:
         stop_index = len(selected)
-    fuzzy = None
-    values = np.zeros(0)
-    if selected:
-        x_lo, x_hi, _, _ = (np.asarray(a) for a in fuzzy_lstsq(jnp.asarray(S[:, selected]), lo, hi, alphas, solver=solver))
-        r = np.asarray(refs)[selected]
-        x_lo, x_hi = x_lo * r[None, :], x_hi * r[None, :]
-        values = 0.5 * (x_lo[-1] + x_hi[-1])
-        fuzzy = {
-            "alphas": np.asarray(alphas).tolist(),
-            "solver": solver,
-            "variant": variant,
-            "cuts": {names[j]: {"lower": x_lo[:, k].tolist(), "upper": x_hi[:, k].tolist()} for k, j in enumerate(selected)},
-        }
+    values, fuzzy = _selected_cuts(S, selected, lo, hi, alphas, solver, variant, names, refs)
     if not stop:
         reason = f"ranked {len(selected)} (the rule keeps {stop_index}: {reason})"
     return {
