@@ -97,9 +97,18 @@ class MeasuredModes:
         def fail(message, field):
             raise InputError(message, source=src, field=field)
 
-        # Sensors.
+        sensors = self._check_sensors(self.sensors, fail)
+        object.__setattr__(self, "sensors", sensors)
+        freqs = self._check_frequencies(self.frequencies_hz, fail)
+        object.__setattr__(self, "frequencies_hz", freqs)
+        object.__setattr__(self, "shapes", self._check_shapes(self.shapes, len(sensors), freqs.size, fail))
+        self._check_uncertainty(freqs.size, fail)
+
+    @staticmethod
+    def _check_sensors(value, fail: Callable) -> tuple[tuple[int, str], ...]:
+        """`(node, dof)` pairs: positive node ids, DOF names, no sensor twice."""
         try:
-            sensors = list(self.sensors)
+            sensors = list(value)
         except TypeError:
             fail("sensors must be a sequence of (node, dof) pairs", "sensors")
         if not sensors:
@@ -124,10 +133,12 @@ class MeasuredModes:
                 fail(f"duplicate sensor {list(key)!r} (also sensors[{seen[key]}])", field)
             seen[key] = k
             clean.append(key)
-        object.__setattr__(self, "sensors", tuple(clean))
+        return tuple(clean)
 
-        # Frequencies.
-        freqs = self._numeric(self.frequencies_hz, "frequencies_hz", fail)
+    @classmethod
+    def _check_frequencies(cls, value, fail: Callable) -> np.ndarray:
+        """A non-empty vector of finite positive frequencies."""
+        freqs = cls._numeric(value, "frequencies_hz", fail)
         if freqs.ndim != 1:
             fail(f"frequencies must be a vector, got shape {freqs.shape}", "modes")
         if freqs.size == 0:
@@ -137,11 +148,12 @@ class MeasuredModes:
                 fail(f"frequency is {f}, not a finite number", f"modes[{j}].frequency_hz")
             if f <= 0.0:
                 fail(f"frequency must be positive, got {f}", f"modes[{j}].frequency_hz")
-        object.__setattr__(self, "frequencies_hz", _frozen(freqs))
+        return _frozen(freqs)
 
-        # Shapes.
-        shapes = self._numeric(self.shapes, "shapes", fail)
-        c, m = len(clean), freqs.size
+    @classmethod
+    def _check_shapes(cls, value, c: int, m: int, fail: Callable) -> np.ndarray:
+        """`(sensor, mode) = (c, m)` finite shapes, none zero at every sensor (a vector when `m == 1`)."""
+        shapes = cls._numeric(value, "shapes", fail)
         if shapes.ndim == 1 and m == 1:
             shapes = shapes[:, None]
         if shapes.ndim != 2 or shapes.shape[1] != m:
@@ -156,9 +168,10 @@ class MeasuredModes:
                 fail(f"component {bad[0]} is {col[bad[0]]}, not a finite number", field)
             if not np.any(col):
                 fail("shape is zero at every sensor", field)
-        object.__setattr__(self, "shapes", _frozen(shapes))
+        return _frozen(shapes)
 
-        # Uncertainty.
+    def _check_uncertainty(self, m: int, fail: Callable) -> None:
+        """The scalar imprecisions (finite, >= 0) and the optional per-mode ones (one per mode), set in place."""
         for name in ("frequency_pct", "shape_pct"):
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(float(value)) or float(value) < 0.0:
