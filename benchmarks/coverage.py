@@ -72,7 +72,7 @@ def _gaussian_noise(frequencies_hz, shapes, eig_pct, shape_pct, rng):
 
 def coverage(n_seeds: int = 200, first_seed: int = 0, level: float = 0.95, noise: str = "gaussian") -> dict:
     """Fit `TRUTH`'s parameters for `n_seeds` noise seeds; the fraction of intervals holding the truth."""
-    from jaxupdate import fit_parameters, MeasuredModes, ModalProblem, modal_analysis
+    from jaxupdate import fit_parameters, MeasuredModes, ModalProblem, modal_analysis, sensor_indices
     from jaxupdate.examples.garteur import add_noise
 
     spec, model = _case()
@@ -80,7 +80,7 @@ def coverage(n_seeds: int = 200, first_seed: int = 0, level: float = 0.95, noise
     truth = np.array([TRUTH[n] for n in names])
     modes = modal_analysis(model, truth, count=N_MODES)
     sensors = [(n, d) for n, _, _ in spec.nodes for d in ("ux", "uy") if f"{n}:{d}" in model.dof_labels]
-    rows = [model.dof_index(f"{n}:{d}") for n, d in sensors]
+    rows = list(sensor_indices(model, sensors))
     z = float(scipy.stats.norm.ppf(0.5 + level / 2.0))
     hits = np.zeros(len(names), dtype=int)
     chi2, dof, stds = [], None, []

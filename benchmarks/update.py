@@ -140,7 +140,7 @@ def write_case(name: str, folder: Path):
     """Model and measured files of a case; returns `(model, measured, extra CLI args, hidden parameter)`."""
     import numpy as np
 
-    from jaxupdate import MeasuredModes, modal_analysis
+    from jaxupdate import MeasuredModes, modal_analysis, sensor_indices
     from jaxupdate.examples import garteur_measured, garteur_nominal
     from jaxupdate.io import load_model, write_model_file, write_modes_json
 
@@ -165,7 +165,7 @@ def write_case(name: str, folder: Path):
         for x in (0.0, round(width / 2 - (width / 2) % bay, 6), round(width, 6)):
             sensors.append((at[(x, y)], "ux"))
         sensors.append((at[(round(bay * (c["per"] // 2) / c["per"], 6), y)], "uy"))  # a node inside the first beam
-    rows = [truth.affine.dof_index(f"{n}:{d}") for n, d in sensors]
+    rows = list(sensor_indices(truth.affine, sensors))
     rng = np.random.default_rng(1)
     f = modes.elastic_frequencies_hz * (1.0 + c["f_pct"] / 100 * rng.uniform(-1, 1, modes.elastic_frequencies_hz.size))
     z = modes.elastic_shapes[rows]

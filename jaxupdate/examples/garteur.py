@@ -29,7 +29,7 @@ import dataclasses
 
 import numpy as np
 
-from jaxupdate import AffineModel, FrameSpec, frame_affine_model, modal_analysis, validate_frame
+from jaxupdate import AffineModel, FrameSpec, frame_affine_model, modal_analysis, sensor_indices, validate_frame
 
 A_JOINT = 1.0
 H_JOINT = 1.0
@@ -280,7 +280,7 @@ def garteur_measured(seed: int = 0, n_modes: int = 9, *, perturbation=None, eig_
     truth = frame_affine_model(garteur_truth(perturbation), params=[])
     modes = modal_analysis(truth, count=n_modes)
     sensors = garteur_sensors()
-    rows = [truth.dof_index(f"{n}:{d}") for n, d in sensors]
+    rows = list(sensor_indices(truth, sensors))
     rng = np.random.default_rng(seed)
     f, z = add_noise(modes.elastic_frequencies_hz, modes.elastic_shapes[rows], eig_pct, shape_pct, rng)
     return MeasuredModes(

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxupdate import Frame3DSpec, frame_affine_model, modal_analysis, validate_frame3d
+from jaxupdate import Frame3DSpec, frame_affine_model, modal_analysis, sensor_indices, validate_frame3d
 
 N_STOREYS, H, AX, AY = 4, 3.0, 4.0, 3.0
 FLOOR_MASS = 6000.0
@@ -92,7 +92,7 @@ def tower_measured(seed: int = 0, n_modes: int = 8, hidden=HIDDEN, n_storeys: in
     truth = frame_affine_model(spec, params=[hidden[0]])
     modes = modal_analysis(truth, np.array([hidden[1]], dtype=np.float64), count=n_modes)
     sensors = tower_sensors(n_storeys)
-    rows = [truth.dof_index(f"{n}:{d}") for n, d in sensors]
+    rows = list(sensor_indices(truth, sensors))
     f, z = add_noise(modes.elastic_frequencies_hz, modes.elastic_shapes[rows], EIG_PCT, SHAPE_PCT,
                      np.random.default_rng(seed))
     return MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=EIG_PCT / 2,
