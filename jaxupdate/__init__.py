@@ -81,6 +81,9 @@ from ._tracked import tracked_modes as tracked_modes
 from ._correlation import correlation_table as correlation_table
 from ._correlation import pair_modes as pair_modes
 from ._correlation import Pairing as Pairing
+from ._frac import frac as frac
+from ._frf import frequency_grid as frequency_grid
+from ._frf import receptance as receptance
 from ._mac import auto_mac as auto_mac
 from ._mac import comac as comac
 from ._mac import frequency_error_pct as frequency_error_pct
@@ -88,9 +91,6 @@ from ._mac import mac as mac
 from ._mac import modal_scale_factor as modal_scale_factor
 from ._mac import shape_error_pct as shape_error_pct
 from ._mac import shape_norm_error_pct as shape_norm_error_pct
-from ._frac import frac as frac
-from ._frf import frequency_grid as frequency_grid
-from ._frf import receptance as receptance
 from ._tables import table as table
 
 # precision and errors
@@ -167,6 +167,9 @@ __all__ = [
     "correlation_table",
     "pair_modes",
     "Pairing",
+    "frac",
+    "frequency_grid",
+    "receptance",
     "auto_mac",
     "comac",
     "frequency_error_pct",
@@ -174,9 +177,6 @@ __all__ = [
     "modal_scale_factor",
     "shape_error_pct",
     "shape_norm_error_pct",
-    "frac",
-    "frequency_grid",
-    "receptance",
     "table",
     # precision and errors
     "check_x64",
