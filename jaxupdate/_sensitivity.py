@@ -57,14 +57,14 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
-import scipy.linalg
 
 from ._affine import AffineModel
 from ._config import check_x64
-from ._correlation import modal_scale_factor
+from ._mac import modal_scale_factor
+from ._model import sensor_indices
 from ._eigen import condensation_sets, condensed_eigh
 from ._errors import NumericalError
-from ._host import sign_normalize
+from ._host import host_eigh
 from ._nelson import (
     CLUSTER_RTOL,
     RIGID_RTOL,
@@ -270,17 +270,8 @@ def scipy_modes(model: AffineModel, p=None, subset: tuple[int, int] | None = Non
 
 
 def _scipy_eigh(K, M, massless, subset=None):
-    n = K.shape[0]
-    t, m = condensation_sets(n, massless)
-    if len(m):
-        G = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(K[np.ix_(m, m)], lower=True), K[np.ix_(m, t)])
-        Kr = K[np.ix_(t, t)] + K[np.ix_(m, t)].T @ G
-        lam, pt = scipy.linalg.eigh(0.5 * (Kr + Kr.T), M[np.ix_(t, t)], subset_by_index=subset)
-        phi = np.zeros((n, lam.size))
-        phi[t], phi[m] = pt, G @ pt
-    else:
-        lam, phi = scipy.linalg.eigh(K, M, subset_by_index=subset)
-    return lam, sign_normalize(phi)
+    lam, phi, _ = host_eigh(K, M, tuple(massless), subset)
+    return lam, phi
 
 
 _BLOCKS = {"nelson": _nelson_blocks, "jacfwd": _jacfwd_blocks, "modal": _modal_blocks, "fd": _fd_blocks}
@@ -344,24 +335,29 @@ def _sensitivity_array(model, p, modes, sensors, method, solver):
 # ---------------------------------------------------------------------------
 
 
-def sensor_indices(model: AffineModel, sensors) -> tuple[int, ...]:
-    """Free-DOF indices of sensors given as indices, `"<node>:<dof>"` labels or `(node, dof)` pairs."""
-    out = []
-    for k, s in enumerate(sensors):
-        if isinstance(s, (int, np.integer)):
-            i = int(s)
-            if not 0 <= i < model.n_dof:
-                raise ValueError(f"sensors[{k}]: DOF index {i} outside [0, {model.n_dof})")
-        else:
-            label = f"{s[0]}:{s[1]}" if isinstance(s, tuple) else str(s)
-            try:
-                i = model.dof_index(label)
-            except KeyError:
-                raise ValueError(f"sensors[{k}]: {label!r} is not a free DOF of the model") from None
-        out.append(i)
-    if not out:
-        raise ValueError("sensors: at least one sensor DOF is needed")
-    return tuple(out)
+def _clusters_and_gaps(lam, lam_all, which, flags, cluster_rtol, scale):
+    """The clusters (tuples of mode indices) of the flagged wanted modes, and each wanted mode's
+    relative gap to its nearest other eigenvalue."""
+    close = np.asarray(
+        close_matrix(jnp.asarray(lam), jnp.asarray(lam_all), jnp.asarray(lam_all), cluster_rtol, scale=scale)
+    )
+    clusters = tuple(sorted({tuple(int(j) for j in np.nonzero(close[a])[0]) for a in range(len(which)) if flags[a]}))
+    others = np.abs(lam[:, None] - lam_all[None, :])
+    others[np.arange(len(which)), list(which)] = np.inf
+    gaps = others.min(axis=1) / np.maximum(np.abs(lam), np.finfo(float).tiny)
+    return clusters, gaps
+
+
+def _cluster_message(clusters, lam_all, cluster_rtol, method) -> str:
+    text = "; ".join(
+        "modes " + ", ".join(str(j) for j in c) + " (eigenvalues " + ", ".join(f"{lam_all[j]:.6g}" for j in c) + ")"
+        for c in clusters
+    )
+    return (
+        f"wanted modes lie in clusters of close eigenvalues (relative gap < {cluster_rtol:g}): {text}; "
+        "their shape derivatives do not exist (rows set to NaN)"
+        + ("" if method in ("nelson", "modal") else f", and method {method!r} gives no eigenvalue derivatives there")
+    )
 
 
 def sensitivity_matrix(
@@ -415,26 +411,12 @@ def sensitivity_matrix(
     rigid = [i for i in which if i < n_rigid]
     if rigid:
         raise ValueError(f"modes: {rigid} are rigid-body modes (the model has {n_rigid}); ask for elastic modes")
-    close = np.asarray(
-        close_matrix(jnp.asarray(lam), jnp.asarray(lam_all), jnp.asarray(lam_all), cluster_rtol, scale=scale)
-    )
-    clusters = tuple(sorted({tuple(int(j) for j in np.nonzero(close[a])[0]) for a in range(len(which)) if flags[a]}))
-    others = np.abs(lam[:, None] - lam_all[None, :])
-    others[np.arange(len(which)), list(which)] = np.inf
-    gaps = others.min(axis=1) / np.maximum(np.abs(lam), np.finfo(float).tiny)
+    clusters, gaps = _clusters_and_gaps(lam, lam_all, which, flags, cluster_rtol, scale)
     if method in ("jacfwd", "fd"):
         dlam = np.where(flags[:, None], np.nan, dlam)
     dphi_s = np.where(flags[None, :, None], np.nan, dphi_s)
     if clusters:
-        text = "; ".join(
-            "modes " + ", ".join(str(j) for j in c) + " (eigenvalues " + ", ".join(f"{lam_all[j]:.6g}" for j in c) + ")"
-            for c in clusters
-        )
-        msg = (
-            f"wanted modes lie in clusters of close eigenvalues (relative gap < {cluster_rtol:g}): {text}; "
-            "their shape derivatives do not exist (rows set to NaN)"
-            + ("" if method in ("nelson", "modal") else f", and method {method!r} gives no eigenvalue derivatives there")
-        )
+        msg = _cluster_message(clusters, lam_all, cluster_rtol, method)
         if throw:
             raise NumericalError(msg)
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
