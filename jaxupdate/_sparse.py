@@ -46,8 +46,12 @@ from ._errors import NumericalError
 from ._host import rayleigh_scale, sign_normalize
 from ._structure import DEFAULT_KINDS
 
-#: Size (DOF) from which `select_model` builds a `SparseAffineModel`.
-SPARSE_THRESHOLD = 2000
+#: Size (DOF) from which `select_model` builds a `SparseAffineModel`. Measured on
+#: the 2-core dev box, one subset eigensolve plus the pinned solves of 8-9
+#: modes: the bundled frame (222 DOF) 15 ms dense, 24 ms sparse; the 960-DOF
+#: storey frame of benchmarks/update.py 156 ms dense (LAPACK's O(n^3)
+#: reduction), 49 ms sparse. 500 is near the crossing.
+SPARSE_THRESHOLD = 500
 #: Negative shift of the eigensolve, relative to `scale`, when rigid-body modes may exist.
 SHIFT_RTOL = 1e-8
 #: Fill-reducing ordering of SuperLU (symmetric structure).
