@@ -10,19 +10,21 @@ from .._sparse import select_model
 from .._structure import DEFAULT_KINDS
 from ._matrix_model import read_matrix_model
 from ._model_file import read_model_file
+from ._nastran import DECK_SUFFIXES, load_deck
 
 MATRIX_SUFFIXES = (".npz", ".mat")
 MODEL_SUFFIXES = (".toml", ".json")
 
 
-def load_model(path, kinds=DEFAULT_KINDS, params=None) -> LoadedModel:
-    """Read a `jaxupdate.model/1` file or a `jaxupdate.matrices/1` file.
+def load_model(path, kinds=DEFAULT_KINDS, params=None, ignore_cards=()) -> LoadedModel:
+    """Read a `jaxupdate.model/1` file, a `jaxupdate.matrices/1` file or a Nastran bulk-data deck.
 
     **Arguments:**
 
     - `kinds`: parameter kinds that become candidates (frames only; a matrix
       model's candidates are its named parameters).
     - `params`: explicit parameter names instead of the candidates of `kinds`.
+    - `ignore_cards`: card types of a deck to drop knowingly (`io/_nastran.py`).
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -33,8 +35,11 @@ def load_model(path, kinds=DEFAULT_KINDS, params=None) -> LoadedModel:
         spec = read_model_file(path)
         # dense below SPARSE_THRESHOLD free DOFs, sparse (shift-invert eigsh, sparse Nelson) from it
         return LoadedModel(select_model(spec, params, kinds=kinds, source=str(path)), spec, str(path))
+    if suffix in DECK_SUFFIXES:
+        return load_deck(path, kinds, params, ignore_cards)
     if not path.is_file():
         raise InputError("no such file", source=str(path))
     raise InputError(
-        f"unknown model type {suffix or '(none)'!r} (expected .toml, .json, .npz or .mat)", source=str(path)
+        f"unknown model type {suffix or '(none)'!r} (expected .toml, .json, .npz, .mat or a Nastran deck .bdf, "
+        ".dat, .nas)", source=str(path)
     )
