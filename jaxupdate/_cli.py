@@ -1,4 +1,4 @@
-"""The `jaxupdate` command: `modes`, `identify`, `correlate`, `localize`, `update`, `example`.
+"""The `jaxupdate` command: `modes`, `identify`, `correlate`, `localize`, `update`, `convert`, `example`.
 
 Runs outside `jit`, enables float64, and turns every refusal into one line on
 stderr (`jaxupdate: error: file: field: what is wrong`) with exit code 2 (3 for
@@ -70,7 +70,7 @@ def cmd_modes(args) -> int:
     from .io._load import load_model
 
     _check_output(args.json, [args.model])
-    model = load_model(args.model, params=[])
+    model = load_model(args.model, params=[], ignore_cards=args.ignore_cards)
     modes = modal_analysis(model.affine, count=args.count)
     f = modes.elastic_frequencies_hz
     print(f"{args.model}: {model.affine.n_dof} DOF, {modes.n_rigid} rigid-body mode(s)")
@@ -181,7 +181,7 @@ def cmd_correlate(args) -> int:
 
     inputs = [args.model, args.measured]
     _check_output(args.json, inputs)
-    model = load_model(args.model, params=[])
+    model = load_model(args.model, params=[], ignore_cards=args.ignore_cards)
     measured = _read_measured(args).modes
     corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes,
                      freq_window=args.freq_window)
@@ -240,7 +240,7 @@ def cmd_localize(args) -> int:
 
     inputs = [args.model, args.measured]
     _check_output(args.json, inputs)
-    model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
+    model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards)
     measured = _read_measured(args).modes
     _progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
     result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold,
@@ -252,9 +252,12 @@ def cmd_localize(args) -> int:
 
 
 def _check_updated_path(path, model_path, inputs) -> None:
+    from .io._nastran import DECK_SUFFIXES
+
     _check_output(path, inputs, "--out")
-    frame = Path(model_path).suffix.lower() in (".toml", ".json")
-    ok = (".toml", ".json") if frame else (".npz", ".mat")
+    deck = Path(model_path).suffix.lower() in DECK_SUFFIXES
+    frame = deck or Path(model_path).suffix.lower() in (".toml", ".json")
+    ok = (".toml", ".json") + (DECK_SUFFIXES if deck else ()) if frame else (".npz", ".mat")
     if Path(path).suffix.lower() not in ok:
         raise InputError(
             f"the updated {'model file' if frame else 'matrix model'} must end in {' or '.join(ok)}",
@@ -263,12 +266,18 @@ def _check_updated_path(path, model_path, inputs) -> None:
         )
 
 
-def _write_updated(result, path, inputs) -> None:
+def _write_updated(result, path, inputs, ignore_cards=()) -> None:
     from ._updated import updated_matrices, updated_spec
     from .io._matrix_model import write_matrix_model
     from .io._model_file import write_model_file
+    from .io._nastran import DECK_SUFFIXES
 
     c = result.correction
+    if Path(path).suffix.lower() in DECK_SUFFIXES:
+        from .io._nastran_write import write_updated_deck
+
+        write_updated_deck(result.model.source, c.names, c.values, path, inputs, ignore_cards)
+        return
     if result.model.spec is not None:
         write_model_file(updated_spec(result.model.spec, c.names, c.values), path, inputs)
         return
@@ -291,7 +300,7 @@ def cmd_update(args) -> int:
 
         check_report_folder(args.report)  # before any work: a user's own folder is refused at once
     _check_output(args.json, inputs + [args.out])
-    model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS)
+    model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards)
     loaded = _read_measured(args)
     measured = loaded.modes
     result = update(
@@ -310,7 +319,7 @@ def cmd_update(args) -> int:
                 data = with_frf_report(data, result, loaded.frf, loaded.identified)
             index = write_report(args.report, data, inputs)
             written.append(index)
-        _write_updated(result, args.out, inputs)
+        _write_updated(result, args.out, inputs, args.ignore_cards)
         written.append(Path(args.out))
         if args.json:
             _write_json(args.json, result.to_json(measured.sensors), inputs)
@@ -362,6 +371,43 @@ def _print_update(result, measured) -> None:
             print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
                   f"{fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> {fmt(a['max_abs_frequency_error_pct'], '.3f')} %, "
                   f"smallest MAC {fmt(b['min_mac'], '.4f')} -> {fmt(a['min_mac'], '.4f')}")
+
+
+def cmd_convert(args) -> int:
+    from .io._load import load_model
+    from .io._model_file import read_model_file, write_model_file
+    from .io._nastran import DECK_SUFFIXES, read_deck
+
+    inputs = [args.model]
+    _check_output(args.out, inputs, "OUT")
+    src, dst = Path(args.model).suffix.lower(), Path(args.out).suffix.lower()
+    if src in DECK_SUFFIXES:
+        load_model(args.model, params=[], ignore_cards=args.ignore_cards)  # the deck's checks and notes, in full
+        spec = read_deck(args.model, args.ignore_cards).spec
+    elif src in (".toml", ".json"):
+        spec = read_model_file(args.model)
+    else:
+        raise InputError(f"cannot convert a {src or '(none)'!r} file (expected a deck .bdf/.dat/.nas or a model "
+                         "file .toml/.json)", source=str(args.model), field="MODEL")
+    if dst in (".toml", ".json"):
+        write_model_file(spec, args.out, inputs)
+    elif dst in DECK_SUFFIXES:
+        from .io._nastran_deck import write_spec_deck
+
+        write_spec_deck(spec, args.out, inputs)
+    else:
+        raise InputError(f"unknown output type {dst or '(none)'!r} (expected .toml, .json, .bdf, .dat or .nas)",
+                         source=str(args.out), field="OUT")
+    print(f"{args.model} -> {args.out}: {len(spec.nodes)} nodes, {len(spec.elements)} elements, "
+          f"{len(spec.subdomains)} subdomains")
+    return 0
+
+
+def _ignore_cards(text: str) -> tuple[str, ...]:
+    names = tuple(t.strip().upper() for t in text.split(",") if t.strip())
+    if not names or any(not n.isalnum() for n in names):
+        raise argparse.ArgumentTypeError(f"expected a comma list of Nastran card names (CQUAD4,RBE3), got {text!r}")
+    return names
 
 
 def cmd_example(args) -> int:
@@ -417,8 +463,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quiet", action="store_true", help="no stage lines and no progress bar on stderr")
     sub = parser.add_subparsers(dest="command", required=True)
 
+    def deck_options(p):
+        p.add_argument("--ignore-cards", type=_ignore_cards, default=(), metavar="CARDS",
+                       help="Nastran deck: drop these card types knowingly (comma list, e.g. CQUAD4,RBE3)")
+
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of a model")
-    p.add_argument("model", help="model file (.toml/.json) or matrix model (.npz/.mat)")
+    p.add_argument("model", help="model file (.toml/.json), matrix model (.npz/.mat) or Nastran deck (.bdf/.dat/.nas)")
+    deck_options(p)
     p.add_argument("--count", type=_positive_int, default=10, help="number of elastic modes (default 10)")
     p.add_argument("--json", metavar="FILE", help="write machine output here")
     p.set_defaults(func=cmd_modes)
@@ -442,6 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT",
                    help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 (default 30; 'off': MAC alone)")
     p.add_argument("--json", metavar="FILE")
+    deck_options(p)
     p.set_defaults(func=cmd_correlate)
 
     def common(p):
@@ -457,6 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 (default 30; 'off': MAC alone)")
         p.add_argument("--json", metavar="FILE")
         frf_options(p)
+        deck_options(p)
 
     p = sub.add_parser("localize", help="rank correction parameters")
     common(p)
@@ -470,6 +523,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the paired modes)")
     p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
     p.set_defaults(func=cmd_update)
+
+    p = sub.add_parser("convert", help="convert a model between a Nastran deck and jaxupdate.model/1")
+    p.add_argument("model", metavar="MODEL", help="Nastran deck (.bdf/.dat/.nas) or model file (.toml/.json)")
+    p.add_argument("out", metavar="OUT", help="model file (.toml/.json) or deck (.bdf/.dat/.nas); never an input")
+    deck_options(p)
+    p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser("example", help="write a bundled example's model and measured files")
     p.add_argument("name", choices=["garteur", "tower"])

@@ -39,6 +39,7 @@ class Line:
     file: str
     number: int
     text: str
+    eol: str = "\n"
 
 
 @dataclasses.dataclass
@@ -136,11 +137,13 @@ def _read_lines(path: Path, out: list[Line], includes: dict, depth: int, chain: 
         raw = path.read_bytes().decode("latin-1")
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror or exc}", source=src) from None
-    texts = raw.splitlines()
+    # split at line feeds only (str.splitlines would also split at \x85, \x0c, ... of latin-1 text)
+    kept = [piece for piece in re.split(r"(?<=\n)", raw) if piece]
+    texts = [t.rstrip("\r\n") for t in kept]
     k = 0
     while k < len(texts):
         text = texts[k]
-        out.append(Line(src, k + 1, text))
+        out.append(Line(src, k + 1, text, kept[k][len(text):]))
         if text[:7].upper() == "INCLUDE" and (len(text) == 7 or text[7] in " \t'\""):
             here = len(out) - 1
             name, k = _include_name(texts, k, src)

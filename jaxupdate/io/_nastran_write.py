@@ -1,0 +1,220 @@
+"""The updated deck: the user's bulk data with the identified changes in it.
+
+Every line of the deck is written back byte for byte (INCLUDEd files
+inline, between `$` comments, so that the updated deck stands alone), except
+the first line of each element card of a changed subdomain, whose property
+id is pointed at a new property. The new cards go in one block before
+`ENDDATA`, in large field (16-character fields, numbers of at most 15: 10 to 13 significant digits,
+with Nastran's exponent shorthand where it buys digits), with `$` comments
+saying what changed and by how much:
+
+- a changed subdomain `PID<n>` gets a new `MAT1` (`E' = E f_a`,
+  `G' = G f_t`, `RHO' = RHO f_m`, `NU` blank so that Nastran completes it)
+  and a new `PBAR`, `PBEAM` or `PROD` (`A`, `I1' = I1 f_z / f_a`,
+  `I2' = I2 f_y / f_a`, `J`, `NSM' = NSM f_m`; shear factors so that
+  `G' K' A` follows the bending change), which is `_updated3d`'s updated
+  section in Nastran's fields; a PBARL becomes the PBAR of its constants;
+- `mass.<node>` a `CONM2` (its mass divided by `WTMASS`), on an offset
+  CONM2's point through `CID = -1`;
+- `spring.<node>.<dof>` a `CELAS2` to ground.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .._errors import InputError
+from .._updated3d import updated_spec3d
+from ._atomic import atomic_write_bytes
+from ._nastran import NastranModel, read_deck
+
+_COMPONENT = {"ux": 1, "uy": 2, "uz": 3, "rx": 4, "ry": 5, "rz": 6}
+_PROPERTY_OF = {"CBAR": "PBAR", "CBEAM": "PBEAM", "CROD": "PROD"}
+
+
+def real16(x: float) -> str:
+    """`x` as a Nastran real for a 16-character field: at most 15 characters (one blank keeps the fields apart
+    to the eye), with as many digits as fit (10 to 13 significant ones)."""
+    x = float(x)
+    if x == 0.0:
+        return "0."
+    text = repr(x)
+    if "e" in text:
+        mant, exp = text.split("e")
+        text = f"{mant if '.' in mant else mant + '.'}E{int(exp)}"
+    elif "." not in text:
+        text += "."
+    if len(text) <= 15:
+        return text
+    for digits in range(15, 0, -1):
+        mant, exp = f"{x:.{digits}E}".split("E")
+        short = f"{mant}{int(exp):+d}"
+        if len(short) <= 15:
+            return short
+    raise ValueError(f"{x!r} does not fit 15 characters")
+
+
+def _field(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, (int, str)):
+        return str(value)
+    return real16(value)
+
+
+def large_card(name: str, fields: list) -> list[str]:
+    """A card in large field: `NAME*` and four 16-character fields a line, `*` continuations."""
+    texts = [_field(f) for f in fields]
+    while texts and not texts[-1]:
+        texts.pop()
+    lines = []
+    for k in range(0, max(len(texts), 1), 4):
+        head = f"{name}*" if k == 0 else "*"
+        lines.append((f"{head:<8}" + "".join(f"{t:>16}" for t in texts[k : k + 4])).rstrip())
+    return lines
+
+
+def _with_pid(text: str, style: str, pid: int) -> str:
+    """The first line of an element card with its PID field (QRG field 3) set to `pid`."""
+    body, sep, comment = text.partition("$")
+    tail = sep + comment
+    if style == "free":
+        parts = body.rstrip().split(",")
+        parts += [""] * (3 - len(parts))
+        parts[2] = str(pid)
+        return ",".join(parts) + tail
+    width, start = (16, 24) if style == "large" else (8, 16)
+    padded = body.expandtabs(8).ljust(start + width)
+    line = (padded[:start] + f"{pid:>{width}}" + padded[start + width :]).rstrip()
+    return line + (" " + tail if tail else "")
+
+
+def _pct(f: float) -> str:
+    return f"{100.0 * (f - 1.0):+.4g} %"
+
+
+def updated_deck_text(model: NastranModel, names, values) -> str:
+    """The updated deck's text (see the module's docstring)."""
+    spec = model.spec
+    new = updated_spec3d(spec, names, values, name_suffix="")
+    deck = model.deck
+    ids = dict(model.max_ids)
+
+    def next_id(key):
+        ids[key] += 1
+        return ids[key]
+
+    block = ["$", "$ jaxupdate update: the cards below carry the identified changes", "$"]
+    repoint: dict[int, int] = {}
+    old_elements = {e[0]: e for e in spec.elements}
+    done: set[str] = set()
+    for eid, _, _, mat, sec, _ in new.elements:
+        if "@" not in sec or sec in done:
+            continue
+        done.add(sec)
+        sd = sec.split("@", 1)[1]
+        old = old_elements[eid]
+        block += _property_cards(model, spec, new, sd, old[3], old[4], mat, sec, eid, next_id, repoint)
+    for name, value in zip(names, values, strict=True):
+        parts = name.split(".")
+        if parts[0] == "mass":
+            block += _conm2(model, int(parts[1]), float(value), next_id("element"))
+        elif parts[0] == "spring":
+            block += _celas2(model, int(parts[1]), parts[2], float(value), next_id("element"))
+        elif parts[0] == "joint":
+            raise InputError(f"{name}: a joint spring cannot be written into the deck yet (write the updated model "
+                             "as .toml)", source="argument", field="--out")
+    return _assemble(deck, model, repoint, block)
+
+
+def _property_cards(model, spec, new, sd, old_mat, old_sec, mat, sec, eid, next_id, repoint):
+    pid = model.element_pid[eid]
+    card_name = model.element_cards[eid].name
+    ref = model.sections[pid]
+    deck_mat = model.materials[ref.mid]
+    m0, m1 = spec.materials[old_mat], new.materials[mat]
+    s0, s1 = spec.sections[old_sec], new.sections[sec]
+    f_a = m1["E"] / m0["E"]
+    f_t = new.shear_modulus(mat) / spec.shear_modulus(old_mat) if deck_mat["G"] > 0 else 1.0
+    f_m = m1["rho"] / m0["rho"]
+    f_z = s1["Iz"] * f_a / s0["Iz"] if s0["Iz"] > 0 else 1.0
+    f_y = s1["Iy"] * f_a / s0["Iy"] if s0["Iy"] > 0 else 1.0
+    new_mid, new_pid = next_id("material"), next_id("property")
+    lines = [f"$ subdomain {sd} (elements of PID {pid}, {len(spec.subdomains[sd])} of them) now PID {new_pid}, "
+             f"MID {new_mid}:",
+             f"$   E {_pct(f_a)}, G {_pct(f_t)}, RHO and NSM {_pct(f_m)}, E*I1 {_pct(f_z)}, E*I2 {_pct(f_y)}"]
+    G = deck_mat["G"] * f_t if deck_mat["G"] > 0 else None
+    lines += large_card("MAT1", [new_mid, deck_mat["E"] * f_a, G, None, deck_mat["RHO"] * f_m])
+    kind = _PROPERTY_OF[card_name]
+    nsm = ref.NSM * f_m
+    if kind == "PROD":
+        lines += large_card("PROD", [new_pid, new_mid, s1["A"], s1["J"], None, nsm])
+    else:
+        K1 = ref.K1 * f_z / f_t if ref.K1 else (None if kind == "PBAR" else 0.0)
+        K2 = ref.K2 * f_y / f_t if ref.K2 else (None if kind == "PBAR" else 0.0)
+        head = [new_pid, new_mid, s1["A"], s1["Iz"], s1["Iy"], s1["J"] if kind == "PBAR" else 0.0, nsm]
+        if kind == "PBAR":
+            lines += large_card("PBAR", [*head, None] + [None] * 8 + [K1, K2])
+        else:
+            # PBEAM: A I1 I2 I12 J NSM, stress points of end A (blank), then K1 K2
+            # PBEAM: end A, its stress points (blank), end B equal to A (YESA, X/XB = 1), then K1 K2
+            end = [s1["A"], s1["Iz"], s1["Iy"], 0.0, s1["J"], nsm]
+            lines += large_card("PBEAM", [new_pid, new_mid, *end] + [0.0] + [None] * 7 + ["YESA", 1.0, *end]
+                                + [K1, K2])
+    for e in spec.subdomains[sd]:
+        repoint[e] = new_pid
+    return lines
+
+
+def _conm2(model, node, mass, eid):
+    links = {s: m for m, ss, _ in model.spec.rigid_links for s in ss}
+    grids = {c.integer(0, "ID") for c in model.deck.cards if c.name == "GRID"}
+    lines = [f"$ identified mass at node {node}: {mass:.6g} (model units; M = mass / WTMASS)"]
+    if node in grids:
+        return lines + large_card("CONM2", [eid, node, 0, mass / model.wtmass])
+    pos = next(n[1:] for n in model.spec.nodes if n[0] == node)
+    return lines + large_card("CONM2", [eid, links[node], -1, mass / model.wtmass, *map(float, pos)])
+
+
+def _celas2(model, node, dof, k, eid):
+    return [f"$ identified grounded spring at {node}:{dof}: {k:.6g}"] + large_card(
+        "CELAS2", [eid, float(k), node, _COMPONENT[dof]])
+
+
+def _assemble(deck, model, repoint, block) -> str:
+    first_line = {card.lines[0]: card for card in model.element_cards.values() if card.field(0).strip()
+                  and int(card.field(0)) in repoint}
+    out = []
+    skip_until = -1
+    inline_end: dict[int, list[str]] = {}
+    end = deck.end if deck.end < len(deck.lines) else None
+    for k, ln in enumerate(deck.lines):
+        for name in reversed(inline_end.pop(k, [])):
+            out.append(f"$ jaxupdate: end of INCLUDE {name}\n")
+        if end is not None and k == end:
+            out += [b + "\n" for b in block]
+        if k in deck.includes:
+            start, stop = deck.includes[k]
+            out.append(f"$ jaxupdate: INCLUDE {Path(deck.lines[start].file).name if stop > start else ''} "
+                       f"inline (was: {ln.text.strip()})\n")
+            inline_end.setdefault(stop, []).append(Path(deck.lines[start].file).name if stop > start else "")
+            continue
+        if k in first_line:
+            card = first_line[k]
+            out.append(_with_pid(ln.text, card.style, repoint[int(card.field(0))]) + ln.eol)
+        else:
+            out.append(ln.text + ln.eol)
+    for name in reversed(inline_end.pop(len(deck.lines), [])):
+        out.append(f"$ jaxupdate: end of INCLUDE {name}\n")
+    if end is None:
+        if out and not out[-1].endswith("\n"):
+            out[-1] += "\n"
+        out += [b + "\n" for b in block]
+    return "".join(out)
+
+
+def write_updated_deck(model_path, names, values, out, inputs=(), ignore_cards=()) -> None:
+    """Write the updated deck of `model_path` at `p = values` to `out`, atomically, never over an input."""
+    model = read_deck(model_path, ignore_cards)
+    text = updated_deck_text(model, names, values)
+    atomic_write_bytes(out, text.encode("latin-1"), inputs)
