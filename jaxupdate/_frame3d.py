@@ -19,6 +19,7 @@ import numpy as np
 from ._dofs import FRAME3D_DOFS
 from ._errors import InputError
 from ._frame import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, _positive
+from ._units import check_density, check_modulus, unit_system
 
 BEAMS = ("euler-bernoulli", "timoshenko")
 #: Subdomain parameter kinds of a `frame3d` model, in the contract's order.
@@ -35,7 +36,7 @@ class Frame3DSpec(SpecTopology):
     `dofs` local DOF names and `stiffness` `None` for a free release or a
     number for a joint spring in series; `rigid_links` are `(master, slaves,
     dofs)`; `point_masses` are `(node, mass, (Ixx, Iyy, Izz))`. Other fields
-    as in `FrameSpec`.
+    (`units` included) as in `FrameSpec`.
     """
 
     name: str
@@ -52,6 +53,7 @@ class Frame3DSpec(SpecTopology):
     beam: str = "euler-bernoulli"
     releases: tuple[tuple[int, str, tuple[str, ...], float | None], ...] = ()
     rigid_links: tuple[tuple[int, tuple[int, ...], tuple[str, ...]], ...] = ()
+    units: str = "SI"
 
     kind = "frame3d"
     dofs = FRAME3D_DOFS
@@ -83,17 +85,14 @@ def _nonnegative(value, source, field) -> float:
 
 
 def _check_properties(spec: Frame3DSpec, source):
+    system = unit_system(spec.units, source)
     for name, mat in spec.materials.items():
         for key in ("E", "rho"):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
             _positive(mat[key], source, f"materials.{name}.{key}")
-        if float(mat["E"]) < 1.0e6:
-            raise InputError(
-                f"E = {float(mat['E']):g} Pa is implausibly small (given in MPa or GPa? SI units are Pa)",
-                source=source,
-                field=f"materials.{name}.E",
-            )
+        check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
+        check_density(float(mat["rho"]), system, source, f"materials.{name}.rho")
         if "G" in mat:
             _positive(mat["G"], source, f"materials.{name}.G")
         if "nu" in mat and not -1.0 < float(mat["nu"]) < 0.5:

@@ -380,3 +380,159 @@ def test_parse_keeps_lines_and_styles(tmp_path):
     assert all(len(c.fields) % 8 == 0 for c in parsed.cards)
     spec = read_deck(deck).spec
     assert spec.kind == "frame3d" and "PID3" in spec.subdomains
+
+
+# ---- the updated deck ---------------------------------------------------------------------------------
+
+CHANGES = {"PID3.EIy": -0.2, "PID2.EIz": 0.15, "PID2.EA": -0.1, "PID1.rhoA": 0.12, "PID1.GJ": -0.3,
+           "PID8.A": -0.25, "PID5.rhoA": 0.05, "mass.9": 7.5, "mass.31": 3.0, "spring.20.ux": 4.0e6}
+
+
+@pytest.fixture(scope="module")
+def updated(tmp_path_factory):
+    from jaxupdate.io._nastran_write import updated_deck_text
+
+    d = tmp_path_factory.mktemp("updated")
+    deck = d / "frame.bdf"
+    deck.write_text(deck_text(frame_cards(), "small"))
+    names, values = list(CHANGES), np.array(list(CHANGES.values()))
+    with pytest.warns(UserWarning):
+        model = load_model(deck, params=names)
+    expected = modal_analysis(model.affine, values, count=12).elastic_frequencies_hz
+    text = updated_deck_text(read_deck(deck), names, values)
+    out = d / "frame_updated.bdf"
+    out.write_text(text)
+    return deck, out, expected
+
+
+def test_updated_deck_reproduces_the_updated_model(updated):
+    _, out, expected = updated
+    with pytest.warns(UserWarning):
+        f = frequencies(out)
+    np.testing.assert_allclose(f, expected, rtol=1e-9)
+
+
+def test_updated_deck_keeps_every_other_line_byte_for_byte(updated):
+    deck, out, _ = updated
+    old = deck.read_bytes().split(b"\n")
+    new = out.read_bytes().split(b"\n")
+    start = new.index(b"$ jaxupdate update: the cards below carry the identified changes") - 1
+    block, tail = new[start:-2], new[-2:]
+    assert new[:start] != old[:-2] and len(new[:start]) == len(old) - 2 and tail == old[-2:]  # ENDDATA, ""
+    changed = [k for k, (a, b) in enumerate(zip(old, new[:start])) if a != b]
+    parsed = parse_deck(deck)
+    firsts = {c.line - 1: c for c in parsed.cards}
+    moved = {e for name in CHANGES if name.startswith("PID") for e in read_deck(deck).spec.subdomains[name.split(".")[0]]}
+    assert {int(firsts[k].field(0)) for k in changed} == moved
+    for k in changed:  # only the PID field (columns 17-24) differs
+        assert old[k][:16] == new[k][:16] and old[k][24:] == new[k][24:]
+    text = b"\n".join(block).decode()
+    assert "E*I2 -20 %" in text and "CELAS2" in text and "CONM2" in text and "$ identified mass at node 31" in text
+
+
+def test_nastran_large_field_reals():
+    from jaxupdate.io._nastran_write import real16
+
+    rng = np.random.default_rng(0)
+    for x in np.concatenate([rng.standard_normal(200) * 10.0 ** rng.integers(-12, 12, 200), [1.0, -2.5e11, 7.85e-9]]):
+        text = real16(x)
+        assert len(text) <= 15 and ("." in text) and nastran_real(text) == pytest.approx(x, rel=5e-10), (x, text)
+
+
+# ---- the command line ---------------------------------------------------------------------------------
+
+
+def test_convert_both_ways(tmp_path, twins, capsys):
+    from jaxupdate._cli import main
+
+    deck = tmp_path / "frame.bdf"
+    deck.write_text(deck_text(frame_cards(), "free"))
+    assert main(["--quiet", "convert", str(deck), str(tmp_path / "frame.toml")]) == 0
+    np.testing.assert_allclose(frequencies(tmp_path / "frame.toml"), twins[True], rtol=1e-10)
+    assert main(["--quiet", "convert", str(tmp_path / "frame.toml"), str(tmp_path / "again.nas")]) == 0
+    np.testing.assert_allclose(frequencies(tmp_path / "again.nas"), twins[True], rtol=1e-9)
+    assert main(["convert", str(deck), str(deck)]) == 2  # never over an input
+    bad = tmp_path / "bad.bdf"
+    bad.write_text(deck_text(with_card(("CQUAD4", [99, 1, 1, 2, 3, 1])), "small", case_control=False))
+    assert main(["convert", str(bad), str(tmp_path / "bad.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.bdf:" in err and "CQUAD4 99" in err and not (tmp_path / "bad.toml").exists()
+    assert main(["convert", str(bad), str(tmp_path / "bad.toml"), "--ignore-cards", "cquad4"]) == 0
+    assert "dropped by --ignore-cards: 1 CQUAD4" in capsys.readouterr().err
+
+
+def _deck_measured(model, name, value, sensors, seed, n_modes=8):
+    from jaxupdate._measured import MeasuredModes
+    from jaxupdate.examples.garteur import add_noise
+
+    modes = modal_analysis(model.affine, np.array([value if n == name else 0.0 for n in model.affine.param_names]),
+                           count=n_modes)
+    rows = [model.affine.dof_index(f"{n}:{d}") for n, d in sensors]
+    f, z = add_noise(modes.elastic_frequencies_hz, modes.elastic_shapes[rows], 0.2, 2.0, np.random.default_rng(seed))
+    return MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=0.1, shape_pct=2.0,
+                         source="deck (simulated)")
+
+
+@pytest.fixture(scope="module")
+def tower_deck(tmp_path_factory):
+    from jaxupdate.examples.tower import tower_nominal, tower_sensors
+    from jaxupdate.io._nastran_deck import write_spec_deck
+
+    path = tmp_path_factory.mktemp("tower") / "tower.bdf"
+    groups = write_spec_deck(tower_nominal(n_storeys=2), path)
+    return path, groups, tower_sensors(n_storeys=2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hidden_effect_in_a_deck_is_named_first(tower_deck, seed):
+    # the tower of the 3-D hidden-effect tests, as a deck: a brace loses half its axial stiffness;
+    # 8 translational channels, +-0.2 % eigenvalue and +-2 % shape noise
+    from jaxupdate._localization import localize
+
+    path, groups, sensors = tower_deck
+    name = f"PID{groups['X12/brace']}.EA"
+    model = load_model(path)
+    result = localize(model, _deck_measured(model, name, -0.5, sensors, seed))
+    assert result.selected and result.selected[0] == name, result.selected
+
+
+@pytest.mark.slow
+def test_update_on_a_deck_writes_the_updated_deck(tower_deck, tmp_path, capsys):
+    from jaxupdate._cli import main
+    from jaxupdate.io import write_modes_json
+
+    path, groups, sensors = tower_deck
+    name = f"PID{groups['C13/column']}.EA"
+    model = load_model(path, params=[name])
+    write_modes_json(_deck_measured(model, name, -0.3, sensors, 3), tmp_path / "m.json")
+    out = tmp_path / "tower_updated.bdf"
+    args = ["--quiet", "update", str(path), str(tmp_path / "m.json"), "--out", str(out), "--params", "EA",
+            "--select", "all", "--json", str(tmp_path / "u.json")]
+    assert main(args) == 0, capsys.readouterr().err
+    import json
+
+    got = json.loads((tmp_path / "u.json").read_text())
+    p = np.array([s["value"] for s in got["selected"]])
+    names = [s["name"] for s in got["selected"]]
+    expected = modal_analysis(load_model(path, params=names).affine, p, count=8).elastic_frequencies_hz
+    np.testing.assert_allclose(frequencies(out, 8), expected, rtol=1e-9)
+
+
+def test_units_of_a_deck(tmp_path):
+    # the same cantilever in N, mm, tonne: refused as SI (E looks like MPa), read with the comment
+    cards = [("GRID", [1, None, 0.0, 0.0, 0.0]), ("GRID", [2, None, 1000.0, 0.0, 0.0]),
+             ("MAT1", [1, 2.1e5, None, 0.3, 7.85e-9]), ("PBAR", [1, 1, 1e3, 2e5, 1e5, 3e5]),
+             ("CBAR", [11, 1, 1, 2, 0.0, 1.0, 0.0]), ("SPC1", [1, "123456", 1])]
+    si = [(n, f) for n, f in BASE if n != "CBAR"] + [("CBAR", [11, 1, 1, 2, 0.0, 1.0, 0.0])]
+    deck = tmp_path / "mm.bdf"
+    deck.write_text(deck_text(cards, "small", case_control=False))
+    with pytest.raises(InputError, match="units = N-mm-t") as info:
+        load_model(deck, params=[])
+    assert info.value.field == "MAT1 1"
+    deck.write_text("$ jaxupdate: units = N-mm-t\n" + deck_text(cards, "small", case_control=False))
+    ref = tmp_path / "si.bdf"
+    ref.write_text(deck_text(si, "small", case_control=False))
+    with pytest.warns(UserWarning):  # grid 3 of the SI deck is dropped
+        np.testing.assert_allclose(frequencies(deck, 6), frequencies(ref, 6), rtol=1e-12)
+    assert read_deck(deck).spec.units == "N-mm-t"

@@ -10,7 +10,9 @@ continuation); continuation markers are not matched, the cards must be in
 order (sorted decks with continuations elsewhere are not read). `$` starts a
 comment, `INCLUDE 'file'` inserts a file (relative to the including deck),
 everything up to `BEGIN BULK` is executive and case control (read only for
-the `SPC = n` selection), `ENDDATA` ends the deck. Reals may use Nastran's
+the `SPC = n` selection), `ENDDATA` ends the deck. A comment
+`$ jaxupdate: units = N-mm-t` declares the deck's system of units (the
+contract's `units`; SI otherwise). Reals may use Nastran's
 shorthand, `1.-3` = `1.0e-3`, `7.85-9`, `2.+5`, `1.5D-3`.
 
 `Card.fields` are the data fields as text (blank: `""`), eight per logical
@@ -30,6 +32,8 @@ from .._errors import InputError
 MAX_INCLUDE_DEPTH = 20
 _SHORT_EXP = re.compile(r"^([+-]?(?:\d+\.?\d*|\.\d+))([+-]\d+)$")
 _SPC_SELECT = re.compile(r"^\s*SPC\s*=\s*(\d+)\s*$", re.IGNORECASE)
+#: A deck says its system of units (contract v1.1 `units`) in a comment: `$ jaxupdate: units = N-mm-t`.
+_UNITS = re.compile(r"^\s*\$\s*jaxupdate\s*:?\s*units\s*=\s*[\"']?([A-Za-z-]+)", re.IGNORECASE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,6 +131,7 @@ class Deck:
     includes: dict[int, tuple[int, int]]
     bulk_start: int
     end: int
+    units: str = "SI"
 
 
 def _read_lines(path: Path, out: list[Line], includes: dict, depth: int, chain: tuple) -> None:
@@ -243,4 +248,5 @@ def parse_deck(path) -> Deck:
         # a large-field physical line holds half a logical line: pad so that the
         # last logical line is whole (fields beyond are blank)
         card.fields.extend([""] * (-len(card.fields) % 8))
-    return Deck(str(path), lines, cards, spc_sets, includes, start, end)
+    units = next((m.group(1) for m in map(_UNITS.match, (ln.text for ln in lines)) if m), "SI")
+    return Deck(str(path), lines, cards, spc_sets, includes, start, end, units)

@@ -217,12 +217,18 @@ def where_of(model_or_origin, err: InputError, origin) -> InputError:
     m2 = re.match(r"^(materials|sections|subdomains)\.([^.]+)", field)
     if m2 and m2.group(2) in origin.get(m2.group(1), {}):
         card = origin[m2.group(1)][m2.group(2)]
+    message = err.message
+    if "implausibly" in message:
+        message += " (a deck declares its units in a comment line: $ jaxupdate: units = N-mm-t)"
     if card is None:
-        return InputError(err.message, source=model_or_origin, field=field or None)
-    return card.error(err.message, card.field(0).strip() or None)
+        return InputError(message, source=model_or_origin, field=field or None)
+    return card.error(message, card.field(0).strip() or None)
 
 
 def check_spec(spec: Frame3DSpec, origin, source) -> Frame3DSpec:
+    from .._units import unit_system
+
+    unit_system(spec.units, source, "$ jaxupdate: units")
     try:
         return validate3d(spec, source)
     except InputError as err:

@@ -36,6 +36,8 @@ def spec_deck_text(spec) -> tuple[str, dict[str, int]]:
     owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
     groups: dict[tuple, int] = {}
     lines = ["SOL 103", "CEND", "SPC = 1", "BEGIN BULK", f"$ written by jaxupdate convert from model {spec.name!r}"]
+    if spec.units != "SI":
+        lines.append(f"$ jaxupdate: units = {spec.units}")
     if spec.mass == "consistent" and any(
             s.get("Ip", s["Iy"] + s["Iz"]) or s.get("Iy_rot", s["Iy"]) or s.get("Iz_rot", s["Iz"])
             for s in spec.sections.values()):

@@ -288,7 +288,7 @@ def _masses(r, b):
     extra_id = max(b.grids) if b.grids else 0
     size = float(np.ptp(np.array(list(b.xyz.values())), axis=0).max()) if b.xyz else 1.0
     slave_of = {s: (m, set(d)) for m, ss, d in b.links for s in ss}
-    extra = []
+    extra, at_point = [], {}
     for card in r.cards("CONM2"):
         eid = card.integer(0, "EID")
         g = _grid(card, 1, "G", b.grids, eid)
@@ -323,11 +323,15 @@ def _masses(r, b):
             if dofs != set(_DOF):
                 raise card.error(f"an offset CONM2 on grid {g}, which an RBE2 ties to grid {master} in part of its "
                                  "DOFs only, is not supported", eid)
-        extra_id += 1
-        extra.append((extra_id, b.xyz[g] + d, card))
-        b.links.append((master, (extra_id,), _DOF))
-        b.origin["rigid_links"].append(card)
-        b.masses.append((extra_id, m, entry_inertia, card))
+        point = b.xyz[g] + d
+        key = (master, tuple(point))
+        if key not in at_point:  # CONM2s at one point of one grid share its node
+            extra_id += 1
+            at_point[key] = extra_id
+            extra.append((extra_id, point, card))
+            b.links.append((master, (extra_id,), _DOF))
+            b.origin["rigid_links"].append(card)
+        b.masses.append((at_point[key], m, entry_inertia, card))
     return extra
 
 
@@ -411,7 +415,7 @@ def build_spec(r, deck, coords, grids, xyz, mats, props, elems, wtmass, coupled)
         sections=sections, nodes=tuple(nodes), elements=tuple(b.elements), supports=tuple(supports),
         springs=tuple(springs), point_masses=tuple(masses), subdomains={k: tuple(v) for k, v in b.subdomains.items()},
         beam="timoshenko" if timoshenko else "euler-bernoulli", releases=tuple(b.releases),
-        rigid_links=tuple(b.links),
+        rigid_links=tuple(b.links), units=deck.units,
     )
     spec = check_spec(spec, b.origin, deck.path)
     max_ids = {"node": max([n[0] for n in nodes] + list(grids)), "element": 0, "property": 0, "material": 0}
