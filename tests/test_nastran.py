@@ -11,6 +11,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -536,3 +537,74 @@ def test_units_of_a_deck(tmp_path):
     with pytest.warns(UserWarning):  # grid 3 of the SI deck is dropped
         np.testing.assert_allclose(frequencies(deck, 6), frequencies(ref, 6), rtol=1e-12)
     assert read_deck(deck).spec.units == "N-mm-t"
+
+
+# ---- pyNastran as an independent reference (optional) -------------------------------------------------
+
+PYNASTRAN_PYTHON = os.environ.get("JAXUPDATE_PYNASTRAN_PYTHON", "/tmp/pynas/bin/python")
+PYNASTRAN_SCRIPT = r'''
+import json, sys
+from pyNastran.bdf.bdf import BDF
+from pyNastran.bdf.mesh_utils.mass_properties import mass_properties
+m = BDF(debug=None)
+m.read_bdf(sys.argv[1], xref=True)
+out = {"xyz": {n: node.get_position().tolist() for n, node in m.nodes.items()}, "props": {}}
+for pid, p in m.properties.items():
+    d = {}
+    for key, fn in (("A", "Area"), ("I1", "I11"), ("I2", "I22"), ("J", "J")):
+        try:
+            v = getattr(p, fn)()
+        except Exception:
+            v = None
+        d[key] = None if v is None else float(v)
+    out["props"][pid] = d
+mass, cg, _ = mass_properties(m)
+out["mass"], out["cg"] = float(mass), [float(c) for c in cg]
+json.dump(out, sys.stdout)
+'''
+
+
+@pytest.mark.skipif(not os.path.exists(PYNASTRAN_PYTHON),
+                    reason=f"no pyNastran environment at {PYNASTRAN_PYTHON} (make one with `python3.11 -m venv "
+                    "/tmp/pynas && /tmp/pynas/bin/pip install 'numpy<2' pyNastran==1.4.1`, or set "
+                    "JAXUPDATE_PYNASTRAN_PYTHON); pyNastran 1.4.1 needs numpy < 2 and cannot live beside JAX")
+@pytest.mark.parametrize("style", ["small", "large", "free", "updated"])
+def test_against_pynastran(tmp_path, updated, style):
+    # pyNastran reads the same deck: grid positions through the coordinate systems, PBARL areas and the
+    # inertias it computes (BAR, BOX, TUBE, ROD), the total mass and centre of gravity (WTMASS, NSM,
+    # offset CONM2s included); and the updated deck, whose new large-field cards it must parse alike
+    import json
+    import subprocess
+
+    deck = tmp_path / "frame.bdf"
+    if style == "updated":
+        deck = updated[1]
+    else:
+        deck.write_text(deck_text(frame_cards(), style))
+    run = subprocess.run([PYNASTRAN_PYTHON, "-c", PYNASTRAN_SCRIPT, str(deck)], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    ref = json.loads(run.stdout)
+    spec = read_deck(deck).spec
+    for nid, *xyz in spec.nodes:
+        if str(nid) in ref["xyz"]:
+            np.testing.assert_allclose(xyz, ref["xyz"][str(nid)], rtol=0, atol=1e-12)
+    for _, _, _, _, name, _ in spec.elements:
+        if name.startswith("P") and name[1:] in ref["props"] and ref["props"][name[1:]]["I1"] is not None:
+            sec, got = spec.sections[name], ref["props"][name[1:]]
+            assert (sec["A"], sec["Iz"], sec["Iy"]) == pytest.approx((got["A"], got["I1"], got["I2"]), rel=1e-12)
+    for pid, (shape, _) in PBARL.items():
+        if f"P{pid}" not in spec.sections:
+            continue
+        sec, got = spec.sections[f"P{pid}"], ref["props"][str(pid)]
+        assert sec["A"] == pytest.approx(got["A"], rel=1e-12)
+        if shape in ("BAR", "BOX", "TUBE", "ROD"):
+            assert (sec["Iz"], sec["Iy"]) == pytest.approx((got["I1"], got["I2"]), rel=1e-12), shape
+        if shape in ("TUBE", "ROD"):
+            assert sec["J"] == pytest.approx(got["J"], rel=1e-12)
+    x = {n[0]: np.array(n[1:]) for n in spec.nodes}
+    parts = [(spec.materials[m]["rho"] * spec.sections[s]["A"] * np.linalg.norm(x[b] - x[a]), (x[a] + x[b]) / 2)
+             for _, a, b, m, s, _ in spec.elements] + [(m, x[n]) for n, m, _ in spec.point_masses]
+    mass = sum(m for m, _ in parts)
+    assert mass == pytest.approx(ref["mass"], rel=1e-12)
+    np.testing.assert_allclose(sum(m * c for m, c in parts) / mass, ref["cg"], rtol=1e-12)
