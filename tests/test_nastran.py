@@ -353,6 +353,18 @@ def test_bad_decks_are_refused_with_card_id_and_line(tmp_path, case):
     assert file == str(deck) and lines[int(line) - 1].startswith(label.split()[0]), (str(err), lines)
 
 
+def test_a_mechanism_exits_3_naming_a_dof(tmp_path, capsys):
+    # a hinge (PA = 56) at the root of the second half of a cantilever
+    from jaxupdate._cli import main
+
+    cards = with_card(("CBAR", [12, 1, 2, 3, 0.0, 1.0, 0.0, None, "56"]))
+    deck = tmp_path / "hinge.bdf"
+    deck.write_text(deck_text(cards, "small", case_control=False))
+    assert main(["modes", str(deck)]) == 3
+    err = capsys.readouterr().err
+    assert "hinge.bdf" in err and "mechanism" in err and "DOF 3:" in err and err.count("\n") == 1
+
+
 def test_mechanism_is_named_by_its_grid(tmp_path):
     # a free end of two collinear rods: the node has no stiffness across them
     cards = with_card(("CROD", [12, 8, 2, 3])) + [("PROD", [8, 1, 1e-4, 0.0])]
@@ -484,18 +496,28 @@ def tower_deck(tmp_path_factory):
     return path, groups, tower_sensors(n_storeys=2)
 
 
+HIDDEN = {  # the 3-D issue's hidden-effect cases (tests/test_hidden3d.py), on the tower written as a deck
+    "brace weakened": ("X12/brace", "EA", -0.5, ("EA", "EI", "GJ", "rhoA", "mass", "spring"), 0),
+    "one column axis": ("C13/column", "EIy", -0.4, ("EA", "EIy", "EIz", "GJ", "rhoA", "mass", "spring"), 1),
+    "unmodelled floor mass": (None, "mass.209", 1500.0, ("EA", "EI", "GJ", "rhoA", "mass", "spring"), 2),
+}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1])
-def test_hidden_effect_in_a_deck_is_named_first(tower_deck, seed):
-    # the tower of the 3-D hidden-effect tests, as a deck: a brace loses half its axial stiffness;
-    # 8 translational channels, +-0.2 % eigenvalue and +-2 % shape noise
+@pytest.mark.parametrize("case", list(HIDDEN))
+def test_hidden_effect_in_a_deck_is_named_first(tower_deck, case):
+    # The deck is the user's model: the truth is it with the hidden change, 8 translational channels,
+    # +-0.2 % eigenvalue and +-2 % shape noise. (With the tower model file as the truth, whose sections
+    # carry rotary inertia that a deck does not, the column-axis case names the neighbouring column C12
+    # for C13: a model-form error of that size is not covered here.)
     from jaxupdate._localization import localize
 
     path, groups, sensors = tower_deck
-    name = f"PID{groups['X12/brace']}.EA"
-    model = load_model(path)
-    result = localize(model, _deck_measured(model, name, -0.5, sensors, seed))
-    assert result.selected and result.selected[0] == name, result.selected
+    group, kind, value, kinds, seed = HIDDEN[case]
+    name = kind if group is None else f"PID{groups[group]}.{kind}"
+    model = load_model(path, kinds=kinds)
+    result = localize(model, _deck_measured(model, name, value, sensors, seed))
+    assert result.selected and result.selected[0] == name, (case, result.selected)
 
 
 @pytest.mark.slow
