@@ -371,9 +371,8 @@ def test_mechanism_is_named_by_its_grid(tmp_path):
     cards = [c for c in cards if c[0] != "CBAR"] + [("CROD", [11, 8, 1, 2])]
     deck = tmp_path / "mech.bdf"
     deck.write_text(deck_text(cards, "small", case_control=False))
-    with pytest.raises(InputError, match="no stiffness") as info:
-        with pytest.warns(UserWarning, match="AUTOSPC"):
-            load_model(deck, params=[])
+    with pytest.raises(InputError, match="no stiffness") as info, pytest.warns(UserWarning, match="AUTOSPC"):
+        load_model(deck, params=[])
     assert info.value.field.startswith("GRID ") and info.value.source.startswith(str(deck) + ":")
 
 
@@ -441,6 +440,26 @@ def test_updated_deck_keeps_every_other_line_byte_for_byte(updated):
         assert old[k][:16] == new[k][:16] and old[k][24:] == new[k][24:]
     text = b"\n".join(block).decode()
     assert "E*I2 -20 %" in text and "CELAS2" in text and "CONM2" in text and "$ identified mass at node 31" in text
+
+
+def test_updated_deck_of_a_deck_with_includes_stands_alone(tmp_path):
+    from jaxupdate.io._nastran_write import updated_deck_text
+
+    cards = frame_cards()
+    bars = [c for c in cards if c[0] in ("CBAR", "CBEAM")]
+    (tmp_path / "bars.bdf").write_text("$ the bars\n" + "\n".join(l for c in bars for l in card_lines(*c, "small")) + "\n")
+    deck = tmp_path / "main.bdf"
+    deck.write_text(deck_text([c for c in cards if c not in bars], "large", extra=["INCLUDE 'bars.bdf'"]))
+    names, values = ["PID5.EIz", "PID2.rhoA"], np.array([0.2, -0.1])
+    with pytest.warns(UserWarning):
+        expected = modal_analysis(load_model(deck, params=names).affine, values, count=8).elastic_frequencies_hz
+    out = tmp_path / "sub" / "updated.bdf"
+    out.parent.mkdir()  # elsewhere: the INCLUDE could not be found from there, the inlined lines are
+    out.write_text(updated_deck_text(read_deck(deck), names, values))
+    text = out.read_text()
+    assert "INCLUDE 'bars.bdf'" not in text.replace("(was: INCLUDE 'bars.bdf')", "") and "$ the bars" in text
+    with pytest.warns(UserWarning):
+        np.testing.assert_allclose(frequencies(out, 8), expected, rtol=1e-9)
 
 
 def test_nastran_large_field_reals():
@@ -516,8 +535,17 @@ def test_hidden_effect_in_a_deck_is_named_first(tower_deck, case):
     group, kind, value, kinds, seed = HIDDEN[case]
     name = kind if group is None else f"PID{groups[group]}.{kind}"
     model = load_model(path, kinds=kinds)
-    result = localize(model, _deck_measured(model, name, value, sensors, seed))
+    measured = _deck_measured(model, name, value, sensors, seed)
+    result = localize(model, measured)
     assert result.selected and result.selected[0] == name, (case, result.selected)
+    if case == "brace weakened":  # the deck's model file (convert) localizes alike
+        from jaxupdate.io._model_file import write_model_file
+
+        toml = path.with_name("tower_from_deck.toml")
+        write_model_file(read_deck(path).spec, toml)
+        again = localize(load_model(toml, kinds=kinds), measured)
+        assert again.selected == result.selected
+        np.testing.assert_allclose(again.values, result.values, rtol=1e-8)
 
 
 @pytest.mark.slow
@@ -604,7 +632,7 @@ def test_against_pynastran(tmp_path, updated, style):
     else:
         deck.write_text(deck_text(frame_cards(), style))
     run = subprocess.run([PYNASTRAN_PYTHON, "-c", PYNASTRAN_SCRIPT, str(deck)], capture_output=True, text=True,
-                         timeout=120)
+                         timeout=120, check=False)
     assert run.returncode == 0, run.stderr[-2000:]
     ref = json.loads(run.stdout)
     spec = read_deck(deck).spec

@@ -232,7 +232,7 @@ def parse_deck(path) -> Deck:
         if upper == "ENDDATA":
             end = k
             break
-        if upper.startswith("BEGIN") or upper.startswith("INCLUDE"):
+        if upper.startswith(("BEGIN", "INCLUDE")):
             continue
         if not first or first.startswith(("+", "*")):
             if not cards:

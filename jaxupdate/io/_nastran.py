@@ -41,8 +41,6 @@ import math
 import re
 from collections import Counter
 
-import numpy as np
-
 from .._errors import InputError
 from .._frame3d import Frame3DSpec, validate3d
 from ._bulk import Card, Deck, nastran_real, parse_deck

@@ -140,8 +140,8 @@ def _property_cards(model, spec, new, sd, old_mat, old_sec, mat, sec, eid, next_
     f_z = s1["Iz"] * f_a / s0["Iz"] if s0["Iz"] > 0 else 1.0
     f_y = s1["Iy"] * f_a / s0["Iy"] if s0["Iy"] > 0 else 1.0
     new_mid, new_pid = next_id("material"), next_id("property")
-    lines = [f"$ subdomain {sd} (elements of PID {pid}, {len(spec.subdomains[sd])} of them) now PID {new_pid}, "
-             f"MID {new_mid}:",
+    lines = [(f"$ subdomain {sd} (elements of PID {pid}, {len(spec.subdomains[sd])} of them) now PID {new_pid}, "
+              f"MID {new_mid}:"),
              f"$   E {_pct(f_a)}, G {_pct(f_t)}, RHO and NSM {_pct(f_m)}, E*I1 {_pct(f_z)}, E*I2 {_pct(f_y)}"]
     G = deck_mat["G"] * f_t if deck_mat["G"] > 0 else None
     lines += large_card("MAT1", [new_mid, deck_mat["E"] * f_a, G, None, deck_mat["RHO"] * f_m])
@@ -185,7 +185,6 @@ def _assemble(deck, model, repoint, block) -> str:
     first_line = {card.lines[0]: card for card in model.element_cards.values() if card.field(0).strip()
                   and int(card.field(0)) in repoint}
     out = []
-    skip_until = -1
     inline_end: dict[int, list[str]] = {}
     end = deck.end if deck.end < len(deck.lines) else None
     for k, ln in enumerate(deck.lines):
