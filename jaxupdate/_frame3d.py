@@ -19,7 +19,7 @@ import numpy as np
 from ._dofs import FRAME3D_DOFS
 from ._errors import InputError
 from ._frame import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, _positive
-from ._units import check_density, check_modulus, unit_system
+from ._units import check_modulus, unit_system
 
 BEAMS = ("euler-bernoulli", "timoshenko")
 #: Subdomain parameter kinds of a `frame3d` model, in the contract's order.
@@ -91,8 +91,11 @@ def _check_properties(spec: Frame3DSpec, source):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
             _positive(mat[key], source, f"materials.{name}.{key}")
-        check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
-        check_density(float(mat["rho"]), system, source, f"materials.{name}.rho")
+        # the lower bound only (scaled to the units): stiff penalty members of a space frame may go far above
+        # any real material's E, which the plane frames' upper bound would refuse
+        bounds = system.e_bounds()
+        if bounds is not None and float(mat["E"]) < bounds[0]:
+            check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
         if "G" in mat:
             _positive(mat["G"], source, f"materials.{name}.G")
         if "nu" in mat and not -1.0 < float(mat["nu"]) < 0.5:

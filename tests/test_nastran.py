@@ -587,6 +587,12 @@ def test_units_of_a_deck(tmp_path):
     with pytest.warns(UserWarning):  # grid 3 of the SI deck is dropped
         np.testing.assert_allclose(frequencies(deck, 6), frequencies(ref, 6), rtol=1e-12)
     assert read_deck(deck).spec.units == "N-mm-t"
+    from jaxupdate.io._model_file import write_model_file
+
+    toml = tmp_path / "mm.toml"  # a frame3d model file in N-mm-t (the contract's units, kept by convert)
+    write_model_file(read_deck(deck).spec, toml)
+    assert 'units = "N-mm-t"' in toml.read_text()
+    np.testing.assert_allclose(frequencies(toml, 6), frequencies(deck, 6), rtol=1e-12)
 
 
 # ---- pyNastran as an independent reference (optional) -------------------------------------------------
