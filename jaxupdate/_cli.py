@@ -288,6 +288,14 @@ def _write_updated(result, path, inputs, ignore_cards=()) -> None:
     write_matrix_model(path, K, M, stack(Kj), stack(Mj), affine.param_names, affine.dof_labels, inputs)
 
 
+def _deck_notes(args) -> list[str] | None:
+    from .io._nastran import DECK_SUFFIXES, deck_summary, read_deck
+
+    if Path(args.model).suffix.lower() not in DECK_SUFFIXES:
+        return None
+    return deck_summary(read_deck(args.model, args.ignore_cards), str(args.model))
+
+
 def cmd_update(args) -> int:
     from ._report import write_report
     from ._update import report_data, update
@@ -322,7 +330,11 @@ def cmd_update(args) -> int:
         _write_updated(result, args.out, inputs, args.ignore_cards)
         written.append(Path(args.out))
         if args.json:
-            _write_json(args.json, result.to_json(measured.sensors), inputs)
+            out = result.to_json(measured.sensors)
+            notes = _deck_notes(args)
+            if notes is not None:
+                out["model_notes"] = notes  # what reading the deck dropped (--ignore-cards) or did on its own
+            _write_json(args.json, out, inputs)
     except BaseException:
         for w in written:
             Path(w).unlink(missing_ok=True)

@@ -564,6 +564,7 @@ def test_update_on_a_deck_writes_the_updated_deck(tower_deck, tmp_path, capsys):
     import json
 
     got = json.loads((tmp_path / "u.json").read_text())
+    assert got["model_notes"] == []  # nothing dropped, nothing done on its own
     p = np.array([s["value"] for s in got["selected"]])
     names = [s["name"] for s in got["selected"]]
     expected = modal_analysis(load_model(path, params=names).affine, p, count=8).elastic_frequencies_hz
