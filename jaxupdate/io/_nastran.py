@@ -88,6 +88,7 @@ class NastranModel:
     dropped: Counter
     notes: list[str]
     max_ids: dict[str, int]
+    rotated_grids: frozenset = frozenset()
 
 
 def _dof_names(card, text, what, ident):
@@ -197,7 +198,9 @@ def read_deck(path, ignore_cards=()) -> NastranModel:
     elems = r.unique(ELEMENTS, "element")
     from ._nastran_elements import build_spec
 
-    return build_spec(r, deck, coords, grids, xyz, mats, props, elems, wtmass, coupled)
+    model = build_spec(r, deck, coords, grids, xyz, mats, props, elems, wtmass, coupled)
+    model.rotated_grids = frozenset(g for g in grids if coords.rotated(g))
+    return model
 
 
 def read_nastran(path, ignore_cards=()) -> Frame3DSpec:

@@ -177,6 +177,9 @@ def _conm2(model, node, mass, eid):
 
 
 def _celas2(model, node, dof, k, eid):
+    if node in model.rotated_grids:
+        raise InputError(f"spring.{node}.{dof}: grid {node} has a rotated CD system, so no CELAS2 component is "
+                         f"along basic {dof} (write the updated model as .toml)", source="argument", field="--out")
     return [f"$ identified grounded spring at {node}:{dof}: {k:.6g}"] + large_card(
         "CELAS2", [eid, float(k), node, _COMPONENT[dof]])
 
