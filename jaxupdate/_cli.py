@@ -388,14 +388,13 @@ def _print_update(result, measured) -> None:
 def cmd_convert(args) -> int:
     from .io._load import load_model
     from .io._model_file import read_model_file, write_model_file
-    from .io._nastran import DECK_SUFFIXES, read_deck
+    from .io._nastran import DECK_SUFFIXES
 
     inputs = [args.model]
     _check_output(args.out, inputs, "OUT")
     src, dst = Path(args.model).suffix.lower(), Path(args.out).suffix.lower()
     if src in DECK_SUFFIXES:
-        load_model(args.model, params=[], ignore_cards=args.ignore_cards)  # the deck's checks and notes, in full
-        spec = read_deck(args.model, args.ignore_cards).spec
+        spec = load_model(args.model, params=[], ignore_cards=args.ignore_cards).spec  # checks and notes in full
     elif src in (".toml", ".json"):
         spec = read_model_file(args.model)
     else:

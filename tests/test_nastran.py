@@ -665,3 +665,40 @@ def test_against_pynastran(tmp_path, updated, style):
     mass = sum(m for m, _ in parts)
     assert mass == pytest.approx(ref["mass"], rel=1e-12)
     np.testing.assert_allclose(sum(m * c for m, c in parts) / mass, ref["cg"], rtol=1e-12)
+
+
+# ---- a planar deck ------------------------------------------------------------------------------------
+
+PORTAL = [
+    ("GRID", [1, None, 0.0, 0.0, 0.0, None, "123456"]), ("GRID", [2, None, 0.0, 3.0, 0.0, None, "345"]),
+    ("GRID", [3, None, 4.0, 3.0, 0.0, None, "345"]), ("GRID", [4, None, 4.0, 0.0, 0.0, None, "123456"]),
+    ("GRID", [5, None, 2.0, 3.0, 0.0, None, "345"]),
+    ("MAT1", [1, 2.1e11, None, 0.3, 7850.0]),
+    ("PBAR", [1, 1, 4e-3, 9e-6, 3e-6, 1e-6]), ("PBAR", [2, 1, 5e-3, 2e-5, 4e-6, 2e-6]),
+    ("CBAR", [11, 1, 1, 2, 0.0, 0.0, 1.0]),  # local y along z: in-plane bending by I2
+    ("CBAR", [12, 2, 2, 5, 0.0, 1.0, 0.0]), ("CBAR", [13, 2, 5, 3, 0.0, 1.0, 0.0]),  # by I1
+    ("CBAR", [14, 1, 4, 3, 1.0, 0.0, 0.0]),  # local z along -z: by I1
+    ("CONM2", [20, 5, 0, 150.0]), ("CELAS2", [21, 3.0e6, 2, 6]),
+]
+
+
+def test_planar_deck_is_a_plane_frame(tmp_path):
+    from jaxupdate._structure import frame_affine_model
+    from jaxupdate.io._nastran_write import write_updated_deck
+
+    deck = tmp_path / "portal.bdf"
+    deck.write_text(deck_text(PORTAL, "small", case_control=False))
+    with pytest.warns(UserWarning, match="read as frame2d"):
+        plane = load_model(deck, params=[])
+    assert getattr(plane.spec, "kind", "frame2d") == "frame2d" and plane.affine.n_dof == 3 * 3
+    space = frame_affine_model(read_deck(deck).spec, params=[])  # the same deck as a space frame
+    f2 = modal_analysis(plane.affine, count=6).elastic_frequencies_hz
+    np.testing.assert_allclose(f2, modal_analysis(space, count=6).elastic_frequencies_hz, rtol=1e-10)
+    names, values = ["PID1.EI", "PID2.EA", "PID2.rhoA", "mass.5"], np.array([-0.3, 0.2, 0.1, 20.0])
+    with pytest.warns(UserWarning):
+        expected = modal_analysis(load_model(deck, params=names).affine, values, count=6).elastic_frequencies_hz
+    out = tmp_path / "portal_updated.bdf"
+    write_updated_deck(deck, names, values, out)
+    with pytest.warns(UserWarning):
+        np.testing.assert_allclose(frequencies(out, 6), expected, rtol=1e-9)
+    assert "E*I2 -30 %" in out.read_text() and "E*I1 -30 %" in out.read_text()  # PID1 bends by I2 and by I1

@@ -1,7 +1,8 @@
 """Nastran bulk data as a `frame3d` model: the cards' meaning (the syntax is `_bulk.py`'s).
 
 A deck becomes the same `Frame3DSpec` a `jaxupdate.model/1` file would give,
-so everything downstream is unchanged. What maps onto what (MSC Nastran
+so everything downstream is unchanged (a planar deck is a `FrameSpec`,
+`_nastran_planar.py`). What maps onto what (MSC Nastran
 Quick Reference Guide for each card):
 
 - `GRID` -> node (location in `CP`, resolved through `CORD2R/C/S` and
@@ -263,11 +264,24 @@ def load_deck(path, kinds, params=None, ignore_cards=()):
     from .._sparse import select_model
 
     model = read_deck(path, ignore_cards)
+    spec = deck_spec(model)
     for line in deck_summary(model, str(path)):
         warnings.warn(line, UserWarning, stacklevel=3)
     grids = {c.integer(0, "ID"): c for c in model.deck.cards if c.name == "GRID"}
     try:
-        affine = select_model(model.spec, params, kinds=kinds, source=str(path))
+        affine = select_model(spec, params, kinds=kinds, source=str(path))
     except InputError as err:
         raise dofs_of_grid(grids, err) from None
-    return LoadedModel(affine, model.spec, str(path))
+    return LoadedModel(affine, spec, str(path))
+
+
+def deck_spec(model: NastranModel):
+    """The model a deck is: a `FrameSpec` when the deck is planar (`_nastran_planar`), else its `Frame3DSpec`."""
+    from ._nastran_planar import planar_spec
+
+    planar = planar_spec(model.spec)
+    if planar is None:
+        return model.spec
+    if not any("frame2d" in n for n in model.notes):
+        model.notes.append("planar deck (grids in the x-y plane, uz rx ry constrained): read as frame2d")
+    return planar[0]

@@ -217,6 +217,11 @@ def _assemble(deck, model, repoint, block) -> str:
 
 def write_updated_deck(model_path, names, values, out, inputs=(), ignore_cards=()) -> None:
     """Write the updated deck of `model_path` at `p = values` to `out`, atomically, never over an input."""
+    from ._nastran_planar import names_in_3d, planar_spec
+
     model = read_deck(model_path, ignore_cards)
+    planar = planar_spec(model.spec)
+    if planar is not None:  # the plane model's parameters, as the deck's space frame names them
+        names = names_in_3d(names, planar[1])
     text = updated_deck_text(model, names, values)
     atomic_write_bytes(out, text.encode("latin-1"), inputs)
