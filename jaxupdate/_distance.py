@@ -303,6 +303,7 @@ class ModalProblem:
         # (`Pairing.clusters`, window columns), so that the pairs track the
         # turned basis from there (`jax_args`); the last few points only.
         self._turns: dict[bytes, tuple] = {}
+        self._last_linearization = None
         self._remember_turns(p0, pairing.clusters)
 
     def _remember_turns(self, p, clusters) -> None:
@@ -385,13 +386,24 @@ class ModalProblem:
         p_ref = p if p_ref is None else p_ref
         return np.asarray(_distance(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p_ref)))
 
+    def _linearized(self, p, pairs):
+        """`(args, ((lam, z), (dlam, dz)))` at `p` with `pairs`: the modal derivatives for every
+        parameter, kept for the last point asked (the localization asks twice at the nominal model:
+        the paper's system and the stepwise method's sensitivity)."""
+        p = np.asarray(p, dtype=np.float64)
+        turns = self._turns.get(p.tobytes())  # the cluster rotation `jax_args` applies at `p`
+        key = (p.tobytes(), np.asarray(pairs).tobytes(), repr(turns))
+        if self._last_linearization is None or self._last_linearization[0] != key:
+            args = self.jax_args(pairs, p)
+            self._last_linearization = (key, (args, _raw_and_jacobian(jnp.asarray(p), args)))
+        return self._last_linearization[1]
+
     def distance_and_sensitivity(self, p, pairs) -> tuple[np.ndarray, np.ndarray]:
         """`b(p)` and `S = -db/dp` (exact, the MSF's dependence on the model included).
 
         Rows of unused test modes are zero (they keep the shapes fixed).
         """
-        args = self.jax_args(pairs, p)
-        (lam, z), (dlam, dz) = _raw_and_jacobian(jnp.asarray(p, dtype=jnp.float64), args)
+        args, ((lam, z), (dlam, dz)) = self._linearized(p, pairs)
         b, J = _distance_by_chain(lam, z, dlam, dz, args)
         return np.asarray(b), -np.asarray(J)
 
@@ -409,7 +421,7 @@ class ModalProblem:
         **Returns:** `(S, b, lam_model, z_model)`.
         """
         t = self.test
-        (lam, z), (dlam, dz) = _raw_and_jacobian(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p))
+        _, ((lam, z), (dlam, dz)) = self._linearized(p, pairs)
         lam, z = np.asarray(lam)[t], np.asarray(z)[:, t]
         dlam, dz = np.asarray(dlam)[t], np.asarray(dz)[:, t]
         z_t, lam_t = self.z_test[:, t], self.lam_test[t]

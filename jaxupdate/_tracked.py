@@ -117,7 +117,10 @@ def _host_rule(problem, count, window, sensors, phi_ref, use):
     pm = phi[:, modes]
     pins = np.argmax(np.abs(pm), axis=0)
     mphi = mphi_w[:, slots]  # M phi of the slots' modes: columns of the window's
-    W = problem.solve_pinned(lam[modes], pins, _host.adjoint_rhs(mphi, sensors))
+    # the pinned solves of the used slots only: an unused slot's shape derivative is zero (`tracked_modes`)
+    used = np.flatnonzero(np.asarray(use) != 0)
+    W = np.zeros((slots.size, phi.shape[0], len(sensors) + 1))
+    W[used] = problem.solve_pinned(lam[modes[used]], pins[used], _host.adjoint_rhs(mphi[:, used], sensors))
     return lam, phi, scale, slots, W, mphi
 
 
@@ -255,6 +258,7 @@ def _tracked_jvp(primals, tangents, *, window, sensors, cluster_rtol, solver, ru
         lambda: dlam,
     )
     dz = jnp.where(flags[None, :], jnp.nan, dz)
+    dz = jnp.where(use[None, :] != 0, dz, 0.0)
     return out, (dlam, dz, None, None)
 
 
@@ -267,7 +271,9 @@ def tracked_modes(model, p, phi_ref, use, *, window: tuple[int, ...], sensors: t
 
     - `model`: a dense or sparse affine model (not differentiated); `p`: `(param,)` (differentiated).
     - `phi_ref`: `(dof, slot)` reference shapes the slots track (not differentiated).
-    - `use`: `(slot,)`, non-zero for the slots that matter (assigned first).
+    - `use`: `(slot,)`, non-zero for the slots that matter (assigned first);
+      an unused slot's sensor rows have a zero derivative (its pinned solve,
+      the costly part of the rule, is skipped), its eigenvalue the true one.
     - `window`: static model mode indices (rigid modes counted) the slots choose from.
     - `sensors`: static DOF indices of the sensor rows.
     - `cluster_rtol`, `solver`: as for `_nelson.mode_subset`.

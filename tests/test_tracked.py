@@ -50,6 +50,12 @@ def _eigh_reference(model, p, modes):
     return rq, phi[jnp.asarray(SENSORS)]
 
 
+def _unused_zero(dz, use):
+    """The rule's convention: an unused slot's sensor rows have a zero derivative (its solve is skipped)."""
+    mask = (np.asarray(use) != 0).reshape((1, -1) + (1,) * (np.ndim(dz) - 2))
+    return np.where(mask, dz, 0.0)
+
+
 def _tracked(model, p, phi_ref, use, rule="directional", solver="auto"):
     lam, z, slots, flags = tracked_modes(model, p, phi_ref, use, window=WINDOW, sensors=SENSORS, rule=rule,
                                          solver=solver)
@@ -66,6 +72,7 @@ def test_values_and_derivatives_match_autodiff_through_eigh(setup, rule, solver)
     np.testing.assert_allclose(z, z_r, atol=1e-10 * float(jnp.max(jnp.abs(z_r))))
     (dlam, dz) = jax.jit(jax.jacfwd(lambda q: _tracked(model, q, phi_ref, use, rule, solver)))(p)
     (dlam_r, dz_r) = jax.jacfwd(lambda q: _eigh_reference(model, q, SLOT_MODES))(p)
+    dz_r = _unused_zero(dz_r, use)
     np.testing.assert_allclose(dlam, dlam_r, atol=1e-9 * float(jnp.max(jnp.abs(dlam_r))))
     np.testing.assert_allclose(dz, dz_r, atol=1e-9 * float(jnp.max(jnp.abs(dz_r))))
 
@@ -85,7 +92,7 @@ def test_directional_derivative_matches_central_differences(setup):
 
     (l1, z1), (l2, z2), (l3, z3), (l4, z4) = at(h), at(-h), at(2 * h), at(-2 * h)
     fd_lam = (8.0 * (l1 - l2) - (l3 - l4)) / (12.0 * h)
-    fd_z = (8.0 * (z1 - z2) - (z3 - z4)) / (12.0 * h)
+    fd_z = _unused_zero((8.0 * (z1 - z2) - (z3 - z4)) / (12.0 * h), use)
     np.testing.assert_allclose(dlam, fd_lam, rtol=1e-7)
     np.testing.assert_allclose(dz, fd_z, atol=1e-7 * float(jnp.max(jnp.abs(dz))))
 
@@ -152,6 +159,7 @@ def test_active_parameters_give_the_full_rule_on_their_tangents(setup, sparse):
 
     dlam, dz = jax.jit(jax.jacfwd(fit_space(ours)))(theta)
     dlam_r, dz_r = jax.jacfwd(fit_space(lambda q: _eigh_reference(model, q, SLOT_MODES)))(theta)
+    dz_r = _unused_zero(dz_r, use)
     np.testing.assert_allclose(dlam, dlam_r, atol=1e-9 * float(jnp.max(jnp.abs(dlam_r))))
     np.testing.assert_allclose(dz, dz_r, atol=1e-9 * float(jnp.max(jnp.abs(dz_r))))
     assert float(jnp.max(jnp.abs(dz[..., 3:]))) == 0.0  # the padding columns
