@@ -54,8 +54,12 @@ from ._structure import DEFAULT_KINDS
 SPARSE_THRESHOLD = 500
 #: Negative shift of the eigensolve, relative to `scale`, when rigid-body modes may exist.
 SHIFT_RTOL = 1e-8
-#: Fill-reducing ordering of SuperLU (symmetric structure).
-PERMC_SPEC = "MMD_AT_PLUS_A"
+#: Fill-reducing ordering of SuperLU. Measured on a pinned `K - lambda M` of
+#: the 10,440-DOF storey frame of benchmarks/update.py: COLAMD 0.027 s to
+#: factor, 264k entries in L + U, 0.10 s for 121 right sides; the minimum
+#: degree on the symmetric structure (MMD_AT_PLUS_A) 0.124 s, 580k, 0.15 s.
+#: (At 960 DOF the two are within 0.5 ms.)
+PERMC_SPEC = "COLAMD"
 
 
 class Pattern:
