@@ -18,6 +18,10 @@ by `optimistix.least_squares` with Levenberg-Marquardt; the Jacobian is exact:
   and on a log scale, which is where a spring is best fitted (its effect
   saturates as the support becomes rigid); `ref` is the natural unit of
   `_distance.parameter_references`;
+- `p = exp(theta) - 1` for `joint.<element>.<end>.<dof>`, whose stiffness is
+  `k = ref (1 + p) = ref exp(theta)`: the same log scale on the stiffness,
+  from the nominal rigid `ref` down to a pinned joint (`_joints`); its value
+  is reported as `k` (N m/rad);
 - `p = theta` for matrix-model parameters.
 
 **Re-pairing:** the test modes are paired with the model's at the start; after
@@ -55,7 +59,8 @@ from ._arguments import count, fraction
 from ._constants import MAC_THRESHOLD
 from ._progress import report_fit
 from ._correlation import FREQ_WINDOW
-from ._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
+from ._distance import JOINT, PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
+from ._joints import compliance_start
 from ._model import LoadedModel
 from ._output import finite_or_note
 from ._uncertainty import parameter_uncertainty
@@ -65,14 +70,15 @@ from ._measured import MeasuredModes
 #: `theta` is clipped to these ranges (a relative change in [-0.993, 147], a
 #: point mass or a spring in [1e-11, 1.6e5] natural units) so that no trial
 #: step of the solver reaches a zero mass or an overflow.
-THETA_RANGE = {RELATIVE: (-5.0, 5.0), POSITIVE: (-25.0, 12.0)}
+THETA_RANGE = {RELATIVE: (-5.0, 5.0), POSITIVE: (-25.0, 12.0), JOINT: (-40.0, 1.0)}
 
 
 def to_parameters(theta, codes, refs, xp=jnp):
     """`p(theta)` of the module notes, elementwise (`xp=np` on the host: no dispatch, no compilation per size)."""
     rel = xp.expm1(xp.clip(theta, *THETA_RANGE[RELATIVE]))
     pos = refs * xp.exp(xp.clip(theta, *THETA_RANGE[POSITIVE]))
-    return xp.where(codes == PLAIN, theta, xp.where(codes == RELATIVE, rel, pos))
+    jnt = xp.expm1(xp.clip(theta, *THETA_RANGE[JOINT]))
+    return xp.where(codes == PLAIN, theta, xp.where(codes == RELATIVE, rel, xp.where(codes == JOINT, jnt, pos)))
 
 
 def to_theta(p, codes, refs, floor: float = 1e-3) -> np.ndarray:
@@ -82,7 +88,8 @@ def to_theta(p, codes, refs, floor: float = 1e-3) -> np.ndarray:
     refs = np.asarray(refs, dtype=np.float64)
     rel = np.log1p(np.maximum(p, -1.0 + floor))
     pos = np.log(np.maximum(p, floor * refs) / refs)
-    return np.where(codes == PLAIN, p, np.where(codes == RELATIVE, rel, pos))
+    jnt = np.log(np.maximum(1.0 + p, np.exp(THETA_RANGE[JOINT][0])))
+    return np.where(codes == PLAIN, p, np.where(codes == RELATIVE, rel, np.where(codes == JOINT, jnt, pos)))
 
 
 #: A pass that ends above the best chi-square seen by more than this (relative)
@@ -239,10 +246,10 @@ class CorrectionResult:
 def _default_start(problem: ModalProblem, slots: _Slots, pairs) -> np.ndarray:
     """Where a fit starts by default: `p_base` for relative changes, one Gauss-Newton step for extensions.
 
-    Point masses and springs start at a Gauss-Newton step from `p_base`: a
-    spring's effect saturates as the support becomes rigid, and from a start
-    far below the linear estimate the log-scale steps can overshoot onto that
-    flat plateau. Relative changes start where they are and let the damped
+    Point masses, springs and joints start at a Gauss-Newton step from
+    `p_base` (a joint's taken in its compliance): a spring's effect saturates
+    as the support becomes rigid, and from a start far below the linear
+    estimate the log-scale steps can overshoot onto that flat plateau. Relative changes start where they are and let the damped
     steps find their length: after a large error the linear estimate overshoots
     into another basin (the GARTEUR frame's default case: chi-square 2648 from
     the Gauss-Newton start, 631 from the nominal model, with the 12 true
@@ -250,7 +257,8 @@ def _default_start(problem: ModalProblem, slots: _Slots, pairs) -> np.ndarray:
     """
     idx, p_base = slots.idx, slots.p_base
     start = p_base[idx].copy()
-    if np.any(slots.codes == POSITIVE):
+    ext = (slots.codes == POSITIVE) | (slots.codes == JOINT)
+    if np.any(ext):
         pairs0 = problem.pair(p_base)[0] if pairs is None else np.asarray(pairs)
         b0, S0 = problem.distance_and_sensitivity(p_base, pairs0)
         Ssel = S0[:, idx]
@@ -266,6 +274,8 @@ def _default_start(problem: ModalProblem, slots: _Slots, pairs) -> np.ndarray:
         gn = np.zeros(idx.size)
         gn[finite] = np.linalg.lstsq(Ssel[:, finite], b0, rcond=None)[0]
         start = np.where(slots.codes == POSITIVE, p_base[idx] + gn, start)
+        # a joint: the linear estimate in its compliance (`_joints.compliance_start`)
+        start = np.where(slots.codes == JOINT, compliance_start(p_base[idx], gn), start)
     return start
 
 
@@ -357,6 +367,7 @@ def fit_parameters(
     r, J = (np.asarray(a) for a in _fit_jacobian(theta, args))
     J = J[:, :k]
     th = np.asarray(theta)[:k]
+    # dp/dtheta in the contract's units (a joint's value is its stiffness ref exp(theta))
     D = np.where(codes == PLAIN, 1.0, np.where(codes == RELATIVE, np.exp(th), refs * np.exp(th)))
     unc = parameter_uncertainty(J, D, names)
     if unc.rank is None:
@@ -364,7 +375,7 @@ def fit_parameters(
         message += " (Jacobian not finite at the solution: a paired mode is in a cluster)"
     return CorrectionResult(
         names=names,
-        values=p_now[idx],
+        values=np.where(codes == JOINT, refs * (1.0 + p_now[idx]), p_now[idx]),
         std=unc.std,
         covariance=unc.covariance,
         p=p_now,

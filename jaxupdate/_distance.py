@@ -61,7 +61,9 @@ WEIGHTINGS = ("unit", "uncertainty")
 #: Standard deviation of a uniform error per unit half-width.
 UNIFORM_STD = 1.0 / np.sqrt(3.0)
 #: Transform codes of the correction parameters (see `_correction`).
-PLAIN, RELATIVE, POSITIVE = 0, 1, 2
+PLAIN, RELATIVE, POSITIVE, JOINT = 0, 1, 2, 3
+#: The model extensions, fitted on a log scale (`POSITIVE`; `JOINT` for joints).
+EXTENSIONS = ("mass", "spring", "joint")
 SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A", "EIy", "EIz", "GJ")  # the last three: frame3d
 #: The eigensolver path of `mode_subset` used here: `"auto"` (host LAPACK
 #: subset solve and banded Nelson on CPU, pure JAX elsewhere). The host path once
@@ -71,9 +73,9 @@ MODE_SOLVER = "auto"
 
 
 def param_kind(name: str) -> str:
-    """`"mass"`, `"spring"`, a subdomain kind (`EA`, `EI`, `rhoA`, `A`) or `"other"` (matrix models)."""
+    """`"mass"`, `"spring"`, `"joint"`, a subdomain kind (`EA`, `EI`, `rhoA`, `A`) or `"other"` (matrix models)."""
     head, _, tail = name.partition(".")
-    if head in ("mass", "spring") and tail:
+    if head in EXTENSIONS and tail:
         return head
     kind = name.rsplit(".", 1)[-1]
     return kind if "." in name and kind in SUBDOMAIN_KINDS else "other"
@@ -85,7 +87,9 @@ def parameter_references(model: AffineModel) -> np.ndarray:
     1 for relative changes (subdomain and matrix-model parameters); for
     `mass.<node>` the mean diagonal of `M0` at the node's DOFs (kg) and for
     `spring.<node>.<dof>` the diagonal of `K0` at the DOF (N/m or N m/rad), so
-    that a value of 1 in these units is as large as what the node already has.
+    that a value of 1 in these units is as large as what the node already has;
+    for `joint.<element>.<end>.<dof>` the joint's nominal (rigid) stiffness
+    `k_0`, the entry of its `K_j` (`_joints`), so that `k = k_0 (1 + p)`.
     """
     kdiag, mdiag = model.nominal_diagonals()
     rows = np.asarray(model.rows)
@@ -94,6 +98,9 @@ def parameter_references(model: AffineModel) -> np.ndarray:
     refs = np.ones(model.n_params)
     for j, name in enumerate(model.param_names):
         kind = param_kind(name)
+        if kind == "joint":
+            refs[j] = float(np.max(np.abs(kv[j])))
+            continue
         if kind not in ("mass", "spring"):
             continue
         diag = rows[j] == cols[j]
@@ -421,13 +428,12 @@ class ModalProblem:
         return self.n_rows - self.n_pairs - int(k)
 
     def transform_codes(self, bounds: bool = True) -> np.ndarray:
-        """Per parameter: `PLAIN`, `RELATIVE` (p > -1) or `POSITIVE` (log scale); all `PLAIN` without bounds."""
+        """Per parameter: `PLAIN`, `RELATIVE` (p > -1), `POSITIVE` (log scale) or `JOINT` (log scale of
+        `1 + p`); all `PLAIN` without bounds."""
         if not bounds:
             return np.zeros(len(self.names), dtype=np.int64)
-        return np.array(
-            [POSITIVE if k in ("mass", "spring") else RELATIVE if k in SUBDOMAIN_KINDS else PLAIN for k in self.kinds],
-            dtype=np.int64,
-        )
+        code = {"mass": POSITIVE, "spring": POSITIVE, "joint": JOINT}
+        return np.array([code.get(k, RELATIVE if k in SUBDOMAIN_KINDS else PLAIN) for k in self.kinds], dtype=np.int64)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -206,6 +206,9 @@ def _check_candidates(spec: FrameSpec, nodes, source: str | None) -> None:
                 raise InputError(f"{name!r}: unknown DOF {parts[2]!r} (expected ux, uy, rz)", source=source, field=field)
         elif len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in ("EA", "EI", "rhoA", "A"):
             continue
+        elif parts[0] == "joint":
+            raise InputError(f"{name!r}: joint flexibility is built for frame3d models only", source=source,
+                             field=field)
         else:
             raise InputError(
                 f"{name!r} is not a correction parameter (expected mass.<node>, spring.<node>.<dof> "

@@ -12,7 +12,7 @@ nonlinearly, modes re-paired):
    and a relative stiffness change compete on equal terms);
 2. *refit* (`_refit_shortlist`): the best `shortlist` candidates, and the best
    `per_family` of each family (subdomain parameters, point masses, springs,
-   so that a saturating extension is not lost to its linear score), are
+   joints, so that a saturating extension is not lost to its linear score), are
    refitted nonlinearly with the selected set (`screening_fit`); the one with
    the smallest chi-square is fitted properly (`fit_parameters`);
 3. *test* (`_test_step`): the pick is kept when its improvement is
@@ -67,6 +67,7 @@ import scipy.stats
 
 from ._correction import CorrectionResult, fit_parameters, screening_fit
 from ._distance import ModalProblem
+from ._joints import compliance_start
 
 #: Tolerances of the fits between steps (the final fit uses
 #: `fit_parameters`' own, 1e-7): parameters to 1e-5 relative are far inside
@@ -207,7 +208,7 @@ class _Setup:
 
 
 def _families(kinds) -> np.ndarray:
-    return np.array([{"mass": 1, "spring": 2}.get(k, 0) for k in kinds])
+    return np.array([{"mass": 1, "spring": 2, "joint": 3}.get(k, 0) for k in kinds])
 
 
 # ---------------------------------------------------------------------------
@@ -349,9 +350,11 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_clus
         # A relative change starts where it is and lets the damped steps find
         # their length (the linear estimate overshoots when the error is
         # large); an extension starts at its linear estimate (it cannot start
-        # at zero on a log scale).
+        # at zero on a log scale; a joint's in its compliance).
         if problem.kinds[j] in ("mass", "spring"):
             start[-1] = state.p[j] + dp_lin[j]
+        elif problem.kinds[j] == "joint":
+            start[-1] = compliance_start(state.p[j], dp_lin[j])
         elif at_cluster:
             start[-1] = state.p[j] + float(np.clip(dp_lin[j], -0.5, 0.5))
         chi_j, p_j = setup.screen(trial, start, state.p, state.pairs)
@@ -426,9 +429,12 @@ def _alternatives(setup: _Setup, state: _State, steps) -> tuple[tuple[Alternativ
             start = p_base[trial].copy()
             if setup.problem.kinds[j] in ("mass", "spring"):
                 start[trial.index(j)] = max(t.linear_step, 0.0)
+            elif setup.problem.kinds[j] == "joint":
+                start[trial.index(j)] = compliance_start(0.0, t.linear_step)
             chi_j, p_j = setup.screen(trial, start, p_base, state.pairs)
             if np.isfinite(chi_j) and chi_j - state.chi2 <= limit:
-                found.append(Alternative(t.name, float(chi_j - state.chi2), float(p_j[j])))
+                value = p_j[j] if setup.problem.kinds[j] != "joint" else setup.problem.refs[j] * (1.0 + p_j[j])
+                found.append(Alternative(t.name, float(chi_j - state.chi2), float(value)))
         out.append(tuple(sorted(found, key=lambda a: a.chi2_increase)))
     return tuple(out)
 

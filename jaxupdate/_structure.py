@@ -25,7 +25,10 @@ from .elements.frame2d import frame2d_element_matrices
 FRAME2D_KINDS = ("EA", "EI", "rhoA", "A")
 #: Parameter kinds of subdomains of any frame (`frame3d` adds `EIy`, `EIz`, `GJ`).
 SUBDOMAIN_KINDS = FRAME2D_KINDS + ("EIy", "EIz", "GJ")
-EXTENSION_KINDS = ("mass", "spring")
+EXTENSION_KINDS = ("mass", "spring", "joint")  # joint: frame3d only (`_joints`)
+#: What a plane frame says of a joint candidate.
+JOINT_2D = ("joint flexibility (joint.<element>.<end>.<dof>) is built for frame3d models only; a plane frame "
+            "can be written as a frame3d model to use them")
 DEFAULT_KINDS = ("EA", "EI", "rhoA", "mass", "spring")
 
 
@@ -138,10 +141,12 @@ def candidate_names(spec: FrameSpec, kinds=DEFAULT_KINDS, source: str | None = N
 
         return candidate_names3d(spec, kinds, source)
     kinds = tuple(kinds)
+    if "joint" in kinds:
+        raise InputError(JOINT_2D, source=source or "argument", field="--params")
     for k in kinds:
-        if k not in FRAME2D_KINDS + EXTENSION_KINDS:
+        if k not in FRAME2D_KINDS + ("mass", "spring"):
             raise InputError(
-                f"unknown parameter kind {k!r} (expected {', '.join(FRAME2D_KINDS + EXTENSION_KINDS)})",
+                f"unknown parameter kind {k!r} (expected {', '.join(FRAME2D_KINDS + ('mass', 'spring'))})",
                 source=source or "argument",
                 field="--params",
             )
@@ -188,6 +193,8 @@ def _entries_for(name, spec, idx, dofs_all, ka, kb, m, source):
         n = len(idx.free)
         keep = (r < n) & (c < n) & ((kv != 0.0) | (mv != 0.0))
         return r[keep], c[keep], kv[keep], mv[keep]
+    if parts[0] == "joint":
+        raise InputError(JOINT_2D, source=source, field=name)
     raise InputError(
         f"unknown correction parameter {name!r} (expected <subdomain>.EA|EI|rhoA|A, mass.<node>, spring.<node>.<dof>)",
         source=source,

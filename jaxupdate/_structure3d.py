@@ -3,18 +3,26 @@
 The element routine (`elements/frame3d.py`) gives each element's four
 stiffness parts and its mass in global axes; they are scattered as coordinate
 lists onto the free DOFs, which are the nodes' six DOFs less the supported
-ones, plus one internal DOF per joint spring of `releases` (the element end's
-own rotation, coupled to its node by the spring in series: `theta_end =
-theta_node + delta`, so both the element and the spring stay affine). Rigid
-links then reduce the free DOFs to the independent ones by `T^T A T`
-(`_links.py`). Nothing forms a dense `n x n` matrix unless a dense
-`AffineModel` is asked for.
+ones, plus one internal DOF per joint: each joint spring of `releases` and
+each `joint.<element>.<end>.<dof>` parameter (module `_joints`). The internal
+DOF is the joint's relative rotation `delta`: the element end turns by
+`theta_end = theta_node + delta` and the spring `k delta^2 / 2` acts on
+`delta` alone, so both the element and the spring stay affine. `delta`
+carries no mass (the element's inertia follows its node) and is condensed out
+of the eigenproblem statically, exactly; that is what lets a joint candidate
+stand at a nominal stiffness of `RIGID_JOINT` times the element's own end
+stiffness without spoiling the conditioning (`_joints` notes). Rigid links
+then reduce the free DOFs to the independent ones by `T^T A T` (`_links.py`).
+Nothing forms a dense `n x n` matrix unless a dense `AffineModel` is asked
+for.
 
 Parameters (`<subdomain>.<kind>`): `EA` the axial part, `GJ` the torsion part,
 `EIy`, `EIz` one bending part each, `EI` both, `rhoA` the whole element mass
 (translational, rotary and torsional: a change of density), `A` the axial part
-and the mass; extensions `mass.<node>` (the three translations) and
-`spring.<node>.<dof>` (any of the six DOFs).
+and the mass; extensions `mass.<node>` (the three translations),
+`spring.<node>.<dof>` (any of the six DOFs) and `joint.<element>.<end>.<dof>`
+(the stiffness of the joint's spring, from a nominal `RIGID_JOINT` times the
+element's end stiffness: `K_j = k_0 e_delta e_delta^T`, `p = k / k_0 - 1`).
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from ._config import check_x64
 from ._dofs import FRAME3D_DOFS, dof_label
 from ._errors import InputError
 from ._frame3d import FRAME3D_KINDS, Frame3DSpec
+from ._joints import RIGID_JOINT, frame_joint_candidates, joint_of
 from ._links import link_transform, reduce_entries
 from .elements.frame3d import frame3d_element_matrices
 
@@ -39,12 +48,14 @@ _LOCAL = {"ux": 0, "uy": 1, "uz": 2, "rx": 3, "ry": 4, "rz": 5}
 class Frame3DIndex:
     """DOF bookkeeping of a `Frame3DSpec`: free DOFs (with joint DOFs), independent DOFs, `T`."""
 
-    def __init__(self, spec: Frame3DSpec):
+    def __init__(self, spec: Frame3DSpec, candidate_joints=()):
         self.spec = spec
         self.node = spec.node_index
         self.element = spec.element_index
         nodal = spec.free_dofs()
+        # (element, end, dof, stiffness); `None`: a candidate, nominally rigid
         self.joints = [(e, end, d, float(k)) for e, end, dofs, k in spec.releases if k is not None for d in dofs]
+        self.joints += [(e, end, d, None) for e, end, d in candidate_joints]
         joint_dofs = [(f"{e}{end}", d) for e, end, d, _ in self.joints]
         self.free = nodal + joint_dofs
         self.dof = {nd: k for k, nd in enumerate(self.free)}
@@ -123,7 +134,7 @@ def element_blocks(spec: Frame3DSpec, idx: Frame3DIndex):
             Gx[k_el, o : o + 3, 12 + w] = R[k_el, a % 3]
             dofs[k_el, 12 + w] = jdof
     k_parts = np.einsum("eji,epjk,ekl->epil", Gx, k_parts, Gx)
-    m = np.einsum("eji,ejk,ekl->eil", Gx, m, Gx)
+    m = np.pad(m, ((0, 0), (0, width), (0, width)))  # delta is massless: the inertia follows the node
     return k_parts, m, dofs
 
 
@@ -144,9 +155,9 @@ def candidate_names3d(spec: Frame3DSpec, kinds=DEFAULT_KINDS_3D, source: str | N
     if kinds == DEFAULT_KINDS:  # the plane frames' default: the contract's frame3d default adds GJ
         kinds = DEFAULT_KINDS_3D
     for k in kinds:
-        if k not in FRAME3D_KINDS + ("mass", "spring"):
+        if k not in FRAME3D_KINDS + ("mass", "spring", "joint"):
             raise InputError(f"unknown parameter kind {k!r} for a frame3d model (expected "
-                             f"{', '.join(FRAME3D_KINDS + ('mass', 'spring'))})", source=source or "argument",
+                             f"{', '.join(FRAME3D_KINDS + ('mass', 'spring', 'joint'))})", source=source or "argument",
                              field="--params")
     free = set(spec.free_dofs())
     names = [f"{sd}.{k}" for sd in spec.subdomains for k in FRAME3D_KINDS if k in kinds and _acts(spec, sd, k)]
@@ -158,6 +169,8 @@ def candidate_names3d(spec: Frame3DSpec, kinds=DEFAULT_KINDS_3D, source: str | N
         linked = {n for m, ss, _ in spec.rigid_links for n in (m, *ss)}
         fixed = {n: d for n, d in spec.fixed.items() if n not in linked}
         names += [f"spring.{nid}.{d}" for nid, *_ in spec.nodes if nid in fixed for d in FRAME3D_DOFS if (nid, d) in free]
+    if "joint" in kinds:
+        names += [f"joint.{e}.{end}.{d}" for e, end, d in frame_joint_candidates(spec)]
     for c in spec.candidates:
         if c.split(".", 1)[0] in kinds and c not in names:
             names.append(c)
@@ -173,9 +186,12 @@ def _acts(spec, sd, kind) -> bool:
     return any(float(s[k]) > 0.0 for s in sections for k in keys)
 
 
-def _entries3d(name, spec, idx, k_parts, m, dofs, source):
+def _entries3d(name, spec, idx, k_parts, m, dofs, source, joint_k0):
     n = len(idx.free)
     parts = name.split(".")
+    if parts[0] == "joint":
+        d = idx.dof[(f"{parts[1]}{parts[2]}", parts[3])]
+        return np.array([d]), np.array([d]), np.array([joint_k0[d]]), np.zeros(1)
     if parts[0] == "mass" and len(parts) == 2:
         node = _node(parts[1], name, idx, source)
         d = [idx.dof[(node, x)] for x in ("ux", "uy", "uz") if (node, x) in idx.dof]
@@ -201,7 +217,7 @@ def _entries3d(name, spec, idx, k_parts, m, dofs, source):
         return r[keep], c[keep], kv[keep], mv[keep]
     raise InputError(
         f"unknown correction parameter {name!r} of a frame3d model (expected "
-        f"<subdomain>.{'|'.join(FRAME3D_KINDS)}, mass.<node>, spring.<node>.<dof>)",
+        f"<subdomain>.{'|'.join(FRAME3D_KINDS)}, mass.<node>, spring.<node>.<dof>, joint.<element>.<i|j>.<dof>)",
         source=source,
         field="candidates",
     )
@@ -215,12 +231,20 @@ def _node(text, name, idx, source):
 
 
 def nominal_coo(spec: Frame3DSpec, idx: Frame3DIndex, k_parts, m, dofs):
-    """`K0`, `M0` on the free DOFs as `(rows, cols, vals)`: elements, springs, joint springs, point masses."""
+    """`K0`, `M0` on the free DOFs as `(rows, cols, vals)`: elements, springs, joint springs, point masses;
+    and the nominal stiffness `k_0` of every candidate joint (`{delta DOF: k_0}`)."""
     n = len(idx.free)
     kr, kc, kv = _block_coo(k_parts.sum(axis=1), dofs, n)
     mr, mc, mv = _block_coo(m, dofs, n)
+    # a candidate joint is nominally rigid: RIGID_JOINT times the element's
+    # own stiffness at delta (its end rotational stiffness, 4 EI / L for a
+    # slender beam), which only that element reaches
+    end_k = np.zeros(n)
+    np.add.at(end_k, kr[kr == kc], kv[kr == kc])
+    k0 = {idx.dof[(f"{e}{end}", d)]: RIGID_JOINT * end_k[idx.dof[(f"{e}{end}", d)]]
+          for e, end, d, k in idx.joints if k is None}
     sk = [(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs]
-    sk += [(idx.dof[(f"{e}{end}", d)], k) for e, end, d, k in idx.joints]
+    sk += [(jd, k if k is not None else k0[jd]) for e, end, d, k in idx.joints for jd in [idx.dof[(f"{e}{end}", d)]]]
     sk = [(d, k) for d, k in sk if d < n]
     pm = []
     for node, mass, inertia in spec.point_masses:
@@ -231,7 +255,7 @@ def nominal_coo(spec: Frame3DSpec, idx: Frame3DIndex, k_parts, m, dofs):
     pd = np.array([d for d, _ in pm], dtype=np.int64)
     K0 = (np.concatenate([kr, sd]), np.concatenate([kc, sd]), np.concatenate([kv, [k for _, k in sk]]))
     M0 = (np.concatenate([mr, pd]), np.concatenate([mc, pd]), np.concatenate([mv, [v for _, v in pm]]))
-    return K0, M0
+    return K0, M0, k0
 
 
 def _check_stiffness(r, c, k, n, labels, source):
@@ -254,16 +278,17 @@ def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_
     `kinds`); `sparse`: build the sparse model (never a dense `n x n`).
     """
     check_x64("frame3d_affine_model")
-    idx = Frame3DIndex(spec)
+    names = candidate_names3d(spec, kinds, source) if params is None else list(params)
+    if len(set(names)) != len(names):
+        raise InputError("duplicate parameter names", source=source or "argument", field="params")
+    joints = [j for j in (joint_of(spec, nm, source) for nm in names) if j is not None]
+    idx = Frame3DIndex(spec, joints)
     try:
         k_parts, m, dofs = element_blocks(spec, idx)
     except InputError as err:
         raise InputError(err.message, source=source, field=err.field) from None
-    names = candidate_names3d(spec, kinds, source) if params is None else list(params)
-    if len(set(names)) != len(names):
-        raise InputError("duplicate parameter names", source=source or "argument", field="params")
-    entries = [_entries3d(nm, spec, idx, k_parts, m, dofs, source) for nm in names]
-    (kr, kc, kv), (mr, mc, mv) = nominal_coo(spec, idx, k_parts, m, dofs)
+    (kr, kc, kv), (mr, mc, mv), k0 = nominal_coo(spec, idx, k_parts, m, dofs)
+    entries = [_entries3d(nm, spec, idx, k_parts, m, dofs, source, k0) for nm in names]
     r0 = np.concatenate([kr, mr])
     c0 = np.concatenate([kc, mc])
     k0 = np.concatenate([kv, np.zeros(len(mr))])

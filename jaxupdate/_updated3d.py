@@ -16,6 +16,10 @@ times `f_m` and, for Timoshenko beams, the shear stiffnesses `G Ay f_z`,
 `G Az f_y` that the bending parameters scale with their `EI` (so `phi` is
 unchanged) exactly. `Ip`, `Iy_rot`, `Iz_rot` are written explicitly because
 their defaults (`Iy + Iz`, `Iy`, `Iz`) would follow the scaled inertias.
+
+An identified joint `joint.<element>.<end>.<dof>` (its value the stiffness
+`k`) becomes a `releases` entry `[element, end, dof, k]`: the same internal
+DOF and spring as the candidate had at `k` (`_joints`).
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ def updated_spec3d(spec: Frame3DSpec, names, values, *, name_suffix: str = " (up
     factors: dict[str, dict[str, float]] = {}
     springs = list(spec.springs)
     masses = list(spec.point_masses)
+    releases = list(spec.releases)
     for name, value in zip(names, values, strict=True):
         value = float(value)
         parts = name.split(".")
@@ -38,6 +43,8 @@ def updated_spec3d(spec: Frame3DSpec, names, values, *, name_suffix: str = " (up
             masses.append((int(parts[1]), value, (0.0, 0.0, 0.0)))
         elif parts[0] == "spring" and len(parts) == 3:
             springs.append((int(parts[1]), parts[2], value))
+        elif parts[0] == "joint" and len(parts) == 4:
+            releases.append((int(parts[1]), parts[2], (parts[3],), value))
         elif len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in FRAME3D_KINDS:
             f = factors.setdefault(parts[0], dict.fromkeys("atyzm", 1.0))
             for key in _FACTORS[parts[1]]:
@@ -75,6 +82,7 @@ def updated_spec3d(spec: Frame3DSpec, names, values, *, name_suffix: str = " (up
         elements.append((eid, a, b, mname, sname, v))
     out = spec.replace(
         name=spec.name + name_suffix, materials=materials, sections=sections, elements=tuple(elements),
-        springs=tuple(springs), point_masses=tuple(masses),
+        springs=tuple(springs), point_masses=tuple(masses), releases=tuple(releases),
+        candidates=tuple(c for c in spec.candidates if c not in set(names)),  # a joint identified is physics now
     )
     return validate3d(out, "updated model")

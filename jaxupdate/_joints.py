@@ -1,0 +1,150 @@
+r"""Joint flexibility as a model extension: `joint.<element>.<end>.<dof>`.
+
+A joint is a rotational spring in series between an element's end and its
+node: the end turns by `theta_end = theta_node + delta` and the spring stores
+`k delta^2 / 2` (`_structure3d`). As nominal physics it is a `releases`
+entry with a stiffness; as a candidate of the localization it is an internal
+DOF `delta` whose spring is *nominally rigid*, and the parameter is its
+stiffness.
+
+**The parameterization, and why.** The nominal joint is rigid (`k =
+infinity`), and a spring in series has a vanishing first-order effect there
+(`d lambda / d k ~ m^2 / k^2`, `m` the end moment of the mode). Two ways
+were weighed:
+
+- (a) the condensed form: eliminating a massless `delta` gives the element
+  stiffness `K_e - q (K_e e)(K_e e)^T / a` with `a = e^T K_e e` (the end
+  rotational stiffness, `4 EI / L` for a slender beam) and `q = a / (a + k)`
+  (one minus a fixity factor, Monforton & Wu 1963): exactly affine in `q`,
+  rigid at `q = 0` with a finite sensitivity there. But `q` is not the
+  stiffness the contract reports, and `k = a (1 - q) / q` needs `a`, which
+  the affine model does not keep once a joint node is supported or linked;
+  and its consistent mass would depend on `q` (not affine).
+- (b) the internal DOF with a *finite, very stiff* nominal spring `k_0 =
+  RIGID_JOINT * a`, `K_j = k_0 e_delta e_delta^T`, `p = k / k_0 - 1`, fitted
+  as `theta = log(k / k_0)` (the transform code `JOINT` of `_distance`:
+  a log scale on the stiffness, like the grounded springs).
+
+(b) is what is built. The value is recovered from the model alone (`k_0` is
+the entry of `K_j`; `_distance.parameter_references`), the updated model is
+a `releases` entry with stiffness `k` and the same internal DOF, so it
+reproduces the fitted model exactly. What makes a large `k_0` harmless is
+that `delta` carries no mass: the engine condenses massless DOFs out
+statically (`_eigen.condensed_eigh`; the host and sparse solvers do the same
+or do not need to), and the condensed stiffness
+`K_nn - v v^T / (a + k_0)` has no stiff entry at all, so `k_0 = 1e8 a` costs
+no digits (with the element's rotary inertia on `delta`, the stiff spring
+would be a mode at `k_0 / m_delta`, `1e8` above the spectrum, and the dense
+solver would lose eight digits of the low modes). The nominal model is then
+rigid to `a / k_0 = 1e-8` of a pinned joint's effect.
+
+The first-order sensitivity at the nominal is `~ a / k_0` of a pinned
+joint's, small but exact (no cancellation: `phi_delta` is computed directly
+by the condensation), and the stepwise scores are invariant to a column's
+scale, so the linear screen ranks a joint by the direction of its column,
+which is that of its compliance. What a linear step in `p` does not give is
+a sensible *start* (it asks for `p ~ -1e8`): the fits of a joint start at the
+linear estimate in the *compliance* `c = 1 / k` instead
+(`compliance_start`), which is nearly exact (the condensed stiffness is
+affine in `q ~ a c`). Measured on the tests' portal and storey frames:
+`tests/test_joint.py` and the report of the branch `joint`.
+
+**Candidates** (`frame_joint_candidates`): at each *frame joint*, a node where
+at least two members with bending stiffness meet at an angle, every such
+member's end, in each rotation it carries stiffness in (`rx` if `J > 0`,
+`ry` if `Iy > 0`, `rz` if `Iz > 0`; local DOFs, as in `releases`), less
+those already released (free or with a spring). A model file's `candidates`
+may add any element end's rotation with stiffness.
+
+References: Monforton & Wu, "Matrix analysis of semi-rigidly connected
+frames", *J. Struct. Div. ASCE* 89 (1963) 13-42; Chen & Lui, *Stability
+Design of Steel Frames* (1991), ch. 5 (semi-rigid connections).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._errors import InputError
+
+#: The nominal stiffness of a candidate joint, in units of the element's own
+#: end rotational stiffness (`4 EI / L` for a slender beam): rigid to 1e-7 (notes).
+RIGID_JOINT = 1.0e7
+#: The rotations a joint may act on, with the section constant that carries them.
+JOINT_DOFS = {"rx": "J", "ry": "Iy", "rz": "Iz"}
+#: Members closer to parallel than this (sine of the angle) meet "in line", not at a joint.
+PARALLEL_SINE = 1e-6
+
+
+def _released(spec) -> set[tuple[int, str, str]]:
+    return {(e, end, d) for e, end, dofs, _ in spec.releases for d in dofs}
+
+
+def _carries(spec, eid: int, dof: str) -> bool:
+    sec = spec.sections[spec.elements[spec.element_index[eid]][4]]
+    return float(sec[JOINT_DOFS[dof]]) > 0.0
+
+
+def frame_joint_candidates(spec) -> list[tuple[int, str, str]]:
+    """`(element, end, dof)` of every joint candidate of a space frame (module notes), in element order."""
+    xyz = {nid: np.array(c, dtype=np.float64) for nid, *c in spec.nodes}
+    bending = [e for e in spec.elements if any(_carries(spec, e[0], d) for d in ("ry", "rz"))]
+    at: dict[int, list] = {}
+    for e in bending:
+        d = xyz[e[2]] - xyz[e[1]]
+        d = d / np.linalg.norm(d)
+        at.setdefault(e[1], []).append(d)
+        at.setdefault(e[2], []).append(d)
+    joints = {
+        n for n, ds in at.items()
+        if any(np.linalg.norm(np.cross(a, b)) > PARALLEL_SINE for k, a in enumerate(ds) for b in ds[k + 1:])
+    }
+    released = _released(spec)
+    out = []
+    for eid, ni, nj, *_ in bending:
+        for end, node in (("i", ni), ("j", nj)):
+            if node in joints:
+                out += [(eid, end, d) for d in JOINT_DOFS if _carries(spec, eid, d) and (eid, end, d) not in released]
+    return out
+
+
+def joint_of(spec, name: str, source=None) -> tuple[int, str, str] | None:
+    """`(element, end, dof)` of a parameter named `joint.<element>.<end>.<dof>`; `None` for any other name.
+
+    Raises `InputError` naming the parameter when the joint cannot be one: an
+    unknown element or end, a translation, a rotation the element carries no
+    stiffness in, or an end already released there.
+    """
+    parts = str(name).split(".")
+    if parts[0] != "joint":
+        return None
+    if len(parts) != 4 or not parts[1].isdigit() or int(parts[1]) not in spec.element_index:
+        raise InputError(f"{name!r}: expected joint.<element>.<i|j>.<dof> with a known element", source=source,
+                         field=name)
+    eid, end, dof = int(parts[1]), parts[2], parts[3]
+    if end not in ("i", "j"):
+        raise InputError(f"{name!r}: the end must be 'i' or 'j'", source=source, field=name)
+    if dof not in JOINT_DOFS:
+        raise InputError(f"{name!r}: a joint acts on a rotation ({', '.join(JOINT_DOFS)})", source=source, field=name)
+    if not _carries(spec, eid, dof):
+        raise InputError(f"{name!r}: element {eid} carries no moment in {dof} ({JOINT_DOFS[dof]} = 0)",
+                         source=source, field=name)
+    if (eid, end, dof) in _released(spec):
+        raise InputError(f"{name!r}: end {end} of element {eid} is already released in {dof} (releases)",
+                         source=source, field=name)
+    return eid, end, dof
+
+
+def compliance_start(p, dp):
+    """Where a joint's fit starts: the linear step `dp` (in `p = k / k_0 - 1`) taken in the compliance.
+
+    With `c = 1 / k`, `dc/dp = -1 / (k_0 (1 + p)^2)`: the step `c + dc/dp dp`,
+    never stiffer than the nominal `k_0` (a joint cannot be more than rigid).
+    At the rigid nominal a linear step in `p` itself is worthless (`d lambda /
+    d p ~ a / k_0`); in the compliance it is nearly exact (module notes).
+    """
+    p = np.asarray(p, dtype=np.float64)
+    dp = np.asarray(dp, dtype=np.float64)
+    one = np.maximum(1.0 + p, np.finfo(float).tiny)
+    c = np.maximum(1.0 / one - dp / one**2, 1.0)  # c / c_0
+    return 1.0 / c - 1.0
