@@ -236,6 +236,9 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
         parts = r["name"].split(".")
         if parts[0] in ("mass", "spring"):
             nodes[int(parts[1])] = r["name"]
+        elif parts[0] == "joint" and result.model.spec is not None:  # drawn at the element end's node
+            e = result.model.spec.elements[result.model.spec.element_index[int(parts[1])]]
+            nodes[int(e[1] if parts[2] == "i" else e[2])] = r["name"]
         else:
             highlight[parts[0]] = ", ".join(filter(None, [highlight.get(parts[0]), r["name"]]))
     g = result.gain()

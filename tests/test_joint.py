@@ -94,6 +94,8 @@ def test_candidates_stand_at_frame_joints(nominal):
     # a released rotation is no candidate; a brace (axial only) has none
     spec = frame(releases=[(5, "i", ("rz",), None)])
     assert (5, "i", "rz") not in frame_joint_candidates(spec) and (5, "i", "ry") in frame_joint_candidates(spec)
+    # a model file's candidates add joints where members meet in line (a splice)
+    assert "joint.5.j.rz" in frame_affine_model(frame(candidates=["joint.5.j.rz"]), kinds=("joint",)).param_names
     names = frame_affine_model(nominal, kinds=("EI", "joint")).param_names
     assert "joint.5.i.rz" in names and not any(n.startswith("joint") for n in
                                                frame_affine_model(nominal).param_names)  # not a default kind
@@ -333,3 +335,35 @@ def test_hidden_joint_is_named_first(candidates, case, seed):
     f_test = measured.frequencies_hz[np.array(fit.pairs.test) - 1]
     err = f_model[np.array(fit.pairs.model) - 1] / f_test - 1
     assert np.max(np.abs(err)) < 0.004, err
+
+
+@pytest.mark.slow
+def test_cli_update_with_joints_writes_the_joint_as_a_releases_spring(tmp_path, nominal):
+    import json
+
+    from jaxupdate._cli import main
+    from jaxupdate.io import read_model_file, write_model_file, write_modes_json
+
+    a = 4 * E * BEAM["Iz"] / 2.0
+    write_model_file(frame(candidates=["joint.5.i.rz", "joint.1.j.rz"]), tmp_path / "frame.toml")
+    write_modes_json(measured_of(frame(releases=[(5, "i", ("rz",), 0.5 * a)]), seed=1), tmp_path / "test.json")
+    out = tmp_path / "updated.toml"
+    argv = ["update", tmp_path / "frame.toml", tmp_path / "test.json", "--params", "EI,joint", "--out", out,
+            "--json", tmp_path / "update.json"]
+    assert main([str(x) for x in argv]) == 0
+    res = json.loads((tmp_path / "update.json").read_text())
+    first = res["selected"][0]
+    assert first["name"] in SAME_JOINT and first["unit"] == "N m/rad", first
+    e, end = int(first["name"].split(".")[1]), first["name"].split(".")[2]
+    updated = read_model_file(out)
+    assert (e, end, ("rz",), first["value"]) in updated.releases and first["name"] not in updated.candidates
+    # the updated model's own frequencies are those the update reports after
+    # the correction (to the other candidates' nominal rigidity, ~5e-8)
+    f_after = elastic_hz(frame_affine_model(updated, params=[]), count=10)
+    for pair in res["after"]["pairs"]:
+        f_test = json.loads((tmp_path / "test.json").read_text())["modes"][pair["test"] - 1]["frequency_hz"]
+        np.testing.assert_allclose(f_after[pair["model"] - 1] / f_test - 1, pair["frequency_error_pct"] / 100,
+                                   atol=2e-7)
+    # a plane frame says that joints are built for frame3d only (exit 2, one line)
+    assert main(["localize", "jaxupdate/examples/garteur_model.toml", str(tmp_path / "test.json"), "--params",
+                 "EI,joint"]) == 2
