@@ -31,23 +31,38 @@ a `releases` entry with stiffness `k` and the same internal DOF, so it
 reproduces the fitted model exactly. What makes a large `k_0` harmless is
 that `delta` carries no mass: the engine condenses massless DOFs out
 statically (`_eigen.condensed_eigh`; the host and sparse solvers do the same
-or do not need to), and the condensed stiffness
-`K_nn - v v^T / (a + k_0)` has no stiff entry at all, so `k_0 = 1e8 a` costs
-no digits (with the element's rotary inertia on `delta`, the stiff spring
-would be a mode at `k_0 / m_delta`, `1e8` above the spectrum, and the dense
-solver would lose eight digits of the low modes). The nominal model is then
-rigid to `a / k_0 = 1e-8` of a pinned joint's effect.
+or do not need to), and the condensed stiffness `K_nn - v v^T / (a + k_0)`
+has no stiff entry (with the element's rotary inertia on `delta`, the stiff
+spring would be a mode at `k_0 / m_delta`, far above the spectrum, and the
+dense solver would lose about `log10(k_0 / a)` digits of the low modes). The
+price is a convention: at a joint the element's inertia follows its node's
+rotation, exact in stiffness, in mass a consistent-mass variant that
+converges as `h^3` instead of `h^4` (a cantilever on a rotational spring, 40
+elements: third frequency within 4e-5 of the closed form; `tests/test_joint.py`).
+Nominal `releases` springs use the same internal DOF, so a candidate at `k`
+*is* the `releases` spring `k` (to 1e-10 in frequency).
+
+`RIGID_JOINT = 1e7` balances two round-offs: the nominal model is rigid to
+`a / k_0` of a pinned joint's effect (frequencies within 5e-8 of the rigid
+model on the tests' frame; 5e-9 at 1e8), and a stiffness `k` is held in
+`K_delta delta = a + k_0 (1 + p)` to an absolute `eps k_0`, which at 1e8
+already moves the frequencies of a joint at `k = 0.3 a` by 2.4e-10 (3e-11 at
+1e7).
 
 The first-order sensitivity at the nominal is `~ a / k_0` of a pinned
-joint's, small but exact (no cancellation: `phi_delta` is computed directly
-by the condensation), and the stepwise scores are invariant to a column's
+joint's, small but exact (no cancellation: `phi_delta` comes from the
+condensation directly), and the stepwise scores are invariant to a column's
 scale, so the linear screen ranks a joint by the direction of its column,
 which is that of its compliance. What a linear step in `p` does not give is
-a sensible *start* (it asks for `p ~ -1e8`): the fits of a joint start at the
-linear estimate in the *compliance* `c = 1 / k` instead
+a sensible *start* (it asks for `p ~ -1e7`, a pin): the fits of a joint
+start at the linear estimate in the *compliance* `c = 1 / k` instead
 (`compliance_start`), which is nearly exact (the condensed stiffness is
-affine in `q ~ a c`). Measured on the tests' portal and storey frames:
-`tests/test_joint.py` and the report of the branch `joint`.
+affine in `q ~ a c`). Measured on the tests' frame (a beam-column joint at
+`0.5 a`, `2 a` or pinned, 3 noise seeds each, 70 candidates): the linear
+score ranks the true joint, or its twin on the other side of the node, first
+in all 9; a screening fit from the compliance start ends at `k / a` = 0.48 to
+0.50 (true 0.5) and 1.84 to 2.01 (true 2), chi-square 13 to 18; from the
+plain linear start it stays on the pinned plateau (chi-square 2300 to 3570).
 
 **Candidates** (`frame_joint_candidates`): at each *frame joint*, a node where
 at least two members with bending stiffness meet at an angle, every such
