@@ -18,7 +18,8 @@ import numpy as np
 
 from ._dofs import FRAME3D_DOFS
 from ._errors import InputError
-from ._frame import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, _positive
+from ._frame import MIN_RELATIVE_LENGTH, SpecTopology, _positive
+from ._units import check_coordinate, check_density, check_modulus, unit_system
 
 BEAMS = ("euler-bernoulli", "timoshenko")
 #: Subdomain parameter kinds of a `frame3d` model, in the contract's order.
@@ -35,7 +36,7 @@ class Frame3DSpec(SpecTopology):
     `dofs` local DOF names and `stiffness` `None` for a free release or a
     number for a joint spring in series; `rigid_links` are `(master, slaves,
     dofs)`; `point_masses` are `(node, mass, (Ixx, Iyy, Izz))`. Other fields
-    as in `FrameSpec`.
+    as in `FrameSpec`, `units` included (the plausibility checks follow it).
     """
 
     name: str
@@ -52,6 +53,7 @@ class Frame3DSpec(SpecTopology):
     beam: str = "euler-bernoulli"
     releases: tuple[tuple[int, str, tuple[str, ...], float | None], ...] = ()
     rigid_links: tuple[tuple[int, tuple[int, ...], tuple[str, ...]], ...] = ()
+    units: str = "SI"
 
     kind = "frame3d"
     dofs = FRAME3D_DOFS
@@ -83,19 +85,17 @@ def _nonnegative(value, source, field) -> float:
 
 
 def _check_properties(spec: Frame3DSpec, source):
+    system = unit_system(spec.units, source)
     for name, mat in spec.materials.items():
         for key in ("E", "rho"):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
             _positive(mat[key], source, f"materials.{name}.{key}")
-        if float(mat["E"]) < 1.0e6:
-            raise InputError(
-                f"E = {float(mat['E']):g} Pa is implausibly small (given in MPa or GPa? SI units are Pa)",
-                source=source,
-                field=f"materials.{name}.E",
-            )
+        check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
+        check_density(float(mat["rho"]), system, source, f"materials.{name}.rho")
         if "G" in mat:
             _positive(mat["G"], source, f"materials.{name}.G")
+            check_modulus(float(mat["G"]), system, source, f"materials.{name}.G", symbol="G")
         if "nu" in mat and not -1.0 < float(mat["nu"]) < 0.5:
             raise InputError(f"nu must lie in (-1, 0.5), got {float(mat['nu']):g}", source=source, field=f"materials.{name}.nu")
         if "G" in mat and "nu" in mat:
@@ -123,10 +123,10 @@ def _check_geometry(spec: Frame3DSpec, source):
         raise InputError("no elements", source=source, field="elements")
     seen: dict[int, int] = {}
     coords: dict[tuple, int] = {}
+    system = unit_system(spec.units, source)
     for k, (nid, *xyz) in enumerate(spec.nodes):
         for c in xyz:
-            if abs(c) > MAX_COORDINATE:
-                raise InputError(f"coordinate {c:g} m is implausibly large", source=source, field=f"nodes[{k}]")
+            check_coordinate(c, system, source, f"nodes[{k}]")
         if nid in seen:
             raise InputError(f"duplicate node id {nid}", source=source, field=f"nodes[{k}]")
         seen[nid] = k
@@ -155,7 +155,7 @@ def _check_geometry(spec: Frame3DSpec, source):
         d = pos[nj] - pos[ni]
         L = float(np.linalg.norm(d))
         if L < MIN_RELATIVE_LENGTH * size:
-            raise InputError(f"element {eid} is {L:.3g} m long (nodes {ni} and {nj} nearly coincide)",
+            raise InputError(f"element {eid} is {L:.3g} {system.length} long (nodes {ni} and {nj} nearly coincide)",
                              source=source, field=field)
         if v is not None:
             vv = np.asarray(v, dtype=np.float64)

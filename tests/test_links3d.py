@@ -114,8 +114,10 @@ def storey(link=True, stiff=None):
     supports = [(c, ALL6) for c in range(1, 5)] + [(10 + c, ("rx", "ry")) for c in range(1, 5)]
     if link:  # the master's DOFs outside the diaphragm carry nothing
         supports.append((20, ("uz", "rx", "ry")))
+    # the stiff members' E (up to 1e4 x steel) is no material: declared
+    # "consistent", which turns the magnitude checks off
     return validate3d(Frame3DSpec(
-        name="storey", mass="lumped", materials=mats, sections=secs, nodes=tuple(nodes), elements=tuple(els),
+        name="storey", mass="lumped", units="SI" if link else "consistent", materials=mats, sections=secs, nodes=tuple(nodes), elements=tuple(els),
         supports=tuple(supports), rigid_links=links, point_masses=((20, MASS, (0.0, 0.0, IZZ)),)))
 
 

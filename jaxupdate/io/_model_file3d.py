@@ -12,6 +12,7 @@ import warnings
 from .._dofs import FRAME3D_DOFS
 from .._errors import InputError
 from .._frame3d import Frame3DSpec, validate3d
+from .._units import unit_system
 
 KNOWN_3D = {
     "format", "name", "kind", "mass", "beam", "materials", "sections", "nodes", "elements", "supports",
@@ -109,6 +110,7 @@ def spec3d_from_dict(data: dict, source: str | None = None) -> Frame3DSpec:
         rigid_links=tuple(links),
         subdomains=subdomains,
         candidates=tuple(_str(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
+        units=unit_system(data.get("units", "SI"), src).name,
     )
     return validate3d(spec, src)
 
@@ -117,6 +119,8 @@ def spec3d_to_dict(spec: Frame3DSpec) -> dict:
     """The keys of a model file for a `Frame3DSpec` (TOML- and JSON-ready)."""
     out: dict = {"format": "jaxupdate.model/1", "name": spec.name, "kind": "frame3d", "mass": spec.mass,
                  "beam": spec.beam}
+    if spec.units != "SI":
+        out["units"] = spec.units
     out["materials"] = {k: {f: v[f] for f in MATERIAL_KEYS if f in v} for k, v in spec.materials.items()}
     out["sections"] = {k: {f: v[f] for f in SECTION_KEYS if f in v} for k, v in spec.sections.items()}
     out["nodes"] = [list(n) for n in spec.nodes]
