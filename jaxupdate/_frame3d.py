@@ -19,6 +19,7 @@ import numpy as np
 from ._dofs import FRAME3D_DOFS
 from ._errors import InputError
 from ._frame import MIN_RELATIVE_LENGTH, SpecTopology, _positive
+from ._joints import joint_of
 from ._units import check_coordinate, check_density, check_modulus, unit_system
 
 BEAMS = ("euler-bernoulli", "timoshenko")
@@ -278,8 +279,8 @@ def _check_candidates3d(spec, nodes, elems, source):
         if (parts[0] == "spring" and len(parts) == 3 and parts[1].isdigit() and int(parts[1]) in nodes
                 and parts[2] in FRAME3D_DOFS):
             continue
-        if (parts[0] == "joint" and len(parts) == 4 and parts[1].isdigit() and int(parts[1]) in elems
-                and parts[2] in ("i", "j") and parts[3] in FRAME3D_DOFS):
+        if parts[0] == "joint":  # a rotation the element carries stiffness in, not released
+            joint_of(spec, name, source, field)
             continue
         if len(parts) == 2 and parts[0] in spec.subdomains and parts[1] in FRAME3D_KINDS:
             continue

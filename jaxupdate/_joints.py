@@ -123,7 +123,7 @@ def frame_joint_candidates(spec) -> list[tuple[int, str, str]]:
     return out
 
 
-def joint_of(spec, name: str, source=None) -> tuple[int, str, str] | None:
+def joint_of(spec, name: str, source=None, field: str | None = None) -> tuple[int, str, str] | None:
     """`(element, end, dof)` of a parameter named `joint.<element>.<end>.<dof>`; `None` for any other name.
 
     Raises `InputError` naming the parameter when the joint cannot be one: an
@@ -133,20 +133,21 @@ def joint_of(spec, name: str, source=None) -> tuple[int, str, str] | None:
     parts = str(name).split(".")
     if parts[0] != "joint":
         return None
+    field = field or name
     if len(parts) != 4 or not parts[1].isdigit() or int(parts[1]) not in spec.element_index:
         raise InputError(f"{name!r}: expected joint.<element>.<i|j>.<dof> with a known element", source=source,
-                         field=name)
+                         field=field)
     eid, end, dof = int(parts[1]), parts[2], parts[3]
     if end not in ("i", "j"):
-        raise InputError(f"{name!r}: the end must be 'i' or 'j'", source=source, field=name)
+        raise InputError(f"{name!r}: the end must be 'i' or 'j'", source=source, field=field)
     if dof not in JOINT_DOFS:
-        raise InputError(f"{name!r}: a joint acts on a rotation ({', '.join(JOINT_DOFS)})", source=source, field=name)
+        raise InputError(f"{name!r}: a joint acts on a rotation ({', '.join(JOINT_DOFS)})", source=source, field=field)
     if not _carries(spec, eid, dof):
         raise InputError(f"{name!r}: element {eid} carries no moment in {dof} ({JOINT_DOFS[dof]} = 0)",
-                         source=source, field=name)
+                         source=source, field=field)
     if (eid, end, dof) in _released(spec):
         raise InputError(f"{name!r}: end {end} of element {eid} is already released in {dof} (releases)",
-                         source=source, field=name)
+                         source=source, field=field)
     return eid, end, dof
 
 

@@ -29,6 +29,7 @@ from jaxupdate._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
 from jaxupdate._model import LoadedModel
 from jaxupdate._sensitivity import _scipy_eigh, sensitivity_matrix, sensor_indices
+from jaxupdate._sparse import sparse_eigenpairs, sparse_frame_affine_model
 from jaxupdate._structure import frame_affine_model
 from jaxupdate._updated3d import updated_spec3d
 from jaxupdate.examples.garteur import add_noise
@@ -112,6 +113,11 @@ def test_nominal_joint_is_rigid_and_a_joint_at_k_is_the_releases_spring(nominal)
     for k in (0.3 * a, 3.0 * a):
         spring = elastic_hz(frame_affine_model(frame(releases=[(5, "i", ("rz",), k)]), params=[]))
         np.testing.assert_allclose(elastic_hz(cand, p_of(cand, "joint.5.i.rz", k)), spring, rtol=1e-10)
+    # the sparse assembly holds the same joint (shift-invert Lanczos: no condensation needed)
+    sparse = sparse_frame_affine_model(nominal, params=["joint.5.i.rz"])
+    lam, _ = sparse_eigenpairs(sparse, p_of(cand, "joint.5.i.rz", 0.3 * a), count=8)
+    np.testing.assert_allclose(np.sqrt(lam) / (2 * np.pi), elastic_hz(cand, p_of(cand, "joint.5.i.rz", 0.3 * a)),
+                               rtol=1e-9)
 
 
 def test_bad_joint_names_are_refused(nominal):
@@ -120,6 +126,9 @@ def test_bad_joint_names_are_refused(nominal):
             frame_affine_model(nominal, params=[name])
     with pytest.raises(InputError, match="already released"):
         frame_affine_model(frame(releases=[(5, "i", ("rz",), 1e6)]), params=["joint.5.i.rz"])
+    with pytest.raises(InputError, match="rotation") as err:  # a model file's candidates: refused at reading
+        frame(candidates=["joint.5.i.uz"])
+    assert err.value.field == "candidates[0]"
     brace = line_beam(2, 1.0, {"A": 1e-3, "Iy": 0.0, "Iz": 0.0, "J": 0.0})
     with pytest.raises(InputError, match="carries no moment"):
         frame_affine_model(brace, params=["joint.1.j.rz"])
