@@ -98,18 +98,20 @@ WORSE_RTOL = 1e-8
 
 #: The fitted vector is padded to a multiple of this many slots (unused slots
 #: scatter nowhere and have zero Jacobian columns), so that one compilation of
-#: the Levenberg-Marquardt solve serves every set of up to that many parameters.
-SLOTS = 8
+#: the Levenberg-Marquardt solve serves every set of up to that many
+#: parameters. The derivative rule sums only the fitted parameters' influence
+#: entries (`tracked_modes(active=...)`), so a padded slot costs little; 16
+#: covers the stepwise method's sets on the bundled frame (up to 9) in one size.
+SLOTS = 16
 
 
-#: The one static step limit of every Levenberg-Marquardt solve (screening
-#: fits, fits between steps, the final correction), so that one compilation of
-#: `optimistix.least_squares` per problem size serves them all; tolerances are
-#: traced arrays for the same reason.
+#: The default step limit of a Levenberg-Marquardt pass (fits between steps, the
+#: final correction). Step limits and tolerances are traced arrays: one
+#: compilation of the solve per problem size serves screening fits and full
+#: fits alike.
 MAX_STEPS = 100
-#: The step limit of a screening fit (a second compilation, shared by every
-#: screening fit): a candidate is scored by where a few damped steps take the
-#: chi-square, not by a converged fit (the chosen one gets that).
+#: The step limit of a screening fit: a candidate is scored by where a few
+#: damped steps take the chi-square, not by a converged fit (the chosen one gets that).
 SCREEN_STEPS = 16
 #: The relative tolerance of a screening fit on `theta` and the chi-square.
 SCREEN_RTOL = 1e-6
@@ -150,24 +152,91 @@ class _Slots:
         return p
 
 
-def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS):
-    """One Levenberg-Marquardt solve from `theta` (optimistix; Marquardt 1963, More 1978)."""
-    solver = optx.LevenbergMarquardt(rtol=jnp.asarray(rtol, dtype=jnp.float64), atol=jnp.asarray(atol, dtype=jnp.float64))
-    return optx.least_squares(_fit_residual, solver, theta, args=args, max_steps=max_steps, throw=False)
+class _Pass(eqx.Module):
+    """The end of one Levenberg-Marquardt pass: `value`, optimistix's `result`, `num_steps`, and the
+    solver's array state (`state`), from which `_lm_pass(..., resume=)` continues the same iteration."""
+
+    value: jax.Array
+    result: optx.RESULTS
+    num_steps: jax.Array
+    state: object
+
+
+def _lm_parts(theta, args, rtol, atol):
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+
+    def fn(y, a):
+        return _fit_residual(y, a), None
+
+    f_struct = jax.eval_shape(lambda y: fn(y, args)[0], theta)
+    state0 = solver.init(fn, theta, args, {}, f_struct, None, frozenset())
+    return solver, fn, state0
+
+
+@eqx.filter_jit
+def _lm_start(theta, args, rtol, atol):
+    """The solver's initial array state (`init` evaluates nothing: a trivial program)."""
+    return eqx.partition(_lm_parts(theta, args, rtol, atol)[2], eqx.is_array)[0]
+
+
+@eqx.filter_jit
+def _lm_loop(theta, dynamic, args, rtol, atol, max_steps):
+    """`optimistix.LevenbergMarquardt` iterated as `optimistix.least_squares` does, with a traced step limit.
+
+    `least_squares` takes its step limit as a static Python integer, so each
+    limit is its own compilation of the whole solve (about 2.5 s on the bundled
+    frame); this loop drives the same solver through its public
+    `init`/`step`/`terminate`/`postprocess` interface in a `lax.while_loop`
+    whose condition reads `max_steps` as an array. The iterates, the
+    termination test and the result codes are those of `least_squares`
+    (`optimistix/_iterate.py`); no reverse-mode derivative of the solve is
+    needed here, so the plain `while_loop` suffices. `dynamic` is the
+    solver's array state to start from (`_lm_start`, or a previous pass's
+    `state`: its damping and trust region carry on, which a restart from the
+    same point would reset).
+    """
+    solver, fn, state0 = _lm_parts(theta, args, rtol, atol)
+    static = eqx.partition(state0, eqx.is_array)[1]
+    tags = frozenset()
+
+    def verdict(y, state):
+        done, result = solver.terminate(fn, y, args, {}, state, tags)
+        return done, optx.RESULTS.where(jnp.all(jnp.isfinite(y)), result, optx.RESULTS.nonfinite)
+
+    def cond(carry):
+        _, steps, _, done, result = carry
+        return ~done & (result == optx.RESULTS.successful) & (steps < max_steps)
+
+    def body(carry):
+        y, steps, dyn, _, _ = carry
+        y_new, state_new, _ = solver.step(fn, y, args, {}, eqx.combine(static, dyn), tags)
+        done, result = verdict(y, state_new)
+        return y_new, steps + 1, eqx.partition(state_new, eqx.is_array)[0], done, result
+
+    done0, result0 = verdict(theta, eqx.combine(static, dynamic))
+    y, steps, dynamic, done, result = jax.lax.while_loop(cond, body, (theta, jnp.array(0), dynamic, done0, result0))
+    result = optx.RESULTS.where((result == optx.RESULTS.successful) & ~done, optx.RESULTS.nonlinear_max_steps_reached,
+                                result)
+    y, _, _ = solver.postprocess(fn, y, None, args, {}, eqx.combine(static, dynamic), tags, result)
+    return _Pass(y, result, steps, dynamic)
+
+
+def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS, resume: _Pass | None = None) -> _Pass:
+    """One Levenberg-Marquardt solve from `theta` (optimistix; Marquardt 1963, More 1978), or the
+    continuation of the pass `resume` (then `theta` is its `value`)."""
+    f64 = jnp.float64
+    rtol, atol = jnp.asarray(rtol, f64), jnp.asarray(atol, f64)
+    dynamic = _lm_start(theta, args, rtol, atol) if resume is None else resume.state
+    return _lm_loop(theta, dynamic, args, rtol, atol, jnp.asarray(max_steps, jnp.int32))
 
 
 def _fit_residual(theta, args):
     idx, codes, refs, p_base, dist_args = args
     p = p_base.at[idx].set(to_parameters(theta, codes, refs), mode="drop")
-    return whitened_distance(p, dist_args)
+    return whitened_distance(p, dist_args, active=idx)
 
 
 _fit_residual_jit = eqx.filter_jit(_fit_residual)
-
-
-@eqx.filter_jit
-def _fit_jacobian(theta, args):
-    return _fit_residual(theta, args), jax.jacfwd(_fit_residual)(theta, args)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -340,7 +409,7 @@ def fit_parameters(
     for outer in range(1, max_outer + 1):
         args = slots.args(problem.jax_args(pairs, p_ref))
         sol = _lm_pass(theta, args, rtol, atol, max_steps)
-        iterations += int(sol.stats["num_steps"])
+        iterations += int(sol.num_steps)
         ok = sol.result == optx.RESULTS.successful
         message = "successful" if ok else "not converged: " + " ".join(str(sol.result).split())[:160]
         if np.all(np.isfinite(np.asarray(sol.value))):
@@ -363,12 +432,13 @@ def fit_parameters(
     if last_worse:
         converged = False
         message += " (kept the best state: the last pass, after the modes re-paired, ended worse than an earlier state)"
-    args = slots.args(problem.jax_args(pairs, p_now))
-    r, J = (np.asarray(a) for a in _fit_jacobian(theta, args))
-    J = J[:, :k]
+    # The residual's Jacobian in theta from the full sensitivity matrix (the
+    # program the localization compiles anyway): dr/dtheta = -S[:, idx] dp/dtheta.
+    r, S = problem.distance_and_sensitivity(p_now, pairs)
     th = np.asarray(theta)[:k]
     # dp/dtheta in the contract's units (a joint's value is its stiffness ref exp(theta))
     D = np.where(codes == PLAIN, 1.0, np.where(codes == RELATIVE, np.exp(th), refs * np.exp(th)))
+    J = -S[:, idx] * D[None, :]
     unc = parameter_uncertainty(J, D, names)
     if unc.rank is None:
         converged = False
@@ -397,6 +467,18 @@ def fit_parameters(
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class Screening:
+    """A screening fit's end: `chi2` reached, full parameter vector `p`, and what `screening_fit(resume=)`
+    needs to continue the same Levenberg-Marquardt iteration (`converged`: it terminated)."""
+
+    chi2: float
+    p: np.ndarray
+    converged: bool
+    lm: _Pass
+    start: tuple[float, jax.Array]
+
+
 def screening_fit(
     problem: ModalProblem,
     names: Sequence[str],
@@ -407,7 +489,8 @@ def screening_fit(
     bounds: bool = True,
     rtol: float = SCREEN_RTOL,
     max_steps: int = SCREEN_STEPS,
-) -> tuple[float, np.ndarray]:
+    resume: Screening | None = None,
+) -> Screening:
     """A quick fit for scoring candidates: one Levenberg-Marquardt solve, no re-pairing.
 
     The same optimistix solve as each pass of `fit_parameters` (same residual,
@@ -416,20 +499,27 @@ def screening_fit(
     the covariance. Used by the stepwise localization to compare candidates by
     a nonlinear fit; the chosen set is then fitted by `fit_parameters`. A
     solve that ends worse than its start (or not finite) returns the start.
+    `resume`: a previous `Screening` of the same parameters, `p_base` and
+    `pairs`, continued for `max_steps` more steps (`start` is then ignored).
 
-    **Returns:** `(chi2, p)`: the chi-square reached and the full parameter vector.
+    **Returns:** a `Screening`.
     """
     slots = _Slots(problem, tuple(names), bounds, p_base)
     args = slots.args(problem.jax_args(pairs, slots.p_base))
-    theta0 = slots.theta(np.asarray(start, dtype=np.float64))
-    chi0 = float(np.sum(np.asarray(_fit_residual_jit(theta0, args)) ** 2))
-    sol = _lm_pass(theta0, args, rtol, rtol, max_steps)
+    if resume is None:
+        theta0 = slots.theta(np.asarray(start, dtype=np.float64))
+        chi0 = float(np.sum(np.asarray(_fit_residual_jit(theta0, args)) ** 2))
+        sol = _lm_pass(theta0, args, rtol, rtol, max_steps)
+    else:
+        chi0, theta0 = resume.start
+        sol = _lm_pass(resume.lm.value, args, rtol, rtol, max_steps, resume=resume.lm)
     theta = sol.value
     chi = float(np.sum(np.asarray(_fit_residual_jit(theta, args)) ** 2)) if np.all(np.isfinite(theta)) else np.inf
     if not (np.isfinite(chi) and chi <= chi0):
         theta, chi = theta0, chi0  # never worse than the start
     report_fit("screening", slots.k)
-    return chi, slots.p(theta)
+    converged = bool(sol.result == optx.RESULTS.successful)
+    return Screening(chi, slots.p(theta), converged, sol, (chi0, theta0))
 
 
 def correct(

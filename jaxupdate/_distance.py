@@ -158,18 +158,24 @@ class DistanceArgs(eqx.Module):
     sensors: tuple[int, ...] = eqx.field(static=True)
 
 
-def _modes(p, args: DistanceArgs, rule: str):
+def _modes(p, args: DistanceArgs, rule: str, active=None):
     return tracked_modes(args.model, p, args.phi_ref, args.use, window=args.window, sensors=args.sensors,
-                         solver=MODE_SOLVER, rule=rule)
+                         solver=MODE_SOLVER, rule=rule, active=active)
 
 
-def whitened_distance(p, args: DistanceArgs, rule: str = "directional"):
+def whitened_distance(p, args: DistanceArgs, rule: str = "directional", active=None):
     """The weighted dimensionless distance `b(p)` (measured minus model), shape rows first.
 
     `rule`: the derivative rule of `tracked_modes` (`"directional"` for fits of
-    a few parameters, `"products"` for the full sensitivity matrix).
+    a few parameters, `"products"` for the full sensitivity matrix); `active`:
+    the fitted parameters' indices, outside which `p` has no tangent (`tracked_modes`).
     """
-    lam, z, _, _ = _modes(p, args, rule)
+    lam, z, _, _ = _modes(p, args, rule, active)
+    return distance_of_modes(lam, z, args)
+
+
+def distance_of_modes(lam, z, args: DistanceArgs):
+    """`b` from the slots' eigenvalues `lam` `(slot,)` and sensor rows `z` `(sensor, slot)`."""
     used = args.use > 0
     zs = args.z_t * modal_scale_factor(z, args.z_t)[None, :]
     scale = jnp.max(jnp.abs(z), axis=0)
@@ -180,10 +186,17 @@ def whitened_distance(p, args: DistanceArgs, rule: str = "directional"):
 
 
 @eqx.filter_jit
-def _distance_and_jacobian(p, args: DistanceArgs):
-    b = whitened_distance(p, args, "products")
-    J = jax.jacfwd(whitened_distance)(p, args, "products")
-    return b, J
+def _distance_by_chain(lam, z, dlam, dz, args: DistanceArgs):
+    """`b` and `db/dp` from the modes and their derivatives (`dlam` `(slot, param)`, `dz` `(sensor, slot, param)`).
+
+    The chain rule through `distance_of_modes`, a small program of its own:
+    the full sensitivity matrix and the paper's system then share one
+    compilation of the modal derivatives (`_raw_and_jacobian`).
+    """
+    def along(dl, dzz):
+        return jax.jvp(lambda l, zz: distance_of_modes(l, zz, args), (lam, z), (dl, dzz))[1]
+
+    return distance_of_modes(lam, z, args), jax.vmap(along, in_axes=(1, 2), out_axes=1)(dlam, dz)
 
 
 @eqx.filter_jit
@@ -297,6 +310,7 @@ class ModalProblem:
         # (`Pairing.clusters`, window columns), so that the pairs track the
         # turned basis from there (`jax_args`); the last few points only.
         self._turns: dict[bytes, tuple] = {}
+        self._last_linearization = None
         self._remember_turns(p0, pairing.clusters)
 
     def _remember_turns(self, p, clusters) -> None:
@@ -379,12 +393,25 @@ class ModalProblem:
         p_ref = p if p_ref is None else p_ref
         return np.asarray(_distance(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p_ref)))
 
+    def _linearized(self, p, pairs):
+        """`(args, ((lam, z), (dlam, dz)))` at `p` with `pairs`: the modal derivatives for every
+        parameter, kept for the last point asked (the localization asks twice at the nominal model:
+        the paper's system and the stepwise method's sensitivity)."""
+        p = np.asarray(p, dtype=np.float64)
+        turns = self._turns.get(p.tobytes())  # the cluster rotation `jax_args` applies at `p`
+        key = (p.tobytes(), np.asarray(pairs).tobytes(), repr(turns))
+        if self._last_linearization is None or self._last_linearization[0] != key:
+            args = self.jax_args(pairs, p)
+            self._last_linearization = (key, (args, _raw_and_jacobian(jnp.asarray(p), args)))
+        return self._last_linearization[1]
+
     def distance_and_sensitivity(self, p, pairs) -> tuple[np.ndarray, np.ndarray]:
         """`b(p)` and `S = -db/dp` (exact, the MSF's dependence on the model included).
 
         Rows of unused test modes are zero (they keep the shapes fixed).
         """
-        b, J = _distance_and_jacobian(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p))
+        args, ((lam, z), (dlam, dz)) = self._linearized(p, pairs)
+        b, J = _distance_by_chain(lam, z, dlam, dz, args)
         return np.asarray(b), -np.asarray(J)
 
     def chi2(self, p, pairs, p_ref=None) -> float:
@@ -401,7 +428,7 @@ class ModalProblem:
         **Returns:** `(S, b, lam_model, z_model)`.
         """
         t = self.test
-        (lam, z), (dlam, dz) = _raw_and_jacobian(jnp.asarray(p, dtype=jnp.float64), self.jax_args(pairs, p))
+        _, ((lam, z), (dlam, dz)) = self._linearized(p, pairs)
         lam, z = np.asarray(lam)[t], np.asarray(z)[:, t]
         dlam, dz = np.asarray(dlam)[t], np.asarray(dz)[:, t]
         z_t, lam_t = self.z_test[:, t], self.lam_test[t]

@@ -44,9 +44,14 @@ from ._affine import AbstractAffineModel, AffineModel, make_affine, pad_coo
 from ._config import check_x64
 from ._errors import NumericalError
 from ._host import rayleigh_scale, sign_normalize
+from ._structure import DEFAULT_KINDS
 
-#: Size (DOF) from which `select_model` builds a `SparseAffineModel`.
-SPARSE_THRESHOLD = 2000
+#: Size (DOF) from which `select_model` builds a `SparseAffineModel`. Measured on
+#: the 2-core dev box, one subset eigensolve plus the pinned solves of 8-9
+#: modes: the bundled frame (222 DOF) 15 ms dense, 24 ms sparse; the 960-DOF
+#: storey frame of benchmarks/update.py 156 ms dense (LAPACK's O(n^3)
+#: reduction), 49 ms sparse. 500 is near the crossing.
+SPARSE_THRESHOLD = 500
 #: Negative shift of the eigensolve, relative to `scale`, when rigid-body modes may exist.
 SHIFT_RTOL = 1e-8
 #: Fill-reducing ordering of SuperLU (symmetric structure).
@@ -283,7 +288,7 @@ def sparse_from_dense(model: AffineModel) -> SparseAffineModel:
     return make_sparse_affine(K0, M0, entries, model.param_names, model.dof_labels, model.expected_rigid)
 
 
-def sparse_frame_affine_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "mass", "spring"), source=None):
+def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=None):
     """The `SparseAffineModel` of a frame: as `frame_affine_model`, never forming a dense `n x n`.
 
     Element matrices come from the same element routine; `K0`, `M0` are
@@ -335,7 +340,7 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "
     )
 
 
-def select_model(spec, params=None, *, kinds=("EA", "EI", "rhoA", "mass", "spring"), threshold=SPARSE_THRESHOLD,
+def select_model(spec, params=None, *, kinds=DEFAULT_KINDS, threshold=SPARSE_THRESHOLD,
                  source=None):
     """`frame_affine_model` below `threshold` free DOFs, `sparse_frame_affine_model` from it."""
     from ._structure import frame_affine_model

@@ -2,6 +2,7 @@
 
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -9,7 +10,8 @@ import pytest
 from test_localization import multibay_frame, simulate
 
 from jaxupdate._correction import (
-    _fit_jacobian,
+    SLOTS,
+    _fit_residual,
     correct,
     fit_parameters,
     screening_fit,
@@ -76,7 +78,7 @@ def test_jacobian_matches_finite_differences(spec, model):
     names = ["C10.EI", "mass.20", "spring.2.rz"]
     idx = np.array([prob.names.index(n) for n in names])
     codes, refs = prob.transform_codes()[idx], prob.refs[idx]
-    pad = 8 - len(names)
+    pad = SLOTS - len(names)
     args = (
         jnp.asarray(np.concatenate([idx, np.full(pad, len(prob.names))])),
         jnp.asarray(np.concatenate([codes, np.zeros(pad, dtype=codes.dtype)])),
@@ -85,9 +87,12 @@ def test_jacobian_matches_finite_differences(spec, model):
         prob.jax_args(prob.nominal_pairs, np.zeros(len(prob.names))),
     )
     th = np.concatenate([to_theta(np.array([-0.1, 5.0, 1e5]), codes, refs), np.zeros(pad)])
-    r, J = (np.asarray(a) for a in _fit_jacobian(jnp.asarray(th), args))
+    # The fits' Jacobian: jacfwd through the residual (the active-parameter rule).
+    J = np.asarray(jax.jit(jax.jacfwd(_fit_residual))(jnp.asarray(th), args))
+    residual = jax.jit(_fit_residual)
+
     def res(t):
-        return np.asarray(_fit_jacobian(jnp.asarray(t), args)[0])
+        return np.asarray(residual(jnp.asarray(t), args))
 
     for k in range(len(names)):
         e = np.zeros_like(th)
@@ -99,6 +104,14 @@ def test_jacobian_matches_finite_differences(spec, model):
         fd = (8.0 * (res(th + e) - res(th - e)) - (res(th + 2 * e) - res(th - 2 * e))) / 12e-3
         np.testing.assert_allclose(J[:, k], fd, atol=2e-5 * np.abs(fd).max())
     assert np.all(J[:, len(names):] == 0.0)
+    # The covariance's Jacobian (fit_parameters): -S[:, idx] dp/dtheta from the full sensitivity matrix.
+    p = to_parameters(th[: len(names)], codes, refs, np)
+    full = np.zeros(len(prob.names))
+    full[idx] = p
+    b, S = prob.distance_and_sensitivity(full, prob.nominal_pairs)
+    np.testing.assert_allclose(b, res(th), atol=1e-10 * np.abs(b).max())
+    D = np.where(codes == RELATIVE, np.exp(th[: len(names)]), refs * np.exp(th[: len(names)]))
+    np.testing.assert_allclose(-S[:, idx] * D, J[:, : len(names)], atol=1e-8 * np.abs(J).max())
 
 
 # The covariance against the scatter over noise seeds: see
@@ -111,10 +124,26 @@ def test_screening_fit_agrees_with_the_full_fit(spec, model):
     measured = simulate(spec, {"mass.20": 30.0}, 2)
     prob = ModalProblem(model.affine, measured)
     p0 = np.zeros(len(prob.names))
-    chi_s, p_s = screening_fit(prob, ["mass.20"], start=np.array([20.0]), p_base=p0, pairs=prob.nominal_pairs)
+    screened = screening_fit(prob, ["mass.20"], start=np.array([20.0]), p_base=p0, pairs=prob.nominal_pairs)
     full = fit_parameters(prob, ["mass.20"], start=np.array([20.0]))
-    assert chi_s == pytest.approx(full.chi2, rel=1e-3)
-    assert p_s[prob.names.index("mass.20")] == pytest.approx(full.values[0], rel=1e-2)
+    assert screened.chi2 == pytest.approx(full.chi2, rel=1e-3)
+    assert screened.p[prob.names.index("mass.20")] == pytest.approx(full.values[0], rel=1e-2)
+
+
+def test_a_resumed_screening_continues_the_same_iteration(spec, model):
+    # Two stages of 3 steps (the second resuming the first's solver state:
+    # damping and trust region) must retrace one pass of 6 steps exactly; a
+    # plain restart from the first stage's point would reset the damping.
+    measured = simulate(spec, {"C10.EI": -0.4, "F1.rhoA": 0.2}, 3)
+    prob = ModalProblem(model.affine, measured)
+    p0 = np.zeros(len(prob.names))
+    kw = dict(start=np.zeros(2), p_base=p0, pairs=prob.nominal_pairs, rtol=1e-12)
+    one = screening_fit(prob, ["C10.EI", "F1.rhoA"], max_steps=6, **kw)
+    first = screening_fit(prob, ["C10.EI", "F1.rhoA"], max_steps=3, **kw)
+    two = screening_fit(prob, ["C10.EI", "F1.rhoA"], max_steps=3, resume=first, **kw)
+    assert int(first.lm.num_steps) == 3 and not first.converged
+    np.testing.assert_allclose(two.p, one.p, rtol=1e-12, atol=1e-14)
+    assert two.chi2 == pytest.approx(one.chi2, rel=1e-12)
 
 
 def test_a_start_that_reorders_modes_tracks_them_from_the_base(spec, model):

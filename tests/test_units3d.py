@@ -53,6 +53,5 @@ def test_plausibility_follows_the_units():
     mpa = si.replace(materials={"s": {"E": 2.1e5, "nu": 0.3, "rho": 7850.0}})
     with pytest.raises(InputError, match="implausibly small.*N-mm-t"):
         validate3d(mpa, "m.toml")
-    with pytest.raises(InputError, match="implausibly large"):
-        validate3d(in_n_mm_t(si).replace(materials={"s": {"E": 2.1e11, "nu": 0.3, "rho": 7.85e-9}}), "m.toml")
+    # (no upper bound in 3-D: stiff penalty members go far above any material)
     validate3d(mpa.replace(units="consistent"), "m.toml")  # off for magnitudes
