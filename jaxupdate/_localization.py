@@ -383,6 +383,19 @@ class _Context:
         )
 
 
+def _linear_values(problem, names, values) -> np.ndarray:
+    """Linear estimates in the contract's units: a joint's (`k / k_0 - 1` in the model) taken in its
+    compliance and given as its stiffness (`_joints.compliance_start`); the others as they are."""
+    from ._joints import compliance_start
+
+    out = np.asarray(values, dtype=np.float64).copy()
+    for k, name in enumerate(names):
+        j = problem.names.index(name)
+        if problem.kinds[j] == "joint":
+            out[k] = problem.refs[j] * (1.0 + compliance_start(0.0, out[k]))
+    return out
+
+
 def _subspace(ctx: _Context) -> LocalizationResult:
     """The paper's traditional method (best subspace) on the nominal linearization."""
     names, tol = ctx.problem.names, ctx.tol
@@ -394,7 +407,7 @@ def _subspace(ctx: _Context) -> LocalizationResult:
     else:
         reason = f"residual-error drop <= tol = {tol:g}" if len(order) < (ctx.max_params or len(names)) else "reached max_params"
     return ctx.result(
-        selected=sel, values=np.asarray(dp), criterion="residual_error", path=eps,
+        selected=sel, values=_linear_values(ctx.problem, sel, dp), criterion="residual_error", path=eps,
         stop_reason=reason if ctx.stop else f"ranked {len(sel)} (the rule keeps {stop_index}: {reason})",
         warnings=tuple(ctx.warnings),
     )
@@ -411,7 +424,8 @@ def _fuzzy(ctx: _Context, n_alpha: int, solver: str, variant: str) -> Localizati
     )
     ctx.details.update(out["details"])
     return ctx.result(
-        selected=tuple(out["selected"]), values=out["values"], criterion="average_surface", path=out["path"],
+        selected=tuple(out["selected"]), values=_linear_values(problem, out["selected"], out["values"]),
+        criterion="average_surface", path=out["path"],
         stop_reason=out["stop_reason"], warnings=tuple(ctx.warnings), fuzzy=out["fuzzy"],
     )
 
