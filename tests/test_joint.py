@@ -17,7 +17,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np
 import pytest
 import scipy.optimize
-from _frames3d import ALL6, E, RHO, line_beam
+from _frames3d import ALL6, RHO, E, line_beam
 from test_sensitivity import blockwise_rel
 
 from jaxupdate._correction import correct
