@@ -14,7 +14,7 @@ import math
 import re
 
 from ._correction import THETA_RANGE
-from ._distance import POSITIVE, RELATIVE
+from ._distance import JOINT, POSITIVE, RELATIVE
 from ._structure import SUBDOMAIN_KINDS
 
 #: A stiffness found this much above the model is flagged (a model is rarely that soft).
@@ -114,7 +114,7 @@ def implausible(rows: list[dict], refs: dict[str, float] | None = None) -> list[
         if relative and value > -1.0:
             theta, code = math.log1p(value), RELATIVE
         elif parts[0] in ("mass", "spring", "joint") and refs and refs.get(name, 0.0) > 0.0 and value > 0.0:
-            theta, code = math.log(value / refs[name]), POSITIVE
+            theta, code = math.log(value / refs[name]), JOINT if parts[0] == "joint" else POSITIVE
         if theta is not None:
             lo, hi = THETA_RANGE[code]
             if theta <= lo + BOUND_TOL or theta >= hi - BOUND_TOL:
