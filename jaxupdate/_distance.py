@@ -53,6 +53,7 @@ from ._correlation import FREQ_WINDOW, Pairing, modal_scale_factor, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import mode_subset
+from ._structure import SUBDOMAIN_KINDS
 from ._tracked import tracked_modes
 from ._model import sensor_rows
 from ._measured import MeasuredModes
@@ -64,7 +65,6 @@ UNIFORM_STD = 1.0 / np.sqrt(3.0)
 PLAIN, RELATIVE, POSITIVE, JOINT = 0, 1, 2, 3
 #: The model extensions, fitted on a log scale (`POSITIVE`; `JOINT` for joints).
 EXTENSIONS = ("mass", "spring", "joint")
-SUBDOMAIN_KINDS = ("EA", "EI", "rhoA", "A", "EIy", "EIz", "GJ")  # the last three: frame3d
 #: The eigensolver path of `mode_subset` used here: `"auto"` (host LAPACK
 #: subset solve and banded Nelson on CPU, pure JAX elsewhere). The host path once
 #: disagreed on a symmetric frame through a sign-convention tie; `normalize_sign`

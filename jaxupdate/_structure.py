@@ -26,6 +26,8 @@ FRAME2D_KINDS = ("EA", "EI", "rhoA", "A")
 #: Parameter kinds of subdomains of any frame (`frame3d` adds `EIy`, `EIz`, `GJ`).
 SUBDOMAIN_KINDS = FRAME2D_KINDS + ("EIy", "EIz", "GJ")
 EXTENSION_KINDS = ("mass", "spring", "joint")  # joint: frame3d only (`_joints`)
+#: The subdomain kinds that scale the mass (`A` scales stiffness and mass together).
+MASS_KINDS = ("rhoA", "A")
 #: What a plane frame says of a joint candidate.
 JOINT_2D = ("joint flexibility (joint.<element>.<end>.<dof>) is built for frame3d models only; a plane frame "
             "can be written as a frame3d model to use them")
@@ -129,6 +131,14 @@ def frame_from_spec(spec: FrameSpec) -> tuple[Frame2D, FrameIndex]:
     return frame, idx
 
 
+def check_kinds(kinds, allowed, source: str | None = None, family: str = "") -> None:
+    """The one check of `--params` kinds: each of `kinds` among `allowed`, else a one-line `InputError`."""
+    for k in kinds:
+        if k not in allowed:
+            raise InputError(f"unknown parameter kind {k!r}{family} (expected {', '.join(allowed)})",
+                             source=source or "argument", field="--params")
+
+
 def candidate_names(spec: FrameSpec, kinds=DEFAULT_KINDS, source: str | None = None) -> list[str]:
     """The correction parameters of a frame for the chosen kinds, in a stable order.
 
@@ -143,13 +153,7 @@ def candidate_names(spec: FrameSpec, kinds=DEFAULT_KINDS, source: str | None = N
     kinds = tuple(kinds)
     if "joint" in kinds:
         raise InputError(JOINT_2D, source=source or "argument", field="--params")
-    for k in kinds:
-        if k not in FRAME2D_KINDS + ("mass", "spring"):
-            raise InputError(
-                f"unknown parameter kind {k!r} (expected {', '.join(FRAME2D_KINDS + ('mass', 'spring'))})",
-                source=source or "argument",
-                field="--params",
-            )
+    check_kinds(kinds, FRAME2D_KINDS + ("mass", "spring"), source)
     idx = FrameIndex(spec)
     names = [f"{sd}.{k}" for sd in spec.subdomains for k in FRAME2D_KINDS if k in kinds]
     extra = list(spec.candidates)
@@ -184,7 +188,7 @@ def _entries_for(name, spec, idx, dofs_all, ka, kb, m, source):
         sd, kind = parts
         els = [idx.element[e] for e in spec.subdomains[sd]]
         K = {"EA": ka, "EI": kb, "rhoA": None, "A": ka}[kind]
-        M = m if kind in ("rhoA", "A") else None
+        M = m if kind in MASS_KINDS else None
         dofs = dofs_all[els]  # (e, 6)
         r = np.broadcast_to(dofs[:, :, None], (len(els), 6, 6)).ravel()
         c = np.broadcast_to(dofs[:, None, :], (len(els), 6, 6)).ravel()

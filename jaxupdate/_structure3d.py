@@ -37,6 +37,7 @@ from ._errors import InputError
 from ._frame3d import FRAME3D_KINDS, Frame3DSpec
 from ._joints import RIGID_JOINT, frame_joint_candidates, joint_of
 from ._links import link_transform, reduce_entries
+from ._structure import MASS_KINDS
 from .elements.frame3d import frame3d_element_matrices
 
 #: Default `--params` of a `frame3d` model (the contract's).
@@ -149,16 +150,12 @@ def _block_coo(blocks, dofs, n):
 
 def candidate_names3d(spec: Frame3DSpec, kinds=DEFAULT_KINDS_3D, source: str | None = None) -> list[str]:
     """The correction parameters of a space frame for the chosen kinds, in a stable order."""
-    from ._structure import DEFAULT_KINDS
+    from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, check_kinds
 
     kinds = tuple(kinds)
     if kinds == DEFAULT_KINDS:  # the plane frames' default: the contract's frame3d default adds GJ
         kinds = DEFAULT_KINDS_3D
-    for k in kinds:
-        if k not in FRAME3D_KINDS + ("mass", "spring", "joint"):
-            raise InputError(f"unknown parameter kind {k!r} for a frame3d model (expected "
-                             f"{', '.join(FRAME3D_KINDS + ('mass', 'spring', 'joint'))})", source=source or "argument",
-                             field="--params")
+    check_kinds(kinds, FRAME3D_KINDS + EXTENSION_KINDS, source, " for a frame3d model")
     free = set(spec.free_dofs())
     names = [f"{sd}.{k}" for sd in spec.subdomains for k in FRAME3D_KINDS if k in kinds and _acts(spec, sd, k)]
     if "mass" in kinds:
@@ -208,7 +205,7 @@ def _entries3d(name, spec, idx, k_parts, m, dofs, source, joint_k0):
         sd, kind = parts
         els = np.array([idx.element[e] for e in spec.subdomains[sd]])
         kb = k_parts[els][:, list(_PART_OF[kind])].sum(axis=1) if _PART_OF[kind] else np.zeros_like(m[els])
-        mb = m[els] if kind in ("rhoA", "A") else np.zeros_like(m[els])
+        mb = m[els] if kind in MASS_KINDS else np.zeros_like(m[els])
         D = dofs.shape[1]
         r = np.broadcast_to(dofs[els][:, :, None], (len(els), D, D)).ravel()
         c = np.broadcast_to(dofs[els][:, None, :], (len(els), D, D)).ravel()

@@ -18,7 +18,7 @@ import numpy as np
 
 from ._errors import InputError
 from ._frame import FrameSpec, validate
-from ._structure import FRAME2D_KINDS
+from ._structure import FRAME2D_KINDS, MASS_KINDS
 
 
 def updated_spec(spec: FrameSpec, names, values, *, name_suffix: str = " (updated)") -> FrameSpec:
@@ -42,7 +42,7 @@ def updated_spec(spec: FrameSpec, names, values, *, name_suffix: str = " (update
             kind = parts[1]
             if kind in ("EA", "A"):
                 f["a"] += value
-            if kind in ("rhoA", "A"):
+            if kind in MASS_KINDS:
                 f["m"] += value
             if kind == "EI":
                 f["b"] += value
