@@ -111,7 +111,11 @@ class SparseProblem:
             raise NumericalError(f"K - sigma M (sigma = {sigma:.3g}) is singular: {err} (a mechanism?)") from None
         op = scipy.sparse.linalg.LinearOperator(A.shape, matvec=lu.solve, dtype=np.float64)
         ncv = min(self.n, max(2 * count + 1, 20))
-        lam, phi = scipy.sparse.linalg.eigsh(self.K, count, self.M, sigma=sigma, which="LM", OPinv=op, ncv=ncv)
+        # A fixed starting vector: ARPACK's own is drawn from a generator whose state carries over between
+        # calls, so the same model would give eigenvectors differing in the last digits with the call history
+        # (and a fit's path, which branches on ties, with them).
+        v0 = np.random.default_rng(0).standard_normal(self.n)
+        lam, phi = scipy.sparse.linalg.eigsh(self.K, count, self.M, sigma=sigma, which="LM", OPinv=op, ncv=ncv, v0=v0)
         order = np.argsort(lam)
         lam, phi = lam[order], phi[:, order]
         phi = phi / np.sqrt(np.einsum("nm,nm->m", phi, self.M @ phi))[None, :]
