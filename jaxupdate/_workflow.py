@@ -82,8 +82,9 @@ def correlate(
     pairing = pair_modes(
         measured.shapes, phi_model, measured.frequencies_hz, f_model, mac_threshold=mac_threshold, freq_window=freq_window
     )
-    phi_model = pairing.rotate(phi_model)
+    # the table rotates the pairing's clusters itself: it takes the model's own shapes
     pairs = correlation_table(measured.shapes, phi_model, measured.frequencies_hz, f_model, pairing)
+    phi_model = pairing.rotate(phi_model)
     if pairing.n_pairs:
         c = np.asarray(comac(phi_model[:, pairing.model], measured.shapes[:, pairing.test]))
     else:

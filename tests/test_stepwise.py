@@ -261,3 +261,18 @@ def test_variance_factors_and_largest_residual_by_hand(frame):
     from scipy.stats import norm
 
     assert bound == pytest.approx(norm.ppf(1 - 0.01 / (2 * problem.n_rows)))
+
+
+def test_correlation_table_of_a_rotated_cluster_is_the_pairing_s():
+    # On the symmetric cross the nominal model's repeated modes are rotated to the
+    # test shapes by the pairing; the table must report the MAC of that basis (the
+    # MAC matrix's entry), not of a basis rotated twice (which gave a used pair of
+    # MAC 0.0006 after an update on the GARTEUR benchmark's seed 3).
+    spec = cross()
+    model = LoadedModel(frame_affine_model(spec, kinds=("EA", "EI")), spec, None)
+    meas = measure(spec, {"arm2.EI": -0.3}, 0, _all_sensors(spec, model.affine), n_modes=6, noise=(0.0, 0.0))
+    corr = correlate(model, meas)
+    assert len(corr.pairs) == 6
+    for r in corr.pairs:
+        assert r["mac"] == pytest.approx(corr.mac_matrix[r["test"] - 1, r["model"] - 1], abs=1e-12)
+        assert r["mac"] >= 0.5  # the pairing threshold
