@@ -311,6 +311,7 @@ class ModalProblem:
         # turned basis from there (`jax_args`); the last few points only.
         self._turns: dict[bytes, tuple] = {}
         self._last_linearization = None
+        self._last_args = None
         self._remember_turns(p0, pairing.clusters)
 
     def _remember_turns(self, p, clusters) -> None:
@@ -367,8 +368,23 @@ class ModalProblem:
         """The `DistanceArgs` of `whitened_distance`, for a residual used in `optimistix`.
 
         The slots track the model modes `pairs` (window indices) of the model
-        at `p_ref` (see `tracked_modes`).
+        at `p_ref` (see `tracked_modes`). The last point's arguments are kept:
+        the stepwise method asks for the same point once per screened
+        candidate, and each costs a window eigensolve.
         """
+        key = self._point_key(p_ref, pairs)
+        if self._last_args is not None and self._last_args[0] == key:
+            return self._last_args[1]
+        args = self._build_args(pairs, p_ref)
+        self._last_args = (key, args)
+        return args
+
+    def _point_key(self, p_ref, pairs) -> tuple:
+        """What `jax_args` depends on besides the data: `p_ref`, `pairs` and the cluster rotation at `p_ref`."""
+        p = np.asarray(p_ref, dtype=np.float64).tobytes()
+        return p, np.asarray(pairs).tobytes(), repr(self._turns.get(p))
+
+    def _build_args(self, pairs, p_ref) -> DistanceArgs:
         j = self._j
         _, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
         turns = self._turns.get(np.asarray(p_ref, dtype=np.float64).tobytes())
@@ -397,12 +413,10 @@ class ModalProblem:
         """`(args, ((lam, z), (dlam, dz)))` at `p` with `pairs`: the modal derivatives for every
         parameter, kept for the last point asked (the localization asks twice at the nominal model:
         the paper's system and the stepwise method's sensitivity)."""
-        p = np.asarray(p, dtype=np.float64)
-        turns = self._turns.get(p.tobytes())  # the cluster rotation `jax_args` applies at `p`
-        key = (p.tobytes(), np.asarray(pairs).tobytes(), repr(turns))
+        key = self._point_key(p, pairs)
         if self._last_linearization is None or self._last_linearization[0] != key:
             args = self.jax_args(pairs, p)
-            self._last_linearization = (key, (args, _raw_and_jacobian(jnp.asarray(p), args)))
+            self._last_linearization = (key, (args, _raw_and_jacobian(jnp.asarray(p, dtype=jnp.float64), args)))
         return self._last_linearization[1]
 
     def distance_and_sensitivity(self, p, pairs) -> tuple[np.ndarray, np.ndarray]:
