@@ -131,13 +131,14 @@ def _frozen(a, dtype) -> np.ndarray:
     return a
 
 
+def _two_d(phi) -> np.ndarray:
+    """`phi` as float64 `(sensor, mode)`; a vector is one mode."""
+    phi = np.asarray(phi, dtype=np.float64)
+    return phi[:, None] if phi.ndim == 1 else phi
+
+
 def _as_columns(phi_test, phi_model):
-    phi_test = np.asarray(phi_test, dtype=np.float64)
-    phi_model = np.asarray(phi_model, dtype=np.float64)
-    if phi_test.ndim == 1:
-        phi_test = phi_test[:, None]
-    if phi_model.ndim == 1:
-        phi_model = phi_model[:, None]
+    phi_test, phi_model = _two_d(phi_test), _two_d(phi_model)
     if phi_test.ndim != 2 or phi_model.ndim != 2:
         raise ValueError("phi_test, phi_model: expected (sensor, mode) arrays")
     if not (np.all(np.isfinite(phi_test)) and np.all(np.isfinite(phi_model))):
@@ -368,12 +369,7 @@ def correlation_table(
 
     A list of dicts, in the order of `pairing` (by test mode).
     """
-    phi_test = np.asarray(phi_test, dtype=np.float64)
-    phi_model = np.asarray(phi_model, dtype=np.float64)
-    if phi_test.ndim == 1:
-        phi_test = phi_test[:, None]
-    if phi_model.ndim == 1:
-        phi_model = phi_model[:, None]
+    phi_test, phi_model = _two_d(phi_test), _two_d(phi_model)
     f_test = np.asarray(f_test, dtype=np.float64).reshape(-1)
     f_model = np.asarray(f_model, dtype=np.float64).reshape(-1)
     if f_test.size != phi_test.shape[1] or f_model.size != phi_model.shape[1]:
