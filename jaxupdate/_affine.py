@@ -93,6 +93,10 @@ class AffineModel(AbstractAffineModel):
     - `expected_rigid`: number of rigid-body modes the supports leave (3 for a
       free-free plane frame, 0 for a supported one), or `None` when unknown
       (matrix models).
+    - `stiff`: DOFs with mass held by a penalty spring far stiffer than the
+      structure (a frame's nominally rigid joint candidates, `_joints`): the
+      eigensolvers take the inverted pencil for them and leave their own modes
+      out (`_eigen.inverted_eigh`). Never a massless DOF (condensed exactly).
     """
 
     K0: Float[Array, "dof dof"]
@@ -105,6 +109,7 @@ class AffineModel(AbstractAffineModel):
     dof_labels: tuple[str, ...] = eqx.field(static=True)
     massless: tuple[int, ...] = eqx.field(static=True, default=())
     expected_rigid: int | None = eqx.field(static=True, default=None)
+    stiff: tuple[int, ...] = eqx.field(static=True, default=())
 
     def __check_init__(self):
         n = self.K0.shape[0]
@@ -133,7 +138,7 @@ class AffineModel(AbstractAffineModel):
     def host_parts(self, p):
         from ._host import DenseProblem
 
-        return self.matrices(p), functools.partial(DenseProblem, massless=self.massless)
+        return self.matrices(p), functools.partial(DenseProblem, massless=self.massless, stiff=self.stiff)
 
     def stiffness(self, p: Float[Array, " param"]) -> Float[Array, "dof dof"]:
         return self.K0.at[self.rows, self.cols].add(p[:, None] * self.k_vals)
@@ -194,13 +199,14 @@ def find_massless(M0: np.ndarray, rows: np.ndarray, m_vals: np.ndarray) -> tuple
 
 
 def make_affine(
-    K0, M0, entries, param_names, dof_labels, expected_rigid=None
+    K0, M0, entries, param_names, dof_labels, expected_rigid=None, stiff=()
 ) -> AffineModel:
     """Build an `AffineModel` from numpy matrices and per-parameter COO entries."""
     check_x64("AffineModel")
     rows, cols, kv, mv = pad_coo(entries)
     K0 = np.asarray(K0, dtype=np.float64)
     M0 = np.asarray(M0, dtype=np.float64)
+    massless = find_massless(M0, rows, mv)
     return AffineModel(
         K0=jnp.asarray(K0),
         M0=jnp.asarray(M0),
@@ -210,6 +216,7 @@ def make_affine(
         m_vals=jnp.asarray(mv),
         param_names=tuple(param_names),
         dof_labels=tuple(dof_labels),
-        massless=find_massless(M0, rows, mv),
+        massless=massless,
         expected_rigid=expected_rigid,
+        stiff=tuple(sorted(set(int(i) for i in stiff) - set(massless))),  # a massless one is condensed exactly
     )

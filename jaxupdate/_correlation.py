@@ -63,6 +63,12 @@ MAC_OVERRIDE = 0.9
 #: local column modes, where such a pair made the fit diverge). A model that
 #: far off is not the same mode, whatever the few sensors say.
 OVERRIDE_RATIO = 2.0
+#: ... and in the assignment a pair beyond the window costs this much MAC: it
+#: wins only where it beats the in-window partners by more (through five
+#: sensors a column's local mode at -10 % had MAC 0.88 with its own model mode
+#: and 0.94 with one at +61 %; the MAC alone paired the latter, and the
+#: localization named a beam for a column's joint).
+OVERRIDE_MARGIN = 0.1
 #: Model modes whose frequencies differ by less than this (relative) form a
 #: cluster (repeated or nearly repeated eigenvalues of a symmetric structure):
 #: within it any rotation of the basis is an equally valid set of model
@@ -210,12 +216,15 @@ def _rotated(phi_model, clusters):
     return phi
 
 
-def _assign(m, admissible, rel):
-    """Hungarian assignment maximizing the MAC over admissible pairs; returns the admissible pairs."""
+def _assign(m, admissible, rel, beyond=None):
+    """Hungarian assignment maximizing the MAC over admissible pairs, those `beyond` the window less
+    `OVERRIDE_MARGIN`; returns the admissible pairs."""
     n_test, n_model = m.shape
     if not (n_test and n_model):
         return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     cost = -m + np.where(admissible, 0.0, _INADMISSIBLE)
+    if beyond is not None:
+        cost = cost + OVERRIDE_MARGIN * beyond
     if rel is not None:
         cost = cost + 1e-6 * np.minimum(rel, 1.0)
     rows, cols = scipy.optimize.linear_sum_assignment(cost)
@@ -267,8 +276,10 @@ def pair_modes(
     **Assignment.** Among the admissible pairs, an optimal one-to-one
     assignment maximizing the total MAC (Hungarian / Jonker-Volgenant,
     `scipy.optimize.linear_sum_assignment`; Friswell & Mottershead 1995, sec.
-    3.3), so a strong pair is never stolen by a weaker one; the relative
-    frequency distance enters with a weight of 1e-6 to break MAC ties only.
+    3.3), so a strong pair is never stolen by a weaker one; a pair beyond
+    the window counts `OVERRIDE_MARGIN` (0.1) less, so that it wins only over
+    in-window partners clearly worse in shape; the relative frequency
+    distance enters with a weight of 1e-6 to break MAC ties only.
     Test modes without an admissible partner are reported as unpaired
     (`unpaired_test`; those refused for frequency alone also in `out_of_window`).
 
@@ -327,7 +338,7 @@ def _pair(phi_test, phi_model, ft, fm, mac_threshold, freq_window, mac_override,
             clusters = tuple(_rotate_clusters(phi_test, phi_model, found, m, admissible))
             if clusters:
                 m = np.asarray(mac(phi_test, _rotated(phi_model, clusters)), dtype=np.float64).reshape(n_test, n_model)
-    rows, cols = _assign(m, admissible(m), rel)
+    rows, cols = _assign(m, admissible(m), rel, rel > freq_window if window else None)
     order = np.argsort(rows, kind="stable")
     rows, cols = rows[order], cols[order]
     unpaired = np.setdiff1d(np.arange(n_test), rows)

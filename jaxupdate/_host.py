@@ -52,9 +52,11 @@ def sign_normalize(phi: np.ndarray) -> np.ndarray:
     return phi * np.where(s == 0, 1.0, s)
 
 
-def rayleigh_scale(kdiag: np.ndarray, mdiag: np.ndarray) -> float:
-    """`max_i k_ii / m_ii` over the DOFs with mass (a lower bound of `lambda_max`)."""
+def rayleigh_scale(kdiag: np.ndarray, mdiag: np.ndarray, stiff=()) -> float:
+    """`max_i k_ii / m_ii` over the DOFs with mass (a lower bound of `lambda_max`), the `stiff` DOFs left
+    out (their own modes are no part of the spectrum the solvers return: `host_eigh`)."""
     has = mdiag > 0
+    has[list(stiff)] = False
     if not np.any(has):
         return 1.0
     return float(max(np.max(kdiag[has] / mdiag[has]), np.finfo(float).tiny))
@@ -162,37 +164,69 @@ def pattern_plan(mask: np.ndarray) -> _BandPlan:
     return plan
 
 
-def host_eigh(K, M, massless=(), subset: tuple[int, int] | None = None, *, check_finite: bool = True):
+def host_eigh(K, M, massless=(), subset: tuple[int, int] | None = None, *, check_finite: bool = True,
+              stiff=()):
     """Eigenpairs of dense `K phi = lambda M phi` by LAPACK (`scipy.linalg.eigh`), massless DOFs condensed.
 
     The host's one condensed eigensolve (`DenseProblem.eigs`, the finite
     differences and `scipy_modes` of `_sensitivity`): the static condensation
     of `_eigen.condensed_eigh` (Guyan 1965), `phi_m = G phi_t` with
-    `G = -K_mm^-1 K_mt`, then the reduced problem on the DOFs with mass.
+    `G = -K_mm^-1 K_mt`, then the reduced problem on the DOFs with mass; with
+    `stiff` DOFs, by the inverted pencil (`_eigh_inverted`).
 
     **Arguments:** `massless`: DOF indices whose rows of `M` are zero;
-    `subset`: `(first, last)` mode indices (`subset_by_index`), all when `None`.
+    `subset`: `(first, last)` mode indices (`subset_by_index`), all when `None`;
+    `stiff`: DOFs held by a penalty spring far stiffer than the structure
+    (`_eigen.inverted_eigh`): a model with them has `n - len(massless) -
+    len(stiff)` modes, their own modes far above the spectrum left out.
 
     **Returns:** `(lam, phi, scale)`: ascending eigenvalues, shapes on all DOFs
     (mass-normalized, sign-normalized) and `rayleigh_scale` of the (reduced)
     problem.
     """
     n = K.shape[0]
+    t, m = condensation_sets(n, massless)
     if massless:
-        t, m = condensation_sets(n, massless)
         Kmt = K[np.ix_(m, t)]
         G = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(K[np.ix_(m, m)], lower=True), Kmt)
         Kr = K[np.ix_(t, t)] + Kmt.T @ G
         Kr = 0.5 * (Kr + Kr.T)
         Mt = M[np.ix_(t, t)]
+    else:
+        Kr, Mt = K, M
+    st = np.searchsorted(t, np.asarray(sorted(stiff), dtype=np.int64))  # the stiff DOFs among the kept ones
+    scale = rayleigh_scale(np.diag(Kr), np.diag(Mt), st)
+    if len(st):
+        lam, pt = _eigh_inverted(Kr, Mt, subset, len(st), INVERSE_SHIFT * scale)
+    else:
         lam, pt = _eigh(Kr, Mt, subset, check_finite)
+    if massless:
         phi = np.zeros((n, lam.size))
         phi[t], phi[m] = pt, G @ pt
-        scale = rayleigh_scale(np.diag(Kr), np.diag(Mt))
     else:
-        lam, phi = _eigh(K, M, subset, check_finite)
-        scale = rayleigh_scale(np.diag(K), np.diag(M))
+        phi = pt
     return lam, sign_normalize(phi), scale
+
+
+#: The shift of the inverted pencil, in units of `rayleigh_scale`: positive, so that `K + s M` is definite
+#: with rigid-body modes, and small, so that it costs the low modes no digits (`_eigen.inverted_eigh`).
+INVERSE_SHIFT = 1e-6
+
+
+def _eigh_inverted(K, M, subset, n_stiff: int, s: float):
+    """The lowest eigenpairs from the inverted pencil `M x = mu (K + s M) x`, `lambda = 1 / mu - s`
+    (`_eigen.inverted_eigh`, which says why); the top `n_stiff` modes are never returned."""
+    n = K.shape[0]
+    first, last = (0, n - n_stiff - 1) if subset is None else subset
+    if last >= n - n_stiff:
+        raise NumericalError(f"mode {last + 1} asked of a model with {n - n_stiff} modes "
+                             f"({n_stiff} stiff joint DOF(s))")
+    try:
+        mu, x = scipy.linalg.eigh(M, K + s * M, subset_by_index=(n - 1 - last, n - 1 - first), check_finite=False)
+    except np.linalg.LinAlgError:
+        raise NumericalError("K + s M is not positive definite (a negative stiffness)") from None
+    mu, x = mu[::-1], x[:, ::-1]
+    return 1.0 / mu - s, x / np.sqrt(mu)
 
 
 #: A direction `v` of the mass matrix with `v^T M v <= NULL_RTOL * max eig(M)` carries no mass.
@@ -253,16 +287,17 @@ def _eigh_semidefinite(K, M, subset):
 class DenseProblem:
     """`K phi = lambda M phi` with dense `K`, `M` on the host."""
 
-    def __init__(self, K, M, massless=(), plan=None):
+    def __init__(self, K, M, massless=(), plan=None, stiff=()):
         self.K = np.asarray(K, dtype=np.float64)
         self.M = np.asarray(M, dtype=np.float64)
         self.n = self.K.shape[0]
         self.massless = tuple(massless)
+        self.stiff = tuple(stiff)
         self._plan = plan  # of the pattern of K, M or of a superset of it; found from K, M when None
 
     def eigs(self, count: int):
         """The lowest `count` eigenpairs `(lam, phi, scale)`, `phi` mass-normalized, sign-normalized."""
-        return host_eigh(self.K, self.M, self.massless, (0, count - 1), check_finite=False)
+        return host_eigh(self.K, self.M, self.massless, (0, count - 1), check_finite=False, stiff=self.stiff)
 
     def mass_times(self, x: np.ndarray) -> np.ndarray:
         return self.M @ x
@@ -324,8 +359,8 @@ def adjoint_rhs(mphi: np.ndarray, sensors: np.ndarray) -> np.ndarray:
 def pin_dofs(phi, massless=(), xp=np):
     """The DOF pinned in each mode's Nelson system: its largest component among the DOFs with mass.
 
-    A massless DOF (a joint's relative rotation, a rigid link's observer) is
-    never pinned: the observer's row is `k (v - C u)`, so pinning it leaves a
+    A massless DOF (a rigid link's observer, a lumped-mass joint's relative
+    rotation) is never pinned: the observer's row is `k (v - C u)`, so pinning it leaves a
     matrix singular up to its spring, and round-off then lands on exactly the
     DOF a sensor reads (3 digits of the shape derivatives lost on a floor's
     corners in torsion). `phi` `(dof, mode)`, numpy or (`xp=jax.numpy`)

@@ -30,19 +30,31 @@ were weighed:
 (b) is what is built. The value is recovered from the model alone (`k_0` is
 the entry of `K_j`; `_distance.parameter_references`), the updated model is
 a `releases` entry with stiffness `k` and the same internal DOF, so it
-reproduces the fitted model exactly. What makes a large `k_0` harmless is
-that `delta` carries no mass: the engine condenses massless DOFs out
-statically (`_eigen.condensed_eigh`; the host and sparse solvers do the same
-or do not need to), and the condensed stiffness `K_nn - v v^T / (a + k_0)`
-has no stiff entry (with the element's rotary inertia on `delta`, the stiff
-spring would be a mode at `k_0 / m_delta`, far above the spectrum, and the
-dense solver would lose about `log10(k_0 / a)` digits of the low modes). The
-price is a convention: at a joint the element's inertia follows its node's
-rotation, exact in stiffness, in mass a consistent-mass variant that
-converges as `h^3` instead of `h^4` (a cantilever on a rotational spring, 40
-elements: third frequency within 4e-5 of the closed form; `tests/test_joint.py`).
-Nominal `releases` springs use the same internal DOF, so a candidate at `k`
-*is* the `releases` spring `k` (to 1e-10 in frequency).
+reproduces the fitted model exactly.
+
+**The element's inertia turns with its end**: its stiffness and its mass
+matrix both act on `theta_end = theta_node + delta` (`joint_blocks`), so a
+consistent-mass beam on a joint converges as `h^4` as the beam does (a
+cantilever on a rotational spring, 40 elements: third frequency within 7e-7
+of the closed form, 16x better per halving; `tests/test_joint.py`), and a
+joint written into a Nastran deck (`io/_nastran_joints`) is the same model
+there under `COUPMASS` too, where Nastran's coupled bar mass acts on the
+joint grid's rotation. (Until this stop the inertia followed the node and
+`delta` was massless: `h^3`, 4e-5 on that cantilever, and a consistent-mass
+deck written back differed by up to 23 % on a coarse mesh.)
+
+The price is numerical: the nominal spring `k_0 = 1e7 a` now sits on a DOF
+with mass, a mode of its own at `k_0 / m_delta` far above the spectrum, and
+the Cholesky reduction by `M` resolves every eigenvalue only to about `eps
+k_0 / m_delta` (measured on the tests' frame: 7e-8 of the fundamental at
+`1e7`, 1.2e-6 at `1e8`). The candidates' DOFs are therefore the model's
+`stiff` DOFs (`AffineModel.stiff`), which every dense solver takes by the
+inverted pencil `M x = mu (K + s M) x` (`_eigen.inverted_eigh`,
+`_host.host_eigh`): 1e-13 there at every `k_0` from 1e5 to 1e8, and the
+first-order effect of a rigid joint (`~ a / k_0`, small but exact) is
+resolved. Shift-invert Lanczos (sparse models) needs nothing. A `releases`
+spring is finite and takes the plain solve; a candidate at `k` *is* the
+`releases` spring `k` (to 1e-10 in frequency).
 
 `RIGID_JOINT = 1e7` balances two round-offs: the nominal model is rigid to
 `a / k_0` of a pinned joint's effect (frequencies within 5e-8 of the rigid
@@ -52,8 +64,8 @@ already moves the frequencies of a joint at `k = 0.3 a` by 2.4e-10 (3e-11 at
 1e7).
 
 The first-order sensitivity at the nominal is `~ a / k_0` of a pinned
-joint's, small but exact (no cancellation: `phi_delta` comes from the
-condensation directly), and the stepwise scores are invariant to a column's
+joint's, small but exact (Nelson's against `jacfwd` through the inverted
+pencil to 1e-7 at the nominal, `tests/test_joint.py`), and the stepwise scores are invariant to a column's
 scale, so the linear screen ranks a joint by the direction of its column,
 which is that of its compliance. What a linear step in `p` does not give is
 a sensible *start* (it asks for `p ~ -1e7`, a pin): the fits of a joint
@@ -163,7 +175,7 @@ def joint_blocks(k_parts, m, dofs, n: int, columns: dict):
     in a space frame).
 
     **Returns:** `(k_parts, m, dofs)` of width `D + w`, `w` the most joints of
-    one element; `delta` carries no mass (its inertia follows the node, notes).
+    one element; stiffness and mass both act on the turned end (notes).
     """
     width = max((len(c) for c in columns.values()), default=0)
     if width == 0:
@@ -177,7 +189,7 @@ def joint_blocks(k_parts, m, dofs, n: int, columns: dict):
             G[k_el, positions, D + w] = coefficients
             dofs[k_el, D + w] = jdof
     k_parts = np.einsum("eji,epjk,ekl->epil", G, k_parts, G)
-    return k_parts, np.pad(m, ((0, 0), (0, width), (0, width))), dofs
+    return k_parts, np.einsum("eji,ejk,ekl->eil", G, m, G), dofs
 
 
 def joint_springs(kr, kc, kv, n: int, joints, dof_index) -> tuple[list[tuple[int, float]], dict[int, float]]:

@@ -37,7 +37,7 @@ NEGATIVE_RTOL = 1e-10
 def eigenpairs(model: AffineModel, p):
     """All eigenpairs `(lam, phi)` of the model at parameters `p` (ascending)."""
     K, M = model.matrices(p)
-    return condensed_eigh(K, M, model.massless)
+    return condensed_eigh(K, M, model.massless, model.stiff)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,7 +121,7 @@ def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigi
                 + ", ".join(model.dof_labels[i] for i in m[:5])
             ) from None
     if semidefinite:  # the JAX eigensolve needs a Cholesky factor of M: the host condenses its null space
-        lam, phi, _ = host_eigh(K, M, model.massless)
+        lam, phi, _ = host_eigh(K, M, model.massless, stiff=model.stiff)
     else:
         lam, phi = (np.asarray(a) for a in eigenpairs(model, p))
     if not np.all(np.isfinite(lam)):
@@ -175,7 +175,8 @@ def _sparse_modal_analysis(model, p, count) -> Modes:
     from ._host import rayleigh_scale
 
     K, M = model.matrices_sparse(np.zeros(model.n_params) if p is None else np.asarray(p, dtype=np.float64))
-    scale = max(rayleigh_scale(K.diagonal(), M.diagonal()), float(np.max(np.abs(lam))), np.finfo(float).tiny)
+    scale = max(rayleigh_scale(K.diagonal(), M.diagonal(), model.stiff), float(np.max(np.abs(lam))),
+                np.finfo(float).tiny)
     n_rigid = int(np.sum(lam < RIGID_RTOL * scale))
     if model.expected_rigid is not None and n_rigid > model.expected_rigid:
         worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]

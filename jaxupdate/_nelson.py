@@ -261,7 +261,7 @@ def known_modes(model, p, which, solver: str):
     """Modes known to the solver: `(lam_known, phi_known, scale)` (all modes for `"jax"`)."""
     if solver == "jax":
         K, M = model.matrices(p)
-        lam_all, phi_all = condensed_eigh(K, M, model.massless)
+        lam_all, phi_all = condensed_eigh(K, M, model.massless, model.stiff)
         return lam_all, phi_all, jnp.max(jnp.abs(lam_all))
     return host_eigs(model, p, known_count(model, which))
 
@@ -426,7 +426,8 @@ def host_sensor_parts(model, p, which: tuple[int, ...], sensors: tuple[int, ...]
         lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_)
         return lam, phi, scale, (W, mphi), None
     influence = _host.influence_of(model)
-    problem = _host.DenseProblem(*influence.matrices(p), model.massless, plan=influence.plan)
+    problem = _host.DenseProblem(*influence.matrices(p), model.massless, plan=influence.plan,
+                                 stiff=model.stiff)
     lam, phi, scale, W, mphi = _host.modes_and_adjoint(problem, count, which_, sensors_)
     return lam, phi, scale, None, influence.sensor_products(phi[:, which_], lam[which_], W, mphi)
 

@@ -188,7 +188,7 @@ def _nelson_blocks_jit(model, p, which, sensors, cluster_rtol, solver):
 
 
 def _plain_modes(model, p, which):
-    lam_all, phi_all = condensed_eigh(*model.matrices(p), model.massless)
+    lam_all, phi_all = condensed_eigh(*model.matrices(p), model.massless, model.stiff)
     w = jnp.asarray(which)
     return lam_all[w], phi_all[:, w]
 
@@ -203,7 +203,7 @@ def _jacfwd_blocks(model, p, which, sensors, cluster_rtol):
 
     lam, phi_s = at_sensors(p)
     dlam, dphi_s = jax.jacfwd(at_sensors)(p)
-    lam_all = condensed_eigh(*model.matrices(p), model.massless)[0]
+    lam_all = condensed_eigh(*model.matrices(p), model.massless, model.stiff)[0]
     flags = cluster_flags(lam_all, which, cluster_rtol)
     return lam, phi_s, dlam, dphi_s, flags, lam_all, jnp.max(jnp.abs(lam_all))
 
@@ -211,7 +211,7 @@ def _jacfwd_blocks(model, p, which, sensors, cluster_rtol):
 @eqx.filter_jit
 def _modal_blocks(model, p, which, sensors, cluster_rtol):
     K, M = model.matrices(p)
-    lam_all, phi_all = condensed_eigh(K, M, model.massless)
+    lam_all, phi_all = condensed_eigh(K, M, model.massless, model.stiff)
     w = jnp.asarray(which)
     lam, phi = lam_all[w], phi_all[:, w]
     flags = cluster_flags(lam_all, which, cluster_rtol)
@@ -245,14 +245,14 @@ def _fd_blocks(model, p, which, sensors, cluster_rtol, step=1e-4):
     w = np.asarray(which)
     s = np.asarray(sensors)
     K, M = (np.asarray(a) for a in model.matrices(jnp.asarray(p)))
-    lam_all, phi_all = _scipy_eigh(K, M, model.massless)
+    lam_all, phi_all = _scipy_eigh(K, M, model.massless, stiff=model.stiff)
     subset = (0, int(w.max()))
     dlam = np.empty((len(which), model.n_params))
     dphi = np.empty((len(sensors), len(which), model.n_params))
     for j in range(model.n_params):
         Kj, Mj = model.influence_dense(j)
-        lp, fp = _scipy_eigh(K + step * Kj, M + step * Mj, model.massless, subset)
-        lm, fm = _scipy_eigh(K - step * Kj, M - step * Mj, model.massless, subset)
+        lp, fp = _scipy_eigh(K + step * Kj, M + step * Mj, model.massless, subset, model.stiff)
+        lm, fm = _scipy_eigh(K - step * Kj, M - step * Mj, model.massless, subset, model.stiff)
         dlam[:, j] = (lp[w] - lm[w]) / (2 * step)
         dphi[:, :, j] = (fp[np.ix_(s, w)] - fm[np.ix_(s, w)]) / (2 * step)
     flags = np.asarray(cluster_flags(jnp.asarray(lam_all), which, cluster_rtol))
@@ -266,11 +266,11 @@ def scipy_modes(model: AffineModel, p=None, subset: tuple[int, int] | None = Non
     mass-normalized with the largest component positive.
     """
     K, M = (np.asarray(a) for a in model.matrices(None if p is None else jnp.asarray(p)))
-    return _scipy_eigh(K, M, model.massless, subset)
+    return _scipy_eigh(K, M, model.massless, subset, model.stiff)
 
 
-def _scipy_eigh(K, M, massless, subset=None):
-    lam, phi, _ = host_eigh(K, M, tuple(massless), subset)
+def _scipy_eigh(K, M, massless, subset=None, stiff=()):
+    lam, phi, _ = host_eigh(K, M, tuple(massless), subset, stiff=tuple(stiff))
     return lam, phi
 
 

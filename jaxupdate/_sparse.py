@@ -91,22 +91,23 @@ class Pattern:
 class SparseProblem:
     """`K phi = lambda M phi` with `scipy.sparse` CSC `K`, `M` on one pattern (host)."""
 
-    def __init__(self, K, M, pattern: Pattern, massless=(), expected_rigid=None):
+    def __init__(self, K, M, pattern: Pattern, massless=(), expected_rigid=None, stiff=()):
         self.K, self.M, self.pattern = K, M, pattern
         self.n = K.shape[0]
         self.massless = tuple(massless)
         self.expected_rigid = expected_rigid
+        self.stiff = tuple(stiff)  # shift-invert needs nothing for them; the scale and the dense fallback do
 
     def scale(self) -> float:
-        return rayleigh_scale(self.K.diagonal(), self.M.diagonal())
+        return rayleigh_scale(self.K.diagonal(), self.M.diagonal(), self.stiff)
 
     def eigs(self, count: int):
         """The lowest `count` eigenpairs `(lam, phi, scale)` by shift-invert Lanczos (dense LAPACK when
         `count` reaches the top of the spectrum, which ARPACK cannot give: a small model)."""
         scale = self.scale()
-        if count >= self.n - len(self.massless) - 1:
+        if count >= self.n - len(self.massless) - len(self.stiff) - 1:
             lam, phi, _ = host_eigh(self.K.toarray(), self.M.toarray(), self.massless, (0, count - 1),
-                                    check_finite=False)
+                                    check_finite=False, stiff=self.stiff)
             return lam, phi, scale
         sigma = 0.0 if self.expected_rigid == 0 else -SHIFT_RTOL * scale
         A = (self.K - sigma * self.M).tocsc()
@@ -160,7 +161,7 @@ class SparseAffineModel(AbstractAffineModel):
       (duplicates are summed).
     - `rows`, `cols`, `k_vals`, `m_vals`: `(param, nnz)` padded entries of the
       influence matrices, as in `AffineModel`.
-    - `param_names`, `dof_labels`, `massless`, `expected_rigid`: as in `AffineModel`.
+    - `param_names`, `dof_labels`, `massless`, `expected_rigid`, `stiff`: as in `AffineModel`.
     - `pattern`: the host-side CSC pattern (static).
     """
 
@@ -177,6 +178,7 @@ class SparseAffineModel(AbstractAffineModel):
     pattern: Pattern = eqx.field(static=True)
     massless: tuple[int, ...] = eqx.field(static=True, default=())
     expected_rigid: int | None = eqx.field(static=True, default=None)
+    stiff: tuple[int, ...] = eqx.field(static=True, default=())
 
     dense: ClassVar[bool] = False
 
@@ -210,7 +212,7 @@ class SparseAffineModel(AbstractAffineModel):
     def host_problem(self, kv, mv) -> SparseProblem:
         pat = self.pattern
         return SparseProblem(
-            pat.csc(np.asarray(kv)), pat.csc(np.asarray(mv)), pat, self.massless, self.expected_rigid
+            pat.csc(np.asarray(kv)), pat.csc(np.asarray(mv)), pat, self.massless, self.expected_rigid, self.stiff
         )
 
     def matrices_sparse(self, p=None):
@@ -241,10 +243,11 @@ class SparseAffineModel(AbstractAffineModel):
         K0, M0 = (a.toarray() for a in self.matrices_sparse())
         rows, cols, kv, mv = (np.asarray(a) for a in (self.rows, self.cols, self.k_vals, self.m_vals))
         entries = [(rows[j], cols[j], kv[j], mv[j]) for j in range(self.n_params)]
-        return make_affine(K0, M0, entries, self.param_names, self.dof_labels, self.expected_rigid)
+        return make_affine(K0, M0, entries, self.param_names, self.dof_labels, self.expected_rigid, self.stiff)
 
 
-def make_sparse_affine(K0, M0, entries, param_names, dof_labels, expected_rigid=None) -> SparseAffineModel:
+def make_sparse_affine(K0, M0, entries, param_names, dof_labels, expected_rigid=None,
+                       stiff=()) -> SparseAffineModel:
     """A `SparseAffineModel` from sparse (or COO-convertible) `K0`, `M0` and per-parameter COO entries.
 
     **Arguments:** `K0`, `M0`: `scipy.sparse` matrices (or `(rows, cols, vals)`
@@ -270,6 +273,7 @@ def make_sparse_affine(K0, M0, entries, param_names, dof_labels, expected_rigid=
     has_mass = np.zeros(n, bool)
     has_mass[r0[m0 != 0]] = True
     has_mass[rows[np.abs(mv) > 0]] = True
+    massless = tuple(int(i) for i in np.nonzero(~has_mass)[0])
     return SparseAffineModel(
         rows0=jnp.asarray(r0.astype(np.int32)),
         cols0=jnp.asarray(c0.astype(np.int32)),
@@ -282,8 +286,9 @@ def make_sparse_affine(K0, M0, entries, param_names, dof_labels, expected_rigid=
         param_names=tuple(param_names),
         dof_labels=tuple(dof_labels),
         pattern=pattern,
-        massless=tuple(int(i) for i in np.nonzero(~has_mass)[0]),
+        massless=massless,
         expected_rigid=expected_rigid,
+        stiff=tuple(sorted(set(int(i) for i in stiff) - set(massless))),
     )
 
 
@@ -300,7 +305,8 @@ def sparse_from_dense(model: AffineModel) -> SparseAffineModel:
     K0, M0 = (scipy.sparse.coo_matrix(np.asarray(a)) for a in (model.K0, model.M0))
     rows, cols, kv, mv = (np.asarray(a) for a in (model.rows, model.cols, model.k_vals, model.m_vals))
     entries = [(rows[j], cols[j], kv[j], mv[j]) for j in range(model.n_params)]
-    return make_sparse_affine(K0, M0, entries, model.param_names, model.dof_labels, model.expected_rigid)
+    return make_sparse_affine(K0, M0, entries, model.param_names, model.dof_labels, model.expected_rigid,
+                              model.stiff)
 
 
 def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=None):
@@ -379,6 +385,6 @@ def sparse_eigenpairs(model: SparseAffineModel, p=None, count: int = 10):
     """
     p = np.zeros(model.n_params) if p is None else np.asarray(p, dtype=np.float64)
     K, M = model.matrices_sparse(p)
-    count = min(int(count), model.n_dof - len(model.massless) - 1)
-    lam, phi, _ = SparseProblem(K, M, model.pattern, model.massless, model.expected_rigid).eigs(count)
+    count = min(int(count), model.n_dof - len(model.massless) - len(model.stiff) - 1)
+    lam, phi, _ = SparseProblem(K, M, model.pattern, model.massless, model.expected_rigid, model.stiff).eigs(count)
     return lam, phi

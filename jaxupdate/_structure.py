@@ -333,4 +333,5 @@ def _jointed_affine_model(spec: FrameSpec, names, joints, source) -> AffineModel
     _check_stiffness(diag, diag, np.diag(K0)[diag], n, idx.labels, source)
     entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source, k0) for nm in names]
     free_free = not spec.supports and not spec.springs
-    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=3 if free_free else 0)
+    stiff = [idx.dof[(joint_key(e, end), d)] for e, end, d, k in idx.joints if k is None]
+    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=3 if free_free else 0, stiff=stiff)

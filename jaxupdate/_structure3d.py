@@ -7,11 +7,12 @@ ones, plus one internal DOF per joint: each joint spring of `releases` and
 each `joint.<element>.<end>.<dof>` parameter (module `_joints`). The internal
 DOF is the joint's relative rotation `delta`: the element end turns by
 `theta_end = theta_node + delta` and the spring `k delta^2 / 2` acts on
-`delta` alone, so both the element and the spring stay affine. `delta`
-carries no mass (the element's inertia follows its node) and is condensed out
-of the eigenproblem statically, exactly; that is what lets a joint candidate
-stand at a nominal stiffness of `RIGID_JOINT` times the element's own end
-stiffness without spoiling the conditioning (`_joints` notes). Rigid links
+`delta` alone, so both the element and the spring stay affine; the element's
+mass acts on the turned end too. A joint candidate stands at a nominal
+stiffness of `RIGID_JOINT` times the element's own end stiffness; its
+`delta` is a `stiff` DOF of the model, which the eigensolvers take by the
+inverted pencil so that the stiff spring costs no digits (`_joints` notes).
+Rigid links
 then reduce the free DOFs to the independent ones by `T^T A T` (`_links.py`)
 and bring the dependent nodal DOFs back, last, as massless observers that
 read the master's rigid-body motion exactly, so that a sensor may sit on
@@ -78,6 +79,11 @@ class Frame3DIndex:
 
     def dof_of(self, node, dof: str) -> int:
         return self.dof.get((node, dof), len(self.free))
+
+    def stiff(self) -> tuple[int, ...]:
+        """The independent DOFs of the nominally rigid joint candidates (`AffineModel.stiff`)."""
+        at = {nd: k for k, nd in enumerate(self.independent)}
+        return tuple(at[(joint_key(e, end), d)] for e, end, d, k in self.joints if k is None)
 
 
 def element_blocks(spec: Frame3DSpec, idx: Frame3DIndex):
@@ -313,9 +319,9 @@ def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_
 
         K0 = scipy.sparse.coo_matrix((k0, (r0, c0)), shape=(n, n))
         M0 = scipy.sparse.coo_matrix((m0, (r0, c0)), shape=(n, n))
-        return make_sparse_affine(K0, M0, entries, names, labels, expected_rigid=rigid)
+        return make_sparse_affine(K0, M0, entries, names, labels, expected_rigid=rigid, stiff=idx.stiff())
     K0 = np.zeros((n, n))
     M0 = np.zeros((n, n))
     np.add.at(K0, (r0, c0), k0)
     np.add.at(M0, (r0, c0), m0)
-    return make_affine(K0, M0, entries, names, labels, expected_rigid=rigid)
+    return make_affine(K0, M0, entries, names, labels, expected_rigid=rigid, stiff=idx.stiff())

@@ -187,8 +187,8 @@ def _fd_in_stiffness(model, j, p, modes, sensors, rel=0.1):
     d = []
     for q in range(3):
         h = rel * k / 2**q
-        lp, fp = _scipy_eigh(K + (k + h) * E_d, M, model.massless, (0, max(w)))
-        lm, fm = _scipy_eigh(K + (k - h) * E_d, M, model.massless, (0, max(w)))
+        lp, fp = _scipy_eigh(K + (k + h) * E_d, M, model.massless, (0, max(w)), model.stiff)
+        lm, fm = _scipy_eigh(K + (k - h) * E_d, M, model.massless, (0, max(w)), model.stiff)
         d.append(np.concatenate([(fp[np.ix_(s, w)] - fm[np.ix_(s, w)]).T.ravel(), lp[w] - lm[w]]) / (2 * h))
     r1, r2 = (4 * d[1] - d[0]) / 3, (4 * d[2] - d[1]) / 3
     return k0 * (16 * r2 - r1) / 15
@@ -254,10 +254,9 @@ def spring_cantilever_roots(K, count=3):
 
 
 def test_spring_cantilever_closed_form():
-    # The joint's relative rotation carries no inertia (the element's mass
-    # follows its node, `_joints`): exact in stiffness, in mass a convention
-    # that converges as h^3 (the clamped beam's consistent mass: h^4), which
-    # the errors over two meshes show.
+    # The element's inertia turns with its end, through the joint (`_joints`):
+    # the consistent-mass beam's h^4 convergence, which the errors over two
+    # meshes show (the fundamental is at the closed form's own precision).
     np.testing.assert_allclose(spring_cantilever_roots(1e9, 2), [1.8751040687, 4.6940911330], rtol=1e-7)
     L = 2.0
     sec = {"A": 1.0e-3, "Iy": 2.0e-7, "Iz": 8.0e-7, "J": 1.0e-7, "Iy_rot": 0.0, "Iz_rot": 0.0}
@@ -268,12 +267,13 @@ def test_spring_cantilever_closed_form():
         for n in (20, 40):
             model = frame_affine_model(line_beam(n, L, sec, supports=[(1, ALL6)]), params=["joint.1.i.rz"])
             K_, M_ = (np.asarray(x) for x in model.matrices(p_of(model, "joint.1.i.rz", K * EI / L)))
-            f = np.sqrt(_scipy_eigh(K_, M_, model.massless)[0]) / (2 * np.pi)
+            f = np.sqrt(_scipy_eigh(K_, M_, model.massless, stiff=model.stiff)[0]) / (2 * np.pi)
             # the x-y plane (EIz) modes among those of both planes and of torsion
             got = np.array([f[np.argmin(np.abs(f - r))] for r in ref])
             errs.append(np.abs(got / ref - 1))
-        assert np.all(errs[1] < 5e-5), (K, errs[1])
-        assert np.all(errs[0] / errs[1] > 6.0), (K, errs)
+        assert np.all(errs[1] < 2e-6), (K, errs[1])
+        resolved = errs[1] > 1e-8
+        assert np.sum(resolved) >= 2 and np.all(errs[0][resolved] / errs[1][resolved] > 12.0), (K, errs)
 
 
 # ---------------------------------------------------------------------------

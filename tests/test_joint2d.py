@@ -79,8 +79,8 @@ def test_released_beam_is_the_pinned_beam():
 
 
 def test_spring_cantilever_closed_form():
-    # As in 3-D (tests/test_joint.py): exact in stiffness; the joint's relative
-    # rotation carries no inertia, so the mass converges as h^3.
+    # As in 3-D (tests/test_joint.py): exact in stiffness, and the element's
+    # inertia turns with its end, so the mass converges as h^4.
     L = 2.0
     EI = E * BEAM["I"]
     for K in (0.5, 2.0, 10.0):
@@ -89,11 +89,12 @@ def test_spring_cantilever_closed_form():
         for n in (20, 40):
             model = frame_affine_model(line_beam(n, L), params=["joint.1.i.rz"])
             K_, M_ = (np.asarray(x) for x in model.matrices(p_of(model, "joint.1.i.rz", K * EI / L)))
-            f = np.sqrt(_scipy_eigh(K_, M_, model.massless)[0]) / (2 * np.pi)
+            f = np.sqrt(_scipy_eigh(K_, M_, model.massless, stiff=model.stiff)[0]) / (2 * np.pi)
             got = np.array([f[np.argmin(np.abs(f - r))] for r in ref])
             errs.append(np.abs(got / ref - 1))
-        assert np.all(errs[1] < 5e-5), (K, errs[1])
-        assert np.all(errs[0] / errs[1] > 6.0), (K, errs)
+        assert np.all(errs[1] < 2e-6), (K, errs[1])
+        resolved = errs[1] > 1e-8
+        assert np.sum(resolved) >= 2 and np.all(errs[0][resolved] / errs[1][resolved] > 12.0), (K, errs)
         # the same spring as nominal physics in `releases`
         spring = frame_affine_model(line_beam(40, L, releases=[(1, "i", ("rz",), K * EI / L)]), params=[])
         got = elastic_hz(spring, count=8)
@@ -143,7 +144,9 @@ def test_nominal_joint_is_rigid_and_a_joint_at_k_is_the_releases_spring(nominal)
     np.testing.assert_allclose(float(np.max(np.asarray(cand.k_vals))), RIGID_JOINT * A_BEAM, rtol=1e-12)
     for k in (0.3 * A_BEAM, 3.0 * A_BEAM):
         spring = elastic_hz(frame_affine_model(portal(releases=[(5, "i", ("rz",), k)]), params=[]))
-        np.testing.assert_allclose(elastic_hz(cand, p_of(cand, "joint.5.i.rz", k)), spring, rtol=1e-10)
+        # two solvers: the candidate's stiff DOF takes the inverted pencil, the spring the plain one
+        # (`_eigen.inverted_eigh`), each within about eps lambda_max / lambda
+        np.testing.assert_allclose(elastic_hz(cand, p_of(cand, "joint.5.i.rz", k)), spring, rtol=5e-10)
     # a pinned end is the limit k -> 0 of the spring in stiffness (with a
     # lumped mass; the consistent masses differ, the joint's element inertia
     # following the node: 9 % in the fifth mode on this coarse mesh, the
@@ -377,9 +380,9 @@ def test_fuzzy_method_ranks_joints_but_does_not_localize_them(monkeypatch):
     # the compliance units the fuzzy method ranks joints among the subdomains
     # (before, scaled by k_0, no joint came among the first four); but its
     # criterion, the spread of the fuzzy corrections |S^+| b_r, does not
-    # depend on the discrepancy (`_fuzzy` notes): it names the same joint for
-    # data with no error, with a hidden beam-end joint at node 2 and with a
-    # hidden column-top joint at node 3, where the default method names each.
+    # depend on the discrepancy (`_fuzzy` notes): it names a joint for data
+    # with no error, and the same one for a hidden beam-end joint at node 2
+    # (a column-top joint at node 3 it names), where the default method names each.
     import jaxupdate._fuzzy as fz
 
     spec = two_bay()
@@ -392,7 +395,7 @@ def test_fuzzy_method_ranks_joints_but_does_not_localize_them(monkeypatch):
                                     sensors=TWO_BAY_SENSORS),
     }
     firsts = {case: localize(model, m, method="fuzzy").selected[0] for case, m in data.items()}
-    assert len(set(firsts.values())) == 1 and firsts["none"].startswith("joint."), firsts
+    assert firsts["none"].startswith("joint.") and firsts["joint.5.i.rz"] == firsts["none"], firsts
     for case in ("joint.5.i.rz", "joint.4.j.rz"):
         assert localize(model, data[case]).selected[0] in {case} | (SAME_JOINT if case in SAME_JOINT else set())
     monkeypatch.setattr(fz, "fuzzy_units", lambda refs, kinds: np.asarray(refs, dtype=np.float64))  # the old units

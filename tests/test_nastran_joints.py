@@ -152,11 +152,12 @@ def test_a_pin_flag_and_a_spring_between_coincident_grids_are_a_releases_spring(
     np.testing.assert_allclose(f_deck, f_toml, rtol=1e-10)
 
 
-def test_with_coupled_mass_the_deck_is_read_as_nastran_means_it(tmp_path):
-    # COUPMASS: the beam's coupled mass acts on grid 12's rotation (the end's), as in Nastran, which
-    # jaxupdate's joint keeps on grid 2's; so the deck is its literal twin (two coincident nodes, the
-    # link, the two-node spring), not the releases spring, whose frequencies differ here by up to ~10 %
-    # (one element per member, the joint as stiff as the beam's end)
+def test_with_coupled_mass_the_deck_is_the_releases_spring_and_the_written_joint_round_trips(tmp_path):
+    # COUPMASS: the beam's coupled mass acts on grid 12's rotation (the end's), as in Nastran, and the
+    # element's inertia turns with its end in jaxupdate's joint: the deck is its literal twin (two coincident
+    # nodes, the link, the two-node spring) and the releases spring alike. Until the joint kept the inertia on
+    # the node, the releases spring differed from the deck by up to ~10 % here (one element per member, the
+    # joint as stiff as the beam's end).
     f_deck, f_releases = portal_hz(tmp_path, True, "small")
     literal = portal_twin(True)
     literal["nodes"].append([12, 0.0, 0.0, 3.0])
@@ -167,16 +168,18 @@ def test_with_coupled_mass_the_deck_is_read_as_nastran_means_it(tmp_path):
     toml = tmp_path / "literal.toml"
     toml.write_text(tomli_w.dumps(literal))
     np.testing.assert_allclose(f_deck, hz(load_model(toml, params=[]).affine), rtol=1e-10)
-    assert np.abs(f_deck / f_releases - 1).max() > 1e-2
-    # writing such a joint into a COUPMASS deck says so, with the difference
+    np.testing.assert_allclose(f_deck, f_releases, rtol=1e-10)
+    # a joint written into a COUPMASS deck reads back as the updated model
     from jaxupdate.io._nastran_write import write_updated_deck
 
     rigid = tmp_path / "rigid.bdf"
     cards = [c for c in portal_cards(True) if c[0] not in ("RBE2", "CELAS2") and c[1][0] != 12]
     cards = [("CBAR", [3, 1, 2, 4, 0.0, 1.0, 0.0]) if c[0] == "CBAR" and c[1][0] == 3 else c for c in cards]
     rigid.write_text("\n".join(["BEGIN BULK"] + [l for c in cards for l in card_lines(*c, "small")] + ["ENDDATA"]))
-    with pytest.warns(UserWarning, match=r"COUPMASS: .* differ from the updated model's by up to \d"):
-        write_updated_deck(rigid, ["joint.3.i.ry"], [K_JOINT], tmp_path / "out.bdf", [rigid])
+    write_updated_deck(rigid, ["joint.3.i.ry"], [K_JOINT], tmp_path / "out.bdf", [rigid])
+    updated = frame3d_affine_model(updated_spec3d(read_deck(rigid).spec, ["joint.3.i.ry"], [K_JOINT]), params=[])
+    np.testing.assert_allclose(hz(load_model(tmp_path / "out.bdf", params=[]).affine), hz(updated), rtol=1e-10)
+    assert np.max(np.abs(hz(updated) / hz(load_model(rigid, params=[]).affine) - 1)) > 1e-3  # the joint acts
 
 
 @pytest.mark.slow
@@ -207,7 +210,7 @@ def test_update_of_a_deck_with_a_hidden_joint_writes_it_back(deck, tmp_path, cap
                                                              if n.startswith("joint")})
 
 
-def test_convert_writes_a_lumped_models_joint_springs(tmp_path):
+def test_convert_writes_a_models_joint_springs(tmp_path):
     from jaxupdate._cli import main
     from jaxupdate.io._model_file import write_model_file
 
@@ -217,9 +220,13 @@ def test_convert_writes_a_lumped_models_joint_springs(tmp_path):
     assert main(["--quiet", "convert", str(tmp_path / "joint.toml"), str(tmp_path / "joint.bdf")]) == 0
     np.testing.assert_allclose(hz(load_model(tmp_path / "joint.bdf", params=[]).affine),
                                hz(frame3d_affine_model(spec, params=[])), rtol=1e-10)
-    write_model_file(spec.replace(mass="consistent"), tmp_path / "coupled.toml")
-    assert main(["--quiet", "convert", str(tmp_path / "coupled.toml"), str(tmp_path / "coupled.bdf")]) == 2
-    assert not (tmp_path / "coupled.bdf").exists()
+    # with consistent mass too (sections without the rotary inertia a CBAR cannot carry)
+    rot0 = {"Ip": 0.0, "Iy_rot": 0.0, "Iz_rot": 0.0}
+    coupled = spec.replace(mass="consistent", sections={k: {**v, **rot0} for k, v in spec.sections.items()})
+    write_model_file(coupled, tmp_path / "coupled.toml")
+    assert main(["--quiet", "convert", str(tmp_path / "coupled.toml"), str(tmp_path / "coupled.bdf")]) == 0
+    np.testing.assert_allclose(hz(load_model(tmp_path / "coupled.bdf", params=[]).affine),
+                               hz(frame3d_affine_model(coupled, params=[])), rtol=1e-10)
 
 
 @pytest.mark.skipif(not __import__("os").path.exists(__import__("test_nastran").PYNASTRAN_PYTHON),

@@ -7,9 +7,9 @@ comment names each); `CBAR` with its orientation vector written out, pin
 flags for free releases, `SPC1` (set 1, selected by the case control),
 `CELAS2` (grounded and two-node springs), `CONM2`, `RBE2`,
 `PARAM,COUPMASS,1` for consistent mass; a joint spring (`releases` with a
-stiffness) of a lumped-mass model as the updated deck writes one (a grid at
-the node carrying the bar's end, an `RBE2`, a `CELAS2`: `_nastran_joints`),
-refused with consistent mass (not the same model under `COUPMASS`). A deck
+stiffness) as the updated deck writes one (a grid at the node carrying the
+bar's end, an `RBE2`, a `CELAS2`: `_nastran_joints`), the same model with
+either mass (the bar's inertia turns with its end in both codes). A deck
 carries no rotary or torsional inertia of a section (Nastran's CBAR has
 none); the comment at the top says when a model's mass had some.
 """
@@ -60,10 +60,6 @@ def spec_deck_text(spec) -> tuple[str, dict[str, int]]:
     """The deck's text and the property id of each subdomain-and-section group (`"<subdomain>/<section>"`)."""
     if getattr(spec, "kind", "frame2d") != "frame3d":
         raise InputError("only a frame3d model can be written as a Nastran deck", source="argument", field="OUT")
-    if spec.mass == "consistent" and any(k is not None for *_, k in spec.releases):
-        raise InputError("joint springs (releases with a stiffness) of a consistent-mass model have no exact deck "
-                         "(with COUPMASS Nastran puts the bar's coupled mass on the joint grid, jaxupdate keeps it on "
-                         "the node)", source="argument", field="OUT")
     owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
     groups: dict[tuple, int] = {}
     lines = ["SOL 103", "CEND", "SPC = 1", "BEGIN BULK", f"$ written by jaxupdate convert from model {spec.name!r}"]

@@ -18,13 +18,11 @@ axis, and `k delta^2 / 2` is stored. In bulk data that is
 An `RBE2` rather than a stiff `CBUSH` for the five tied components: it is
 exact, in Nastran as in jaxupdate's reader (which reads the `RBE2` as a
 rigid link and the `CELAS2` as a two-node spring between coincident nodes),
-where a penalty stiffness would leave a round-off of its own. With lumped
-mass (Nastran's default) the deck read back is then the updated model
-exactly: the new grid's free rotation is `theta_node + delta` and carries no
-mass. With `COUPMASS` it is not quite: Nastran's coupled mass of the element
-acts on the end's rotation, the new grid's, where jaxupdate's joint keeps
-the element's inertia on the node (`_joints` notes); the block's comment
-says so.
+where a penalty stiffness would leave a round-off of its own. The deck read
+back is then the updated model exactly, with lumped mass (Nastran's default)
+and with `COUPMASS`: the new grid's free rotation is `theta_node + delta`,
+and the bar's coupled mass acts on it in Nastran as the element's inertia
+does on the turned end in jaxupdate (`_joints` notes).
 
 Written where it means the same in basic components: the joint's local axis
 must be a basic axis and the node's grid must not have a rotated `CD` (a
@@ -97,9 +95,6 @@ def joint_cards(model, eid, end, springs, next_id, edits) -> list[str]:
     field = "GA" if end == "i" else "GB"
     lines = [f"$ identified joint at end {end} ({field}) of {card.name} {eid}, grid {node}:",
              f"$   the end now on GRID {gid} (same point), tied as follows"]
-    if spec.mass == "consistent":
-        lines += [f"$   COUPMASS: the bar's coupled mass acts on GRID {gid}'s rotation,",
-                  f"$   where jaxupdate's joint kept it on grid {node}'s"]
     lines += large_card("GRID", [gid, *(grid.field(k).strip() or None for k in (1, 2, 3, 4))])
     for master, tied in ties(spec, node, {c for c, _, _ in comps}):
         link = next_id("element")
@@ -112,27 +107,3 @@ def joint_cards(model, eid, end, springs, next_id, edits) -> list[str]:
         lines += large_card("CELAS2", [sid, float(k), node, c, gid, c])
     edits.setdefault(eid, {})[2 if end == "i" else 3] = gid
     return lines
-
-
-def coupled_mass_difference(model, names, values, text: str, ignore_cards=(), count=10) -> tuple[float, int]:
-    """The largest relative difference of the first `count` frequencies between the deck `text` (about to be
-    written) and the updated model (`updated_spec3d`): zero with lumped mass, the joints' mass convention
-    with `COUPMASS`. Read from a scratch copy before the deck is written, so that a failure here leaves no
-    partial output."""
-    import tempfile
-    from pathlib import Path
-
-    from .._modal import modal_analysis
-    from .._structure3d import frame3d_affine_model
-    from .._updated3d import updated_spec3d
-    from ._nastran import read_deck
-
-    updated = frame3d_affine_model(updated_spec3d(model.spec, names, values), params=[])
-    with tempfile.TemporaryDirectory(prefix="jaxupdate-deck-") as scratch:
-        path = Path(scratch) / "updated.bdf"
-        path.write_text(text, encoding="latin-1")
-        written = frame3d_affine_model(read_deck(path, ignore_cards).spec, params=[])
-    f0 = modal_analysis(updated, count=count).elastic_frequencies_hz
-    f1 = modal_analysis(written, count=count).elastic_frequencies_hz
-    n = min(len(f0), len(f1))
-    return float(np.max(np.abs(f1[:n] / f0[:n] - 1.0))), n

@@ -241,14 +241,4 @@ def write_updated_deck(model_path, names, values, out, inputs=(), ignore_cards=(
     if planar is not None:  # the plane model's parameters, as the deck's space frame names them
         names = names_in_3d(names, *planar[1:])
     text = updated_deck_text(model, names, values)
-    if model.spec.mass == "consistent" and any(str(n).startswith("joint.") for n in names):
-        import warnings
-
-        from ._nastran_joints import coupled_mass_difference
-
-        diff, count = coupled_mass_difference(model, names, values, text, ignore_cards)
-        warnings.warn(f"{out}: COUPMASS: the bars of the written joints carry their coupled mass on the joint grids, "
-                      "as Nastran reads them, where jaxupdate's joint keeps it on the node: the deck's first "
-                      f"{count} frequencies differ from the updated model's by up to {100 * diff:.3g} %", UserWarning,
-                      stacklevel=2)
     atomic_write_bytes(out, text.encode("latin-1"), inputs)
