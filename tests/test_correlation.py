@@ -336,3 +336,18 @@ def test_freq_window_option_on_the_command_line(capsys):
             parser.parse_args(cmd + ["--freq-window", "-5"])
         assert e.value.code == 2
     assert "positive percentage" in capsys.readouterr().err
+
+
+def test_a_pair_beyond_the_window_wins_only_by_a_clear_margin_in_shape():
+    # one test mode at 100 Hz; model modes at 110 Hz (in the window) and 150 Hz (beyond it, MAC >= 0.9)
+    def shapes(mac_in, mac_beyond):
+        t = np.array([[1.0], [0.0], [0.0]])
+        a, b = np.arccos(np.sqrt(mac_in)), np.arccos(np.sqrt(mac_beyond))
+        return t, np.array([[np.cos(a), np.cos(b)], [np.sin(a), 0.0], [0.0, np.sin(b)]])
+
+    t, m = shapes(0.88, 0.94)  # through five sensors: the in-window mode, a little less alike
+    p = pair_modes(t, m, [100.0], [110.0, 150.0])
+    assert list(p.model) == [0] and p.mac[0] == pytest.approx(0.88)
+    t, m = shapes(0.55, 0.97)  # the shape says it clearly: a large local error of the model
+    p = pair_modes(t, m, [100.0], [110.0, 150.0])
+    assert list(p.model) == [1] and p.mac[0] == pytest.approx(0.97)

@@ -120,6 +120,29 @@ def test_nominal_joint_is_rigid_and_a_joint_at_k_is_the_releases_spring(nominal)
                                rtol=1e-9)
 
 
+def test_rigid_candidates_cost_the_eigensolve_no_digits(nominal, monkeypatch):
+    # A rigid candidate is a spring k0 on a DOF with mass (the element end's inertia): its effect on the
+    # frequencies is ~ a / k0, exactly linear in 1 / k0. The inverted pencil (the candidates are the
+    # model's stiff DOFs) resolves it at k0 = 1e6 and 1e7 alike, the dense JAX solve as the host's; the
+    # Cholesky reduction by M does not (eps k0 / m of every eigenvalue: 7e-8 of the fundamental here).
+    import jaxupdate._joints as joints
+    from jaxupdate._host import host_eigh
+
+    rigid = elastic_hz(frame_affine_model(nominal, params=[]))
+    scaled = []
+    for k0 in (1e6, 1e7):
+        monkeypatch.setattr(joints, "RIGID_JOINT", k0)
+        cand = frame_affine_model(nominal, kinds=("joint",))
+        assert len(cand.stiff) == 36
+        K, M = (np.asarray(x) for x in cand.matrices(np.zeros(cand.n_params)))
+        f = np.sqrt(host_eigh(K, M, cand.massless, (0, 7), stiff=cand.stiff)[0]) / (2 * np.pi)
+        np.testing.assert_allclose(elastic_hz(cand), f, rtol=1e-12)
+        scaled.append((f / rigid - 1) * k0)
+    np.testing.assert_allclose(scaled[0], scaled[1], rtol=1e-3)
+    plain = np.sqrt(host_eigh(K, M, cand.massless, (0, 7))[0]) / (2 * np.pi)
+    assert np.max(np.abs((plain / rigid - 1) * 1e7 / scaled[1] - 1)) > 0.05
+
+
 def test_bad_joint_names_are_refused(nominal):
     for name, words in (("joint.5.i.uz", "rotation"), ("joint.99.i.rz", "known element"), ("joint.5.k.rz", "'i' or 'j'")):
         with pytest.raises(InputError, match=words):
