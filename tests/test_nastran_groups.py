@@ -132,8 +132,8 @@ def test_an_element_in_two_deck_sets_is_refused_naming_both(tower):
 
 
 def test_a_set_id_in_two_subcases_reads_and_is_refused_only_as_a_group(tower):
-    # Each subcase may define its own SET 1 (output sets): the deck reads as before; only `--groups deck`,
-    # which would make a subdomain of it, must ask which one is meant
+    # Each subcase may define its own SET 1: the deck reads as before; an output set (DISP = 1) is no group,
+    # and only a set that `--groups deck` would make a subdomain of must say which one is meant
     d, path, *_ = tower
     lines = path.read_text().splitlines()
     bulk = lines.index("BEGIN BULK")
@@ -141,8 +141,34 @@ def test_a_set_id_in_two_subcases_reads_and_is_refused_only_as_a_group(tower):
     deck = d / "subcases.bdf"
     deck.write_text("\n".join(lines[:bulk] + case + lines[bulk:]) + "\n")
     assert read_deck(deck).spec.elements == read_deck(path).spec.elements
+    assert "SET1" not in read_deck(deck, groups="deck").spec.subdomains
+    deck.write_text("\n".join(lines[:bulk] + [c for c in case if "DISP" not in c] + lines[bulk:]) + "\n")
     with pytest.raises(InputError, match=r"SET 1 is defined more than once .*subcases.bdf:\d+ and .*subcases.bdf:\d+"):
         read_deck(deck, groups="deck")
+
+
+def test_output_sets_are_no_groups_even_where_their_ids_are_elements(tower):
+    # Grids 1-4 of the tower are elements 1-4 as well: the DISP set of grids, read by its ids alone, would
+    # be a group of the four storey-1 columns; a STRESS set of elements asks for output, no group either,
+    # and so are the plot sets; a set a comment names is a group, selected by an output request or not
+    d, path, spec, pids, _ = tower
+    lines = path.read_text().splitlines()
+    bulk = lines.index("BEGIN BULK")
+    case = ["SET 5 = 1 THRU 4", "SUBCASE 1", "  DISPLACEMENT(PRINT,SORT1) = 5", "  SET 6 = 5 THRU 8",
+            "  STRESS(PLOT) = 6", "  SET 7 = 13, 14,", "    15, 16", "  SET 8 = 17 THRU 20", "  ese = 8",
+            "OUTPUT(PLOT)", "  SET 1 = 9 THRU 12", "  PLOT MODAL DEFORMATION 0 SET 1"]
+    names = ["$ jaxupdate: set 7 = COLS2", "$ jaxupdate: set 8 = BEAMS2"]
+    deck = d / "output_sets.bdf"
+    deck.write_text("\n".join(lines[:bulk] + case + lines[bulk : bulk + 1] + names + lines[bulk + 1 :]) + "\n")
+    model = read_deck(deck, groups="deck")
+    got = model.spec.subdomains
+    assert sorted(got["COLS2"]) == [13, 14, 15, 16] and sorted(got["BEAMS2"]) == [17, 18, 19, 20]
+    assert not {"SET5", "SET6", "SET1"} & set(got)
+    # the other elements keep their property's subdomain: elements 1-4 are each still their own PID
+    owner = {e: sd for sd, els in got.items() for e in els}
+    assert all(owner[e].startswith("PID") for e in (1, 2, 3, 4, 5, 9)) and len({owner[e] for e in (1, 2, 3, 4)}) == 4
+    notes = " | ".join(model.notes)
+    assert "SET5 at" in notes and "DISPLACEMENT at" in notes and "SET6 at" in notes and "STRESS at" in notes
 
 
 def test_a_set_of_grids_is_not_a_subdomain(tower):

@@ -10,7 +10,9 @@ continuation); continuation markers are not matched, the cards must be in
 order (sorted decks with continuations elsewhere are not read). `$` starts a
 comment, `INCLUDE 'file'` inserts a file (relative to the including deck),
 everything up to `BEGIN BULK` is executive and case control (read only for
-the `SPC = n` selection), `ENDDATA` ends the deck. A comment
+the `SPC = n` selection, the `SET n = ...` sets and the output requests that
+select them, `DISP = n`, up to an `OUTPUT(PLOT)`-like section, whose sets
+are plot sets), `ENDDATA` ends the deck. A comment
 `$ jaxupdate: units = N-mm-t` declares the deck's system of units (the
 contract's `units`; SI otherwise). Reals may use Nastran's
 shorthand, `1.-3` = `1.0e-3`, `7.85-9`, `2.+5`, `1.5D-3`.
@@ -35,6 +37,18 @@ _SPC_SELECT = re.compile(r"^\s*SPC\s*=\s*(\d+)\s*$", re.IGNORECASE)
 #: A deck says its system of units (contract v1.1 `units`) in a comment: `$ jaxupdate: units = N-mm-t`.
 _UNITS = re.compile(r"^\s*\$\s*jaxupdate\s*:?\s*units\s*=\s*[\"']?([A-Za-z-]+)", re.IGNORECASE)
 _SET_CASE = re.compile(r"^\s*SET\s+(\d+)\s*=(.*)$", re.IGNORECASE)
+#: A case-control command that selects a set (`DISPLACEMENT(PRINT) = 5`): its name and the set id.
+_SET_REQUEST = re.compile(r"^\s*([A-Z][A-Z0-9]*)\s*(?:\([^)]*\))?\s*=\s*(\d+)\s*$", re.IGNORECASE)
+#: The case control's output requests that take a set id (QRG, "Case Control Commands"; a command is
+#: known by its first four characters): of grids, elements, frequencies, times or modes alike.
+OUTPUT_REQUESTS = ("DISPLACEMENT", "VECTOR", "VELOCITY", "ACCELERATION", "SPCFORCES", "MPCFORCES", "OLOAD",
+                   "GPFORCE", "GPKE", "GPSTRESS", "GPSDCON", "ESE", "EKE", "EDE", "FORCE", "ELFORCE", "STRESS",
+                   "ELSTRESS", "STRAIN", "ELSDCON", "NLSTRESS", "SDISPLACEMENT", "SVECTOR", "SVELOCITY",
+                   "SACCELERATION", "THERMAL", "FLUX", "ENTHALPY", "HDOT", "MPRES", "BOUTPUT", "NOUTPUT",
+                   "HOUTPUT", "MODALKE", "MODALSE", "OFREQUENCY", "OTIME", "OMODES", "CMSENERGY", "ELSUM")
+_OUTPUT_KEYS = frozenset(n[:4] for n in OUTPUT_REQUESTS)
+#: The structured sections after the case control proper (plot sets there are of another numbering).
+_PLOT_SECTION = re.compile(r"^\s*OUTPUT\s*\(\s*(PLOT|XYPLOT|XYOUT|POST)", re.IGNORECASE)
 #: A deck names a set for `--groups deck`: `$ jaxupdate: set 5 = DECK_BEAMS`.
 _SET_NAME = re.compile(r"^\s*\$\s*jaxupdate\s*:?\s*set\s+(\d+)\s*=\s*[\"']?([A-Za-z_][A-Za-z0-9_-]*)", re.IGNORECASE)
 
@@ -139,6 +153,8 @@ class Deck:
     case_sets: dict = dataclasses.field(default_factory=dict)
     #: `$ jaxupdate: set n = NAME` comments: `n -> (NAME, "file:line")`
     set_names: dict = dataclasses.field(default_factory=dict)
+    #: case-control output requests of a set (`DISP = 5`): `n -> "DISP at file:line"` (the first)
+    output_sets: dict = dataclasses.field(default_factory=dict)
 
 
 def _read_lines(path: Path, out: list[Line], includes: dict, depth: int, chain: tuple) -> None:
@@ -261,8 +277,25 @@ def parse_deck(path) -> Deck:
         m = _SET_NAME.match(ln.text)
         if m:
             names[int(m.group(1))] = (m.group(2), f"{ln.file}:{ln.number}")
-    return Deck(str(path), lines, cards, spc_sets, includes, start, end, units,
-                _case_sets(lines[:bulk] if bulk is not None else []), names)
+    case = _case_control(lines[:bulk] if bulk is not None else [])
+    return Deck(str(path), lines, cards, spc_sets, includes, start, end, units, _case_sets(case), names,
+                _output_sets(case))
+
+
+def _case_control(lines) -> list[Line]:
+    """The case control proper: the lines before `BEGIN BULK` up to the first `OUTPUT(PLOT)`-like section."""
+    stop = next((k for k, ln in enumerate(lines) if _PLOT_SECTION.match(ln.text.split("$", 1)[0])), len(lines))
+    return lines[:stop]
+
+
+def _output_sets(lines) -> dict:
+    """The sets that output requests select (`DISP = 5`, `STRESS(PLOT) = 6`): `{n: "DISP at file:line"}`."""
+    out = {}
+    for ln in lines:
+        m = _SET_REQUEST.match(ln.text.split("$", 1)[0])
+        if m and m.group(1).upper()[:4] in _OUTPUT_KEYS:
+            out.setdefault(int(m.group(2)), f"{m.group(1).upper()} at {ln.file}:{ln.number}")
+    return out
 
 
 def _case_sets(lines) -> dict:

@@ -13,12 +13,22 @@ regroups some or all of the bar, beam and rod elements:
   Every id must be a `CBAR`, `CBEAM`, `CROD` or `CONROD` of the deck
   (otherwise: an error naming the file, its line and the id).
 - `--groups deck`: the deck's own sets, bulk-data `SET1` (`SID`, ids,
-  `THRU`) and case-control `SET n = 1, 2, 10 THRU 20`. A set all of whose
-  ids are bar, beam or rod elements becomes subdomain `SET<n>`, or the name
-  a comment line gives it, `$ jaxupdate: set 5 = DECK`; any other set (of
-  grids, of frequencies, with `EXCEPT` or `ALL`) is not a subdomain, which
-  a note says (Nastran's sets serve output requests as well, and a set of
-  grid ids cannot be told from one of element ids but by what the ids are).
+  `THRU`) and case-control `SET n = 1, 2, 10 THRU 20`. Nastran's case-control
+  sets serve output requests, and a set of grid ids cannot be told from one
+  of element ids but by what the ids are (`SET 5 = 1 THRU 40` for `DISP = 5`
+  lists grids whose numbers may well be elements' too). So a case-control
+  set that an output request selects (`DISPLACEMENT`, `VELOCITY`,
+  `ACCELERATION`, `SPCFORCES`, `MPCFORCES`, `OLOAD`, `GPFORCE`, `ESE`,
+  `FORCE`/`ELFORCE`, `STRESS`, `STRAIN`, `OFREQ`, ...: `_bulk.OUTPUT_REQUESTS`,
+  in any subcase) is an output set and no subdomain, even when its ids are
+  elements (`STRESS = 6` of bars asks for their stresses); so are the sets of
+  an `OUTPUT(PLOT)`-like section. A set that a comment line names,
+  `$ jaxupdate: set 5 = DECK`, is a group all the same: the comment says so.
+  The other sets (bulk `SET1` whatever selects it, case-control sets no
+  output request selects, named sets) are candidates: one all of whose ids
+  are bar, beam or rod elements becomes subdomain `SET<n>` or its name; any
+  other (of grids, of frequencies, with `EXCEPT` or `ALL`) is not a
+  subdomain, which a note says.
 
 Elements that no group names keep their `PID<n>` subdomain; an element in
 two groups is an error naming both.
@@ -101,7 +111,8 @@ def _case_ids(text: str) -> list[int] | None:
 
 
 def deck_sets(r) -> list[tuple[str, list[int] | None, str, object]]:
-    """The deck's sets: `(name, ids or None, "file:line", card or None)`, bulk `SET1` and case control."""
+    """The deck's candidate sets: `(name, ids or None, "file:line", card or None)`, bulk `SET1` and case control
+    (an output set, unless a comment names it, is no candidate: a note says so; see the module)."""
     from ._nastran import _ids
 
     deck = r.deck
@@ -112,6 +123,10 @@ def deck_sets(r) -> list[tuple[str, list[int] | None, str, object]]:
             raise card.error(f"SET1 {sid} is defined twice (first at {found[sid][2]})", sid)
         found[sid] = (sid, _ids(card, 1, sid, "id"), card.where, card)
     for sid, (text, where) in deck.case_sets.items():
+        if sid in deck.output_sets and sid not in deck.set_names:
+            r.notes.append(f"set SET{sid} at {where.split(' and ')[0]} is not a subdomain (an output set: "
+                           f"{deck.output_sets[sid]})")
+            continue
         if text is None:
             raise InputError(f"SET {sid} is defined more than once ({where}): which one is the group?",
                              source=where.split(" and ")[0], field=f"SET {sid}")
