@@ -14,6 +14,12 @@ saying what changed and by how much:
   `I2' = I2 f_y / f_a`, `J`, `NSM' = NSM f_m`; shear factors so that
   `G' K' A` follows the bending change), which is `_updated3d`'s updated
   section in Nastran's fields; a PBARL becomes the PBAR of its constants;
+- a `CONROD` of a changed group (it carries its own `MID`, `A`, `J`,
+  `NSM`: there is no property card to point at new values) is replaced:
+  its lines stay as `$` comments under one that says so, followed by a new
+  `CONROD` with the same grids, `A`, `J`, `C`, `NSM' = NSM f_m` and the
+  `MID` of a new `MAT1` (one per group and material, as above), which is
+  the same axial stiffness `E' A` and mass `RHO' A + NSM'`;
 - `mass.<node>` a `CONM2` (its mass divided by `WTMASS`), on an offset
   CONM2's point through `CID = -1`;
 - `spring.<node>.<dof>` a `CELAS2` to ground;
@@ -113,15 +119,22 @@ def updated_deck_text(model: NastranModel, names, values) -> str:
 
     block = ["$", "$ jaxupdate update: the cards below carry the identified changes", "$"]
     edits: dict[int, dict[int, int]] = {}  # element id -> {data field: new integer} on its first line
+    replaced: dict[int, list[str]] = {}  # element id -> the lines in place of its card (a CONROD's)
     old_elements = {e[0]: e for e in spec.elements}
     done: set[str] = set()
+    conrods: dict[tuple[str, int], list[tuple[int, str, str]]] = {}
     for eid, _, _, mat, sec, _ in new.elements:
         if "@" not in sec or sec in done:
             continue
         done.add(sec)
         sd = sec.split("@", 1)[1]
         old = old_elements[eid]
+        if eid not in model.element_pid:  # a CONROD: no property card, its own card is replaced
+            conrods.setdefault((sd, model.element_cards[eid].integer(3, "MID")), []).append((eid, old[3], mat))
+            continue
         block += _property_cards(model, spec, new, sd, old[3], old[4], mat, sec, eid, next_id, edits, old_elements)
+    for (sd, mid), rods in conrods.items():
+        block += _conrod_cards(model, spec, new, sd, mid, rods, next_id, replaced)
     for name, value in zip(names, values, strict=True):
         parts = name.split(".")
         if parts[0] == "mass":
@@ -137,31 +150,59 @@ def updated_deck_text(model: NastranModel, names, values) -> str:
 
     for (eid, end), springs in joints.items():
         block += joint_cards(model, eid, end, springs, next_id, edits)
-    return _assemble(deck, model, edits, block)
+    return _assemble(deck, model, edits, replaced, block)
+
+
+def _material_factors(spec, new, old_mat, mat, deck_mat) -> tuple[float, float, float]:
+    """`f_a`, `f_t`, `f_m` of a changed element: its material's `E`, `G` and `rho` ratios (`_updated3d`)."""
+    m0, m1 = spec.materials[old_mat], new.materials[mat]
+    f_t = new.shear_modulus(mat) / spec.shear_modulus(old_mat) if deck_mat["G"] > 0 else 1.0
+    return m1["E"] / m0["E"], f_t, m1["rho"] / m0["rho"]
+
+
+def _mat1(new_mid, deck_mat, f_a, f_t, f_m) -> list[str]:
+    """The new MAT1 (`NU` blank so that Nastran completes it from `E` and `G`)."""
+    G = deck_mat["G"] * f_t if deck_mat["G"] > 0 else None
+    return large_card("MAT1", [new_mid, deck_mat["E"] * f_a, G, None, deck_mat["RHO"] * f_m])
+
+
+def _conrod_cards(model, spec, new, sd, mid, rods, next_id, replaced) -> list[str]:
+    """One new MAT1 for the CONRODs `rods` (`(eid, old material, new material)`) of group `sd` on deck material
+    `mid`; each rod's card is replaced (into `replaced`) by one pointing at it, its old lines kept as comments."""
+    deck_mat = model.materials[mid]
+    eid0, old_mat, mat = rods[0]
+    f_a, f_t, f_m = _material_factors(spec, new, old_mat, mat, deck_mat)
+    new_mid = next_id("material")
+    lines = [f"$ subdomain {sd}: its CONRODs of MID {mid} ({len(rods)} of them) now MID {new_mid} (cards replaced "
+             "in place):", f"$   E {_pct(f_a)}, G {_pct(f_t)}, RHO and NSM {_pct(f_m)}"]
+    lines += _mat1(new_mid, deck_mat, f_a, f_t, f_m)
+    for eid, _, _ in rods:
+        card = model.element_cards[eid]
+        kept = [t if len(t) <= 15 else real16(card.real(k, "field", ident=eid))
+                for k, t in ((k, card.field(k).strip()) for k in (1, 2, 4, 5, 6))]
+        nsm = card.real(7, "NSM", 0.0, eid)
+        fields = [eid, *kept[:2], new_mid, *kept[2:], nsm * f_m if nsm else None]
+        replaced[eid] = ([f"$ jaxupdate update: CONROD {eid} (subdomain {sd}) replaced by the one below, MID {mid} -> "
+                          f"{new_mid}" + (f", NSM {_pct(f_m)}" if nsm else "") + "; it was:"]
+                         + ["$ " + model.deck.lines[k].text for k in card.lines] + large_card("CONROD", fields))
+    return lines
 
 
 def _property_cards(model, spec, new, sd, old_mat, old_sec, mat, sec, eid, next_id, edits, old_elements):
-    if eid not in model.element_pid:
-        raise InputError(f"subdomain {sd}: CONROD {eid} has no property card to point at new values (write the "
-                         "updated model as .toml, or give the rod a CROD and PROD)", source="argument", field="--out")
     pid = model.element_pid[eid]
     members = [e for e in spec.subdomains[sd] if old_elements[e][3:5] == (old_mat, old_sec)]
     card_name = model.element_cards[eid].name
     ref = model.sections[pid]
     deck_mat = model.materials[ref.mid]
-    m0, m1 = spec.materials[old_mat], new.materials[mat]
     s0, s1 = spec.sections[old_sec], new.sections[sec]
-    f_a = m1["E"] / m0["E"]
-    f_t = new.shear_modulus(mat) / spec.shear_modulus(old_mat) if deck_mat["G"] > 0 else 1.0
-    f_m = m1["rho"] / m0["rho"]
+    f_a, f_t, f_m = _material_factors(spec, new, old_mat, mat, deck_mat)
     f_z = s1["Iz"] * f_a / s0["Iz"] if s0["Iz"] > 0 else 1.0
     f_y = s1["Iy"] * f_a / s0["Iy"] if s0["Iy"] > 0 else 1.0
     new_mid, new_pid = next_id("material"), next_id("property")
     lines = [(f"$ subdomain {sd} (its elements of PID {pid}, {len(members)} of them) now PID {new_pid}, "
               f"MID {new_mid}:"),
              f"$   E {_pct(f_a)}, G {_pct(f_t)}, RHO and NSM {_pct(f_m)}, E*I1 {_pct(f_z)}, E*I2 {_pct(f_y)}"]
-    G = deck_mat["G"] * f_t if deck_mat["G"] > 0 else None
-    lines += large_card("MAT1", [new_mid, deck_mat["E"] * f_a, G, None, deck_mat["RHO"] * f_m])
+    lines += _mat1(new_mid, deck_mat, f_a, f_t, f_m)
     kind = _PROPERTY_OF[card_name]
     nsm = ref.NSM * f_m
     if kind == "PROD":
@@ -201,9 +242,12 @@ def _celas2(model, node, dof, k, eid):
         "CELAS2", [eid, float(k), node, _COMPONENT[dof]])
 
 
-def _assemble(deck, model, edits, block) -> str:
+def _assemble(deck, model, edits, replaced, block) -> str:
     first_line = {card.lines[0]: card for card in model.element_cards.values() if card.field(0).strip()
                   and int(card.field(0)) in edits}
+    # a replaced card: its first line gives way to the new lines, the others to nothing
+    instead = {card.lines[0]: replaced[eid] for eid, card in model.element_cards.items() if eid in replaced}
+    skipped = {k for eid in replaced for k in model.element_cards[eid].lines[1:]}
     out = []
     inline_end: dict[int, list[str]] = {}
     end = deck.end if deck.end < len(deck.lines) else None
@@ -218,7 +262,11 @@ def _assemble(deck, model, edits, block) -> str:
                        f"inline (was: {ln.text.strip()})\n")
             inline_end.setdefault(stop, []).append(Path(deck.lines[start].file).name if stop > start else "")
             continue
-        if k in first_line:
+        if k in instead:
+            out += [t + "\n" for t in instead[k]]
+        elif k in skipped:
+            continue
+        elif k in first_line:
             card = first_line[k]
             out.append(_with_fields(ln.text, card.style, edits[int(card.field(0))]) + ln.eol)
         else:
