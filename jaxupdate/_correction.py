@@ -21,7 +21,9 @@ by `optimistix.least_squares` with Levenberg-Marquardt; the Jacobian is exact:
 - `p = exp(theta) - 1` for `joint.<element>.<end>.<dof>`, whose stiffness is
   `k = ref (1 + p) = ref exp(theta)`: the same log scale on the stiffness,
   from the nominal rigid `ref` down to a pinned joint (`_joints`); its value
-  is reported as `k` (N m/rad);
+  is reported as `k` (N m/rad), with or without bounds (`bounds=False`
+  fits `p = theta` and reports the same `k = ref (1 + p)` and its standard
+  deviation);
 - `p = theta` for matrix-model parameters.
 
 **Re-pairing:** the test modes are paired with the model's at the start; after
@@ -438,9 +440,10 @@ def fit_parameters(
     r, S = problem.distance_and_sensitivity(p_now, pairs)
     th = np.asarray(theta)[:k]
     # dp/dtheta of the model's p (S is d r / dp), and D of the contract's values: they differ for a
-    # joint, whose p = k / k_0 - 1 = exp(theta) - 1 and value k = k_0 exp(theta)
+    # joint, whose value is k = k_0 (1 + p) whether p = exp(theta) - 1 (bounds) or p = theta (none)
     dp = np.where(codes == PLAIN, 1.0, np.where((codes == RELATIVE) | (codes == JOINT), np.exp(th), refs * np.exp(th)))
-    D = np.where(codes == JOINT, refs * np.exp(th), dp)
+    joint = problem.transform_codes(True)[idx] == JOINT
+    D = np.where(joint, refs * dp, dp)
     J = -S[:, idx] * dp[None, :]
     unc = parameter_uncertainty(J, D, names)
     if unc.rank is None:
@@ -448,7 +451,7 @@ def fit_parameters(
         message += " (Jacobian not finite at the solution: a paired mode is in a cluster)"
     return CorrectionResult(
         names=names,
-        values=np.where(codes == JOINT, refs * (1.0 + p_now[idx]), p_now[idx]),
+        values=np.where(joint, refs * (1.0 + p_now[idx]), p_now[idx]),
         std=unc.std,
         covariance=unc.covariance,
         p=p_now,

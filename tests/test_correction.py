@@ -170,3 +170,40 @@ def test_all_parameters_and_unknown_names(spec, model):
     measured = simulate(spec, {"C10.EI": -0.2}, 3)
     with pytest.raises(KeyError, match="no parameter"):
         correct(model, measured, ["C99.EI"])
+
+
+def test_a_joint_is_reported_as_its_stiffness_with_or_without_bounds():
+    # The L frame of tests/test_joint.py with a flexible joint (k = 4 EI / L / 2) and a beam EI change,
+    # noisy data: the bounded fit (theta on log k) and the unbounded one (p = theta, k = k_0 (1 + p)) reach
+    # the same minimum, and both report the joint as k in N m/rad with the same standard deviation (the
+    # Gauss-Newton covariance is invariant under the reparameterization). The tolerances are tight because
+    # unbounded p sits at 1 - 1e-7 where a step of 1e-7 in p is a step of k_0 1e-7 = a whole k.
+    from test_joint import BEAM, E, L_SENSORS, make_l_frame, p_of
+
+    from jaxupdate._measured import MeasuredModes
+    from jaxupdate._modal import modal_analysis
+    from jaxupdate.examples.garteur import add_noise
+
+    affine, _ = make_l_frame()
+    a = 4 * E * BEAM["Iz"] / np.hypot(0.8, 0.3)
+    p_true = p_of(affine, "joint.5.i.rz", 0.5 * a)
+    p_true[affine.param_names.index("beam.EI")] = -0.15
+    modes = modal_analysis(affine, p_true, count=6)
+    sensors = [(int(n), d) for n, d in (s.split(":") for s in L_SENSORS)]
+    f, z = add_noise(modes.elastic_frequencies_hz, modes.elastic_shapes[[affine.dof_index(s) for s in L_SENSORS]],
+                     0.3, 2.0, np.random.default_rng(4))
+    measured = MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=0.2, shape_pct=3.0,
+                             source="L frame (simulated)")
+    prob = ModalProblem(affine, measured)
+    names = ["joint.5.i.rz", "beam.EI"]
+    start = p_of(affine, "joint.5.i.rz", 0.8 * a)[[affine.param_names.index(n) for n in names]]
+    start[1] = 0.0
+    bounded, plain = (fit_parameters(prob, names, start=start, bounds=b, rtol=1e-12, atol=1e-12) for b in (True, False))
+    assert bounded.converged and plain.converged
+    k0 = float(np.max(np.abs(np.asarray(affine.k_vals[affine.param_names.index("joint.5.i.rz")]))))
+    np.testing.assert_allclose(plain.values, bounded.values, rtol=1e-7)
+    np.testing.assert_allclose(plain.std, bounded.std, rtol=1e-5)
+    np.testing.assert_allclose(plain.values[0], k0 * (1.0 + plain.p[affine.param_names.index("joint.5.i.rz")]),
+                               rtol=1e-12)
+    # N m/rad near the true 0.5 a (within 4 standard deviations of the noisy data), not p ~ -1
+    assert abs(plain.values[0] - 0.5 * a) < 4.0 * plain.std[0] and plain.std[0] < 0.1 * a
