@@ -307,7 +307,12 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
     """The `SparseAffineModel` of a frame: as `frame_affine_model`, never forming a dense `n x n`.
 
     Element matrices come from the same element routine; `K0`, `M0` are
-    coordinate lists of the element blocks, springs and point masses.
+    coordinate lists of the element blocks, springs and point masses. A
+    space frame is `frame3d_affine_model(sparse=True)`; a plane frame with
+    `releases` or joint parameters takes the dense path's element blocks
+    (`_structure.released_blocks`: pinned ends condensed, joint DOFs
+    appended, on the host) and its joint springs, as coordinate lists
+    (`_sparse_jointed_plane`); any other plane frame the JAX `Frame2D`'s.
     """
     from ._errors import InputError
     from ._structure import _entries_for, candidate_names, frame_from_spec, idx_dofs
@@ -316,11 +321,11 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
         from ._structure3d import frame3d_affine_model
 
         return frame3d_affine_model(spec, params, kinds=kinds, source=source, sparse=True)
-    if spec.releases or any(str(p).startswith("joint.") for p in (params or ())) or (params is None and "joint" in kinds):
-        # releases and joints are assembled on the host, densely (`_structure`): plane frames are small
-        from ._structure import frame_affine_model
-
-        return sparse_from_dense(frame_affine_model(spec, params, kinds=kinds, source=source))
+    names = candidate_names(spec, kinds, source) if params is None else list(params)
+    if len(set(names)) != len(names):
+        raise InputError("duplicate parameter names", source=source or "argument", field="params")
+    if spec.releases or any(str(p).startswith("joint.") for p in names):
+        return _sparse_jointed_plane(spec, names, source)
 
     frame, idx = frame_from_spec(spec)
     n = frame.n_dof
@@ -344,9 +349,6 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
     m_keep = mr < n
     M0 = (np.concatenate([r[keep], mr[m_keep]]), np.concatenate([c[keep], mr[m_keep]]),
           np.concatenate([m.ravel()[keep], mvals[m_keep]]))
-    names = candidate_names(spec, kinds, source) if params is None else list(params)
-    if len(set(names)) != len(names):
-        raise InputError("duplicate parameter names", source=source or "argument", field="params")
     entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source) for nm in names]
     free_free = not spec.supports and not spec.springs
     shape = (n, n)
@@ -358,6 +360,37 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
         idx.labels,
         expected_rigid=3 if free_free else 0,
     )
+
+
+def _sparse_jointed_plane(spec, names, source) -> SparseAffineModel:
+    """`sparse_frame_affine_model` of a plane frame with releases or joint parameters: the entries of
+    `_structure._jointed_affine_model` (the same element blocks, springs, masses and joint springs) kept as
+    coordinate lists."""
+    from ._joints import joint_of, joint_springs
+    from ._structure import FrameIndex, _entries_for, released_blocks
+    from ._structure3d import _block_coo, _check_stiffness
+
+    check_x64("sparse_frame_affine_model")
+    joints = [j for j in (joint_of(spec, nm, source) for nm in names) if j is not None]
+    idx = FrameIndex(spec, joints)
+    n = len(idx.free)
+    ka, kb, m, dofs = released_blocks(spec, idx)
+    kr, kc, kv = _block_coo(ka + kb, dofs, n)
+    mr, mc, mv = _block_coo(m, dofs, n)
+    js, k0 = joint_springs(kr, kc, kv, n, idx.joints, idx.dof)
+    sk = np.array([(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs] + js, dtype=np.float64).reshape(-1, 2)
+    pm = np.array([(idx.dof_of(nd, d), float(mass)) for nd, mass in spec.point_masses for d in ("ux", "uy")],
+                  dtype=np.float64).reshape(-1, 2)
+    sk, pm = sk[sk[:, 0] < n], pm[pm[:, 0] < n]  # index n: a fixed DOF
+    sd, pd = sk[:, 0].astype(np.int64), pm[:, 0].astype(np.int64)
+    kr, kc, kv = np.concatenate([kr, sd]), np.concatenate([kc, sd]), np.concatenate([kv, sk[:, 1]])
+    mr, mc, mv = np.concatenate([mr, pd]), np.concatenate([mc, pd]), np.concatenate([mv, pm[:, 1]])
+    _check_stiffness(kr, kc, kv, n, idx.labels, source)
+    entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source, k0) for nm in names]
+    free_free = not spec.supports and not spec.springs
+    return make_sparse_affine(scipy.sparse.coo_matrix((kv, (kr, kc)), shape=(n, n)),
+                              scipy.sparse.coo_matrix((mv, (mr, mc)), shape=(n, n)), entries, names, idx.labels,
+                              expected_rigid=3 if free_free else 0)
 
 
 def select_model(spec, params=None, *, kinds=DEFAULT_KINDS, threshold=SPARSE_THRESHOLD,

@@ -205,3 +205,37 @@ def test_sparse_and_dense_modal_analysis_count_rigid_modes_by_one_rule(garteur):
         s, d = modal_analysis(sm, count=count), modal_analysis(garteur, count=count)
         assert s.n_rigid == d.n_rigid == 3
         np.testing.assert_allclose(s.elastic_eigenvalues, d.elastic_eigenvalues, rtol=1e-8)
+
+
+def test_plane_frame_with_releases_and_joints_is_assembled_sparse(monkeypatch):
+    # A pinned beam end, a releases spring and joint candidates: the sparse path builds the same K(p), M(p)
+    # as the dense `frame_affine_model` from coordinate lists (no dense n x n on the way: the old route
+    # through `sparse_from_dense` is shut), and the same frequencies
+    import dataclasses
+
+    import jaxupdate._sparse as sparse_module
+    from jaxupdate._frame import validate
+    from jaxupdate._modal import modal_analysis
+
+    base = portal(4, pinned=True)
+    spec = validate(dataclasses.replace(base, releases=((5, "i", ("rz",), None), (8, "j", ("rz",), 3.0e6))))
+    kinds = ("EA", "EI", "rhoA", "mass", "spring", "joint")
+    dense = frame_affine_model(spec, kinds=kinds)
+    monkeypatch.setattr(sparse_module, "sparse_from_dense", lambda *a: pytest.fail("densified"))
+    sparse = sparse_frame_affine_model(spec, kinds=kinds)
+    assert isinstance(sparse, SparseAffineModel) and sparse.param_names == dense.param_names
+    assert any(n.startswith("joint.") for n in dense.param_names) and sparse.dof_labels == dense.dof_labels
+    p = np.random.default_rng(5).uniform(-0.3, 0.3, dense.n_params)
+    Kp, Mp = sparse.matrices_sparse(p)
+    Kd, Md = (np.asarray(a) for a in dense.matrices(jnp.asarray(p)))
+    np.testing.assert_allclose(Kp.toarray(), Kd, rtol=0, atol=1e-13 * np.abs(Kd).max())
+    np.testing.assert_allclose(Mp.toarray(), Md, rtol=0, atol=1e-13 * np.abs(Md).max())
+    assert sparse.massless == tuple(int(i) for i in np.nonzero(np.diag(Md) == 0.0)[0]) and sparse.massless
+    for q in (None, p):
+        s, d = modal_analysis(sparse, q, count=8), modal_analysis(dense, q, count=8)
+        np.testing.assert_allclose(s.elastic_frequencies_hz, d.elastic_frequencies_hz, rtol=1e-10)
+    # parameters without a joint, releases only: the same route
+    plain = sparse_frame_affine_model(spec, params=["C1.EI", "mass.2"])
+    np.testing.assert_allclose(modal_analysis(plain, count=6).elastic_frequencies_hz,
+                               modal_analysis(frame_affine_model(spec, params=["C1.EI", "mass.2"]),
+                                              count=6).elastic_frequencies_hz, rtol=1e-10)
