@@ -18,8 +18,9 @@ import numpy as np
 
 from ._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._arguments import count, fraction, open_fraction
+from ._cli_output import print_correlation, print_update
 from ._errors import InputError, NumericalError, excerpt
-from ._output import fmt, json_safe
+from ._output import json_safe
 from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
 from ._tables import table
 
@@ -93,38 +94,6 @@ def cmd_modes(args) -> int:
     return 0
 
 
-def _print_correlation(corr, measured) -> None:
-    rows = [
-        [
-            f"{r['test']}-{r['model']}",
-            fmt(r["f_test_hz"], ".2f"),
-            fmt(r["f_model_hz"], ".2f"),
-            fmt(r["frequency_error_pct"], "+.2f"),
-            fmt(r["mac"], ".4f"),
-            fmt(r["shape_error_pct"], ".2f"),
-            fmt(r["shape_norm_error_pct"], ".2f"),
-        ]
-        for r in corr.pairs
-    ]
-    print(
-        table(
-            ["test-model", "f test Hz", "f model Hz", "freq err %", "MAC", "Err_ev %", "Errn_ev %"],
-            rows,
-            title=f"{len(corr.pairs)} of {measured.n_modes} test modes paired",
-        )
-    )
-    for t in corr.unpaired_test:
-        why = ("its MAC partner lies outside the frequency window (spatial aliasing?)" if t in corr.out_of_window
-               else "no model partner with MAC >= threshold")
-        print(f"test mode {t} ({measured.frequencies_hz[t - 1]:.2f} Hz): {why}")
-    if corr.pairs:
-        worst = max(corr.pairs, key=lambda r: abs(r["frequency_error_pct"]))
-        print(
-            f"largest frequency error {fmt(abs(worst['frequency_error_pct']), '.2f')} % (pair {worst['test']}-{worst['model']}), "
-            f"smallest MAC {fmt(min(r['mac'] for r in corr.pairs), '.4f')}"
-        )
-
-
 def _frequencies(text: str) -> list[float]:
     try:
         values = [float(x) for x in text.split(",") if x.strip()]
@@ -187,7 +156,7 @@ def cmd_correlate(args) -> int:
     measured = _read_measured(args).modes
     corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes,
                      freq_window=args.freq_window)
-    _print_correlation(corr, measured)
+    print_correlation(corr, measured)
     if args.json:
         _write_json(args.json, corr.to_json(measured.sensors), inputs)
     return 0
@@ -319,7 +288,7 @@ def cmd_update(args) -> int:
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
         max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress, freq_window=args.freq_window,
     )
-    _print_update(result, measured)
+    print_update(result, measured)
     written = []
     try:
         if args.report:
@@ -347,46 +316,6 @@ def cmd_update(args) -> int:
     if args.report:
         print(f"report: {index}")
     return 0
-
-
-def _print_update(result, measured) -> None:
-    loc = result.localization
-    if loc is not None:
-        print(loc.format_table())
-        print()
-    rows = [[r["name"], fmt(r["value"], ".6g"), fmt(r["std"], ".3g"), r["unit"]] for r in result.selected()]
-    c = result.correction
-    print(table(["parameter", "value", "std", "unit"], rows,
-                title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))
-    if c.rank is not None:
-        print(f"whitened Jacobian: rank {c.rank} of {len(c.names)}, condition number {fmt(c.condition, '.3g')}")
-    for w in c.warnings:
-        if loc is None or w not in loc.warnings:  # the localization's table already said it
-            print(f"warning: {w}")
-    print()
-    before = {r["test"]: r for r in result.before.pairs}
-    trows = []
-    for r in result.after.pairs:
-        b = before.get(r["test"])
-        trows.append([
-            f"{r['test']}-{r['model']}",
-            "held out" if r["test"] in result.held_out else ("used" if r["test"] in result.used else "not in fit"),
-            fmt(r["f_test_hz"], ".2f"),
-            fmt(b["frequency_error_pct"], "+.2f") if b else "-", fmt(r["frequency_error_pct"], "+.3f"),
-            fmt(b["mac"], ".4f") if b else "-", fmt(r["mac"], ".4f"),
-        ])
-    print(table(["test-model", "use", "f test Hz", "err before %", "err after %", "MAC before", "MAC after"], trows,
-                title="correlation before and after updating"))
-    for t in result.after.unpaired_test:
-        print(f"test mode {t}: no model partner with MAC >= threshold after updating")
-    g = result.gain()
-    for group in ("used", "held_out"):
-        a = g[f"after_{group}"]
-        if a["n_pairs"]:
-            b = g["before_" + group]
-            print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
-                  f"{fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> {fmt(a['max_abs_frequency_error_pct'], '.3f')} %, "
-                  f"smallest MAC {fmt(b['min_mac'], '.4f')} -> {fmt(a['min_mac'], '.4f')}")
 
 
 def cmd_convert(args) -> int:
@@ -427,126 +356,123 @@ def _ignore_cards(text: str) -> tuple[str, ...]:
 
 
 def cmd_example(args) -> int:
+    from .io import write_modes_json, write_modes_uff
+    from .io._model_file import write_model_file
+
+    out = Path(args.dir)
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a folder", source=str(out), field="DIR")
     if args.name == "tower":
-        return _example_tower(args)
-    from .examples.garteur import garteur_measured, garteur_nominal
-    from .io import write_modes_json, write_modes_uff
-    from .io._model_file import write_model_file
+        from .examples.tower import tower_measured, tower_nominal, tower_note
 
-    out = Path(args.dir)
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a folder", source=str(out), field="DIR")
-    measured = garteur_measured(seed=args.seed)
-    spec = garteur_nominal()
+        measured, spec = tower_measured(seed=args.seed), tower_nominal()
+        note = tower_note(measured)
+    else:
+        from .examples.garteur import garteur_measured, garteur_nominal
+
+        measured, spec = garteur_measured(seed=args.seed), garteur_nominal()
+        note = "reconstruction of the reference paper's test frame (see shared/reference/garteur-frame.md)"
     out.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "model": out / "garteur_model.toml",
-        "measured": out / "garteur_measured.json",
-        "uff": out / "garteur_measured.uff",
-    }
-    write_model_file(spec, paths["model"])
-    write_modes_json(measured, paths["measured"])
-    write_modes_uff(measured, paths["uff"])
-    print("reconstruction of the reference paper's test frame (see shared/reference/garteur-frame.md)")
-    for key, p in paths.items():
-        print(f"wrote {p}")
-    return 0
-
-
-def _example_tower(args) -> int:
-    from .examples.tower import tower_measured, tower_nominal, tower_note
-    from .io import write_modes_json, write_modes_uff
-    from .io._model_file import write_model_file
-
-    out = Path(args.dir)
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a folder", source=str(out), field="DIR")
-    measured, spec = tower_measured(seed=args.seed), tower_nominal()
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "tower_model.toml", out / "tower_measured.json", out / "tower_measured.uff"]
+    paths = [out / f"{args.name}_model.toml", out / f"{args.name}_measured.json", out / f"{args.name}_measured.uff"]
     write_model_file(spec, paths[0])
     write_modes_json(measured, paths[1])
     write_modes_uff(measured, paths[2])
-    print(tower_note(measured))
+    print(note)
     for p in paths:
         print(f"wrote {p}")
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="jaxupdate", description="Finite-element model updating in JAX.")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
-    parser.add_argument("--quiet", action="store_true", help="no stage lines and no progress bar on stderr")
-    sub = parser.add_subparsers(dest="command", required=True)
+_FREQ_WINDOW_HELP = ("a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 within a factor 2 "
+                     "(default 30; 'off': MAC alone)")
 
-    def deck_options(p):
-        p.add_argument("--ignore-cards", type=_ignore_cards, default=(), metavar="CARDS",
-                       help="Nastran deck: drop these card types knowingly (comma list, e.g. CQUAD4,RBE3)")
-        p.add_argument("--groups", default=None, metavar="FILE|deck",
-                       help="Nastran deck: subdomains from a groups file (TOML [subdomains] name = [element ids]) "
-                            "or, with 'deck', from the deck's SET1 / case-control SET element sets (default PID<n>)")
 
+def _deck_options(p) -> None:
+    p.add_argument("--ignore-cards", type=_ignore_cards, default=(), metavar="CARDS",
+                   help="Nastran deck: drop these card types knowingly (comma list, e.g. CQUAD4,RBE3)")
+    p.add_argument("--groups", default=None, metavar="FILE|deck",
+                   help="Nastran deck: subdomains from a groups file (TOML [subdomains] name = [element ids]) "
+                        "or, with 'deck', from the deck's SET1 / case-control SET element sets (default PID<n>)")
+
+
+def _frf_options(p) -> None:
+    p.add_argument("--band", nargs=2, type=float, metavar=("FMIN", "FMAX"),
+                   help="FRF input: identify in this band, Hz (default: all lines)")
+    p.add_argument("--pick", type=_frequencies, metavar="F1,F2,..",
+                   help="FRF input: take the poles nearest these frequencies (default: the automatic rule)")
+
+
+def _fit_options(p) -> None:
+    """The arguments `localize` and `update` share."""
+    p.add_argument("model")
+    p.add_argument("measured")
+    p.add_argument("--method", choices=["stepwise", "subspace", "fuzzy"], default="stepwise",
+                   help="stepwise (default: nonlinear refits, chi-square stop), subspace (the paper's traditional), "
+                        "fuzzy (the paper's)")
+    p.add_argument("--params", metavar="KINDS",
+                   help="candidate kinds: comma list of EA, EI, rhoA, A, mass, spring (default EA,EI,rhoA,mass,spring)")
+    p.add_argument("--tol", type=_open_fraction, default=None,
+                   help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
+    p.add_argument("--max-params", type=_positive_int, default=None)
+    p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD)
+    p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT", help=_FREQ_WINDOW_HELP)
+    p.add_argument("--json", metavar="FILE")
+    _frf_options(p)
+    _deck_options(p)
+
+
+def _add_modes_identify_correlate(sub) -> None:
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of a model")
     p.add_argument("model", help="model file (.toml/.json), matrix model (.npz/.mat) or Nastran deck (.bdf/.dat/.nas)")
-    deck_options(p)
+    _deck_options(p)
     p.add_argument("--count", type=_positive_int, default=10, help="number of elastic modes (default 10)")
     p.add_argument("--json", metavar="FILE", help="write machine output here")
     p.set_defaults(func=cmd_modes)
 
-    def frf_options(p):
-        p.add_argument("--band", nargs=2, type=float, metavar=("FMIN", "FMAX"), help="FRF input: identify in this band, Hz (default: all lines)")
-        p.add_argument("--pick", type=_frequencies, metavar="F1,F2,..", help="FRF input: take the poles nearest these frequencies (default: the automatic rule)")
-
     p = sub.add_parser("identify", help="identify modes from FRFs (LSCF/LSFD) with their uncertainty")
     p.add_argument("frf", help="FRFs: Universal File dataset 58 (.uff/.unv) or jaxupdate.frf/1 (.npz)")
-    frf_options(p)
-    p.add_argument("--out", required=True, metavar="MODES", help="the modes file (.json); the stabilization diagram goes beside it")
+    _frf_options(p)
+    p.add_argument("--out", required=True, metavar="MODES",
+                   help="the modes file (.json); the stabilization diagram goes beside it")
     p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("correlate", help="pair model and measured modes: frequency error and MAC per pair")
     p.add_argument("model")
-    p.add_argument("measured", help="modes file (.json), Universal File (.uff/.unv, dataset 55 modes or 58 FRFs) or FRFs (.npz)")
-    frf_options(p)
-    p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD, help=f"smallest MAC of a pair (default {MAC_THRESHOLD:g})")
-    p.add_argument("--model-modes", type=_positive_int, default=None, help=f"model modes to pair from (default: test modes + {EXTRA_MODES})")
-    p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT",
-                   help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 within a factor 2 (default 30; 'off': MAC alone)")
+    p.add_argument("measured",
+                   help="modes file (.json), Universal File (.uff/.unv, dataset 55 modes or 58 FRFs) or FRFs (.npz)")
+    _frf_options(p)
+    p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD,
+                   help=f"smallest MAC of a pair (default {MAC_THRESHOLD:g})")
+    p.add_argument("--model-modes", type=_positive_int, default=None,
+                   help=f"model modes to pair from (default: test modes + {EXTRA_MODES})")
+    p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT", help=_FREQ_WINDOW_HELP)
     p.add_argument("--json", metavar="FILE")
-    deck_options(p)
+    _deck_options(p)
     p.set_defaults(func=cmd_correlate)
 
-    def common(p):
-        p.add_argument("model")
-        p.add_argument("measured")
-        p.add_argument("--method", choices=["stepwise", "subspace", "fuzzy"], default="stepwise",
-                       help="stepwise (default: nonlinear refits, chi-square stop), subspace (the paper's traditional), fuzzy (the paper's)")
-        p.add_argument("--params", metavar="KINDS", help="candidate kinds: comma list of EA, EI, rhoA, A, mass, spring (default EA,EI,rhoA,mass,spring)")
-        p.add_argument("--tol", type=_open_fraction, default=None, help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
-        p.add_argument("--max-params", type=_positive_int, default=None)
-        p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD)
-        p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT",
-                       help="a pair's model frequency within PCT %% of the test's unless MAC >= 0.9 within a factor 2 (default 30; 'off': MAC alone)")
-        p.add_argument("--json", metavar="FILE")
-        frf_options(p)
-        deck_options(p)
 
+def _add_localize_update(sub) -> None:
     p = sub.add_parser("localize", help="rank correction parameters")
-    common(p)
+    _fit_options(p)
     p.set_defaults(func=cmd_localize)
 
     p = sub.add_parser("update", help="localize, correct, write the updated model and report the gain")
-    common(p)
+    _fit_options(p)
     p.add_argument("--out", required=True, metavar="UPDATED", help="the updated model file (never an input)")
-    p.add_argument("--select", choices=["auto", "all"], default="auto", help="all: correct every candidate without localizing")
+    p.add_argument("--select", choices=["auto", "all"], default="auto",
+                   help="all: correct every candidate without localizing")
     p.add_argument("--hold-out", type=_hold_out, default=None, metavar="MODES",
-                   help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the paired modes)")
+                   help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the "
+                        "paired modes)")
     p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
     p.set_defaults(func=cmd_update)
 
+
+def _add_convert_example(sub) -> None:
     p = sub.add_parser("convert", help="convert a model between a Nastran deck and jaxupdate.model/1")
     p.add_argument("model", metavar="MODEL", help="Nastran deck (.bdf/.dat/.nas) or model file (.toml/.json)")
     p.add_argument("out", metavar="OUT", help="model file (.toml/.json) or deck (.bdf/.dat/.nas); never an input")
-    deck_options(p)
+    _deck_options(p)
     p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser("example", help="write a bundled example's model and measured files")
@@ -555,6 +481,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_example)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line: the global flags, then each command's parser (in the order `--help` lists them)."""
+    parser = argparse.ArgumentParser(prog="jaxupdate", description="Finite-element model updating in JAX.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    parser.add_argument("--quiet", action="store_true", help="no stage lines and no progress bar on stderr")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_modes_identify_correlate(sub)
+    _add_localize_update(sub)
+    _add_convert_example(sub)
     from ._study_run import add_parser as add_study_parser
 
     add_study_parser(sub)

@@ -88,13 +88,16 @@ def _str(value, src, field) -> str:
     return value
 
 
-def _rows(data, key, width, src) -> list:
+def _rows(data, key, widths, src) -> list:
+    """The list `data[key]` of rows of `widths` entries (an int, or a tuple of the allowed ones)."""
+    widths = (widths,) if isinstance(widths, int) else tuple(widths)
     rows = data.get(key, [])
     if not isinstance(rows, list):
         raise InputError("expected a list", source=src, field=key)
     for k, row in enumerate(rows):
-        if not isinstance(row, list) or len(row) != width:
-            raise InputError(f"expected a list of {width} entries, got {excerpt(row)}", source=src, field=f"{key}[{k}]")
+        if not isinstance(row, list) or len(row) not in widths:
+            want = " or ".join(str(w) for w in widths)
+            raise InputError(f"expected a list of {want} entries, got {excerpt(row)}", source=src, field=f"{key}[{k}]")
     return rows
 
 
@@ -118,6 +121,68 @@ def _property_tables(data, key, fields, src) -> dict:
     return out
 
 
+def supports_of(data, src) -> tuple:
+    """`supports`: `(node, (dof, ...))` rows (both kinds)."""
+    return tuple((_int_id(node, src, f"supports[{k}]"), tuple(_str(dofs, src, f"supports[{k}]").split()))
+                 for k, (node, dofs) in enumerate(_rows(data, "supports", 2, src)))
+
+
+def releases_of(data, src) -> tuple:
+    """`releases`: `(element, end, (dof, ...), stiffness or None)` rows (both kinds)."""
+    out = []
+    for k, row in enumerate(_rows(data, "releases", (3, 4), src)):
+        f = f"releases[{k}]"
+        stiff = _number(row[3], src, f) if len(row) == 4 else None
+        out.append((_int_id(row[0], src, f), _str(row[1], src, f), tuple(_str(row[2], src, f).split()), stiff))
+    return tuple(out)
+
+
+def common_keys(data, src) -> dict:
+    """The keys both kinds read alike: `name`, `mass`, `subdomains`, `candidates`, `units` (checked in this order)."""
+    subdomains = {}
+    for name, elems in _table(data, "subdomains", src).items():
+        if not isinstance(elems, list):
+            raise InputError("expected a list of element ids", source=src, field=f"subdomains.{name}")
+        subdomains[name] = tuple(_int_id(e, src, f"subdomains.{name}") for e in elems)
+    candidates = data.get("candidates", [])
+    if not isinstance(candidates, list):
+        raise InputError("expected a list of parameter names", source=src, field="candidates")
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise InputError(f"expected a string, got {type(name).__name__}", source=src, field="name")
+    return {
+        "name": name,
+        "mass": data.get("mass", "consistent"),
+        "subdomains": subdomains,
+        "candidates": tuple(_str(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
+        "units": unit_system(data.get("units", "SI"), src).name,
+    }
+
+
+def _plane_rows(data, src) -> dict:
+    """`nodes`, `elements`, `supports`, `springs`, `point_masses` of a plane frame."""
+    nodes = tuple(
+        (_int_id(i, src, f"nodes[{k}]"), _number(x, src, f"nodes[{k}]"), _number(y, src, f"nodes[{k}]"))
+        for k, (i, x, y) in enumerate(_rows(data, "nodes", 3, src))
+    )
+    elements = tuple(
+        (_int_id(e, src, f"elements[{k}]"), _int_id(a, src, f"elements[{k}]"), _int_id(b, src, f"elements[{k}]"),
+         _str(m, src, f"elements[{k}]"), _str(s, src, f"elements[{k}]"))
+        for k, (e, a, b, m, s) in enumerate(_rows(data, "elements", 5, src))
+    )
+    supports = supports_of(data, src)
+    springs = tuple(
+        (_int_id(n, src, f"springs[{k}]"), _str(d, src, f"springs[{k}]"), _number(s, src, f"springs[{k}]"))
+        for k, (n, d, s) in enumerate(_rows(data, "springs", 3, src))
+    )
+    point_masses = tuple(
+        (_int_id(n, src, f"point_masses[{k}]"), _number(m, src, f"point_masses[{k}]"))
+        for k, (n, m) in enumerate(_rows(data, "point_masses", 2, src))
+    )
+    return {"nodes": nodes, "elements": elements, "supports": supports, "springs": springs,
+            "point_masses": point_masses}
+
+
 def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
     """Parse and validate the keys of a model file."""
     src = source
@@ -134,69 +199,13 @@ def spec_from_dict(data: dict, source: str | None = None) -> FrameSpec:
     kind = data.get("kind", "frame2d")
     if kind != "frame2d":
         raise InputError(f"unsupported kind {kind!r} (expected 'frame2d' or 'frame3d')", source=src, field="kind")
-    materials = _property_tables(data, "materials", ("E", "rho"), src)
-    sections = _property_tables(data, "sections", ("A", "I"), src)
-    nodes = tuple(
-        (_int_id(i, src, f"nodes[{k}]"), _number(x, src, f"nodes[{k}]"), _number(y, src, f"nodes[{k}]"))
-        for k, (i, x, y) in enumerate(_rows(data, "nodes", 3, src))
-    )
-    elements = tuple(
-        (
-            _int_id(e, src, f"elements[{k}]"),
-            _int_id(a, src, f"elements[{k}]"),
-            _int_id(b, src, f"elements[{k}]"),
-            _str(m, src, f"elements[{k}]"),
-            _str(s, src, f"elements[{k}]"),
-        )
-        for k, (e, a, b, m, s) in enumerate(_rows(data, "elements", 5, src))
-    )
-    supports = []
-    for k, (node, dofs) in enumerate(_rows(data, "supports", 2, src)):
-        names = tuple(_str(dofs, src, f"supports[{k}]").split())
-        supports.append((_int_id(node, src, f"supports[{k}]"), names))
-    springs = tuple(
-        (_int_id(n, src, f"springs[{k}]"), _str(d, src, f"springs[{k}]"), _number(s, src, f"springs[{k}]"))
-        for k, (n, d, s) in enumerate(_rows(data, "springs", 3, src))
-    )
-    point_masses = tuple(
-        (_int_id(n, src, f"point_masses[{k}]"), _number(m, src, f"point_masses[{k}]"))
-        for k, (n, m) in enumerate(_rows(data, "point_masses", 2, src))
-    )
-    releases = []
-    rows = data.get("releases", [])
-    if not isinstance(rows, list):
-        raise InputError("expected a list", source=src, field="releases")
-    for k, row in enumerate(rows):
-        f = f"releases[{k}]"
-        if not isinstance(row, list) or len(row) not in (3, 4):
-            raise InputError(f"expected a list of 3 or 4 entries, got {excerpt(row)}", source=src, field=f)
-        stiff = _number(row[3], src, f) if len(row) == 4 else None
-        releases.append((_int_id(row[0], src, f), _str(row[1], src, f), tuple(_str(row[2], src, f).split()), stiff))
-    subdomains = {}
-    for name, elems in _table(data, "subdomains", src).items():
-        if not isinstance(elems, list):
-            raise InputError("expected a list of element ids", source=src, field=f"subdomains.{name}")
-        subdomains[name] = tuple(_int_id(e, src, f"subdomains.{name}") for e in elems)
-    candidates = data.get("candidates", [])
-    if not isinstance(candidates, list):
-        raise InputError("expected a list of parameter names", source=src, field="candidates")
-    name = data.get("name", "")
-    if not isinstance(name, str):
-        raise InputError(f"expected a string, got {type(name).__name__}", source=src, field="name")
+    # keyword arguments are evaluated in order: a file with several faults is refused for the first as before
     spec = FrameSpec(
-        name=name,
-        mass=data.get("mass", "consistent"),
-        materials=materials,
-        sections=sections,
-        nodes=nodes,
-        elements=elements,
-        supports=tuple(supports),
-        springs=springs,
-        point_masses=point_masses,
-        subdomains=subdomains,
-        candidates=tuple(_str(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
-        units=unit_system(data.get("units", "SI"), src).name,
-        releases=tuple(releases),
+        materials=_property_tables(data, "materials", ("E", "rho"), src),
+        sections=_property_tables(data, "sections", ("A", "I"), src),
+        **_plane_rows(data, src),
+        releases=releases_of(data, src),
+        **common_keys(data, src),
     )
     return validate(spec, src)
 

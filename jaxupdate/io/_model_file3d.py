@@ -23,103 +23,84 @@ MATERIAL_KEYS = ("E", "G", "nu", "rho")
 SECTION_KEYS = ("A", "Iy", "Iz", "J", "Ip", "Ay", "Az", "Iy_rot", "Iz_rot")
 
 
-def _rows_of(data, key, widths, src):
-    rows = data.get(key, [])
-    if not isinstance(rows, list):
-        raise InputError("expected a list", source=src, field=key)
-    for k, row in enumerate(rows):
-        if not isinstance(row, list) or len(row) not in widths:
-            want = " or ".join(str(w) for w in widths)
-            raise InputError(f"expected a list of {want} entries, got {row!r}", source=src, field=f"{key}[{k}]")
-    return rows
-
-
 def _vector(value, src, field, number):
     if not isinstance(value, list) or len(value) != 3:
         raise InputError(f"expected a vector of 3 numbers, got {value!r}", source=src, field=field)
     return tuple(number(c, src, field) for c in value)
 
 
-def spec3d_from_dict(data: dict, source: str | None = None) -> Frame3DSpec:
-    """Parse and validate the keys of a `frame3d` model file."""
-    from ._model_file import _int_id, _number, _property_tables, _str, _table
+def _geometry(data, src) -> dict:
+    """`nodes` and `elements` (with their orientation vector when given)."""
+    from ._model_file import _int_id, _number, _rows, _str
 
-    src = source
-    unknown = sorted(set(data) - KNOWN_3D)
-    if unknown:
-        warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)}", stacklevel=4)
-    materials = _property_tables(data, "materials", MATERIAL_KEYS, src)
-    sections = _property_tables(data, "sections", SECTION_KEYS, src)
     nodes = []
-    for k, row in enumerate(_rows_of(data, "nodes", (4,), src)):
+    for k, row in enumerate(_rows(data, "nodes", 4, src)):
         f = f"nodes[{k}]"
         nodes.append((_int_id(row[0], src, f), *(_number(c, src, f) for c in row[1:])))
     elements = []
-    for k, row in enumerate(_rows_of(data, "elements", (5, 6), src)):
+    for k, row in enumerate(_rows(data, "elements", (5, 6), src)):
         f = f"elements[{k}]"
         v = _vector(row[5], src, f, _number) if len(row) == 6 else None
         elements.append((_int_id(row[0], src, f), _int_id(row[1], src, f), _int_id(row[2], src, f),
                          _str(row[3], src, f), _str(row[4], src, f), v))
-    supports = tuple(
-        (_int_id(n, src, f"supports[{k}]"), tuple(_str(d, src, f"supports[{k}]").split()))
-        for k, (n, d) in enumerate(_rows_of(data, "supports", (2,), src))
-    )
-    springs, pairs, rows_of = [], [], []  # rows_of: the file's row of each spring, grounded first, then pairs
-    for k, row in enumerate(_rows_of(data, "springs", (3, 4), src)):
+    return {"nodes": tuple(nodes), "elements": tuple(elements)}
+
+
+def _springs(data, src) -> tuple[tuple, tuple, list[int]]:
+    """Grounded springs `[node, dof, k]`, spring pairs `[node_a, node_b, dof, k]` (our addition), and the file's
+    row of each, grounded first, then pairs (to name a spring that `validate3d` refuses by its row)."""
+    from ._model_file import _int_id, _number, _rows, _str
+
+    springs, pairs = [], []
+    rows = _rows(data, "springs", (3, 4), src)
+    for k, row in enumerate(rows):
         f = f"springs[{k}]"
         if len(row) == 3:
             springs.append((_int_id(row[0], src, f), _str(row[1], src, f), _number(row[2], src, f)))
-        else:  # our addition: [node_a, node_b, dof, k], a spring between two nodes
+        else:
             pairs.append((_int_id(row[0], src, f), _int_id(row[1], src, f), _str(row[2], src, f),
                           _number(row[3], src, f)))
-    rows_of = [k for k, row in enumerate(data.get("springs", [])) if len(row) == 3]
-    rows_of += [k for k, row in enumerate(data.get("springs", [])) if len(row) == 4]
+    rows_of = [k for k, row in enumerate(rows) if len(row) == 3] + [k for k, row in enumerate(rows) if len(row) == 4]
+    return tuple(springs), tuple(pairs), rows_of
+
+
+def _masses_and_links(data, src) -> dict:
+    """`point_masses` (with their rotary inertia when given), then `releases` and `rigid_links`."""
+    from ._model_file import _int_id, _number, _rows, _str, releases_of
+
     point_masses = []
-    for k, row in enumerate(_rows_of(data, "point_masses", (2, 3), src)):
+    for k, row in enumerate(_rows(data, "point_masses", (2, 3), src)):
         f = f"point_masses[{k}]"
         inertia = _vector(row[2], src, f, _number) if len(row) == 3 else (0.0, 0.0, 0.0)
         point_masses.append((_int_id(row[0], src, f), _number(row[1], src, f), inertia))
-    releases = []
-    for k, row in enumerate(_rows_of(data, "releases", (3, 4), src)):
-        f = f"releases[{k}]"
-        stiff = _number(row[3], src, f) if len(row) == 4 else None
-        releases.append((_int_id(row[0], src, f), _str(row[1], src, f), tuple(_str(row[2], src, f).split()), stiff))
+    releases = releases_of(data, src)
     links = []
-    for k, row in enumerate(_rows_of(data, "rigid_links", (3,), src)):
+    for k, row in enumerate(_rows(data, "rigid_links", 3, src)):
         f = f"rigid_links[{k}]"
         if not isinstance(row[1], list):
             raise InputError(f"expected a list of dependent node ids, got {row[1]!r}", source=src, field=f)
         links.append((_int_id(row[0], src, f), tuple(_int_id(s, src, f) for s in row[1]),
                       tuple(_str(row[2], src, f).split())))
-    subdomains = {}
-    for name, elems in _table(data, "subdomains", src).items():
-        if not isinstance(elems, list):
-            raise InputError("expected a list of element ids", source=src, field=f"subdomains.{name}")
-        subdomains[name] = tuple(_int_id(e, src, f"subdomains.{name}") for e in elems)
-    candidates = data.get("candidates", [])
-    if not isinstance(candidates, list):
-        raise InputError("expected a list of parameter names", source=src, field="candidates")
-    name = data.get("name", "")
-    if not isinstance(name, str):
-        raise InputError(f"expected a string, got {type(name).__name__}", source=src, field="name")
-    spec = Frame3DSpec(
-        name=name,
-        mass=data.get("mass", "consistent"),
-        beam=data.get("beam", "euler-bernoulli"),
-        materials=materials,
-        sections=sections,
-        nodes=tuple(nodes),
-        elements=tuple(elements),
-        supports=supports,
-        springs=tuple(springs),
-        spring_pairs=tuple(pairs),
-        point_masses=tuple(point_masses),
-        releases=tuple(releases),
-        rigid_links=tuple(links),
-        subdomains=subdomains,
-        candidates=tuple(_str(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
-        units=unit_system(data.get("units", "SI"), src).name,
-    )
+    return {"point_masses": tuple(point_masses), "releases": releases, "rigid_links": tuple(links)}
+
+
+def spec3d_from_dict(data: dict, source: str | None = None) -> Frame3DSpec:
+    """Parse and validate the keys of a `frame3d` model file."""
+    from ._model_file import _property_tables, common_keys, supports_of
+
+    src = source
+    unknown = sorted(set(data) - KNOWN_3D)
+    if unknown:
+        warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)}", stacklevel=4)
+    # the keys are checked in the file format's order (keyword arguments are evaluated in order)
+    materials = _property_tables(data, "materials", MATERIAL_KEYS, src)
+    sections = _property_tables(data, "sections", SECTION_KEYS, src)
+    geometry = _geometry(data, src)
+    supports = supports_of(data, src)
+    springs, pairs, rows_of = _springs(data, src)
+    spec = Frame3DSpec(beam=data.get("beam", "euler-bernoulli"), materials=materials, sections=sections, **geometry,
+                       supports=supports, springs=springs, spring_pairs=pairs, **_masses_and_links(data, src),
+                       **common_keys(data, src))
     try:
         return validate3d(spec, src)
     except InputError as err:

@@ -1,0 +1,84 @@
+"""What the `correlate` and `update` commands print: the pairs, the corrected parameters, the gain.
+
+Plain-text tables (`_tables.table`) on stdout; the machine output is each
+result's `to_json`, written by `_cli`.
+"""
+
+from __future__ import annotations
+
+from ._output import fmt
+from ._tables import table
+
+
+def print_correlation(corr, measured) -> None:
+    """The pairs of `correlate` (a `Correlation`) against `measured`, and the unpaired test modes."""
+    rows = [
+        [
+            f"{r['test']}-{r['model']}",
+            fmt(r["f_test_hz"], ".2f"),
+            fmt(r["f_model_hz"], ".2f"),
+            fmt(r["frequency_error_pct"], "+.2f"),
+            fmt(r["mac"], ".4f"),
+            fmt(r["shape_error_pct"], ".2f"),
+            fmt(r["shape_norm_error_pct"], ".2f"),
+        ]
+        for r in corr.pairs
+    ]
+    print(
+        table(
+            ["test-model", "f test Hz", "f model Hz", "freq err %", "MAC", "Err_ev %", "Errn_ev %"],
+            rows,
+            title=f"{len(corr.pairs)} of {measured.n_modes} test modes paired",
+        )
+    )
+    for t in corr.unpaired_test:
+        why = ("its MAC partner lies outside the frequency window (spatial aliasing?)" if t in corr.out_of_window
+               else "no model partner with MAC >= threshold")
+        print(f"test mode {t} ({measured.frequencies_hz[t - 1]:.2f} Hz): {why}")
+    if corr.pairs:
+        worst = max(corr.pairs, key=lambda r: abs(r["frequency_error_pct"]))
+        print(
+            f"largest frequency error {fmt(abs(worst['frequency_error_pct']), '.2f')} % (pair {worst['test']}-{worst['model']}), "
+            f"smallest MAC {fmt(min(r['mac'] for r in corr.pairs), '.4f')}"
+        )
+
+
+def print_update(result, measured) -> None:
+    """The localization, the corrected parameters and the correlation before and after of `update`."""
+    loc = result.localization
+    if loc is not None:
+        print(loc.format_table())
+        print()
+    rows = [[r["name"], fmt(r["value"], ".6g"), fmt(r["std"], ".3g"), r["unit"]] for r in result.selected()]
+    c = result.correction
+    print(table(["parameter", "value", "std", "unit"], rows,
+                title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))
+    if c.rank is not None:
+        print(f"whitened Jacobian: rank {c.rank} of {len(c.names)}, condition number {fmt(c.condition, '.3g')}")
+    for w in c.warnings:
+        if loc is None or w not in loc.warnings:  # the localization's table already said it
+            print(f"warning: {w}")
+    print()
+    before = {r["test"]: r for r in result.before.pairs}
+    trows = []
+    for r in result.after.pairs:
+        b = before.get(r["test"])
+        trows.append([
+            f"{r['test']}-{r['model']}",
+            "held out" if r["test"] in result.held_out else ("used" if r["test"] in result.used else "not in fit"),
+            fmt(r["f_test_hz"], ".2f"),
+            fmt(b["frequency_error_pct"], "+.2f") if b else "-", fmt(r["frequency_error_pct"], "+.3f"),
+            fmt(b["mac"], ".4f") if b else "-", fmt(r["mac"], ".4f"),
+        ])
+    print(table(["test-model", "use", "f test Hz", "err before %", "err after %", "MAC before", "MAC after"], trows,
+                title="correlation before and after updating"))
+    for t in result.after.unpaired_test:
+        print(f"test mode {t}: no model partner with MAC >= threshold after updating")
+    g = result.gain()
+    for group in ("used", "held_out"):
+        a = g[f"after_{group}"]
+        if a["n_pairs"]:
+            b = g["before_" + group]
+            print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
+                  f"{fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> {fmt(a['max_abs_frequency_error_pct'], '.3f')} %, "
+                  f"smallest MAC {fmt(b['min_mac'], '.4f')} -> {fmt(a['min_mac'], '.4f')}")
