@@ -170,7 +170,7 @@ def _conrod_cards(model, spec, new, sd, mid, rods, next_id, replaced) -> list[st
     """One new MAT1 for the CONRODs `rods` (`(eid, old material, new material)`) of group `sd` on deck material
     `mid`; each rod's card is replaced (into `replaced`) by one pointing at it, its old lines kept as comments."""
     deck_mat = model.materials[mid]
-    eid0, old_mat, mat = rods[0]
+    _, old_mat, mat = rods[0]
     f_a, f_t, f_m = _material_factors(spec, new, old_mat, mat, deck_mat)
     new_mid = next_id("material")
     lines = [f"$ subdomain {sd}: its CONRODs of MID {mid} ({len(rods)} of them) now MID {new_mid} (cards replaced "
