@@ -396,7 +396,7 @@ def _sparse_jointed_plane(spec, names, source) -> SparseAffineModel:
     free_free = not spec.supports and not spec.springs
     return make_sparse_affine(scipy.sparse.coo_matrix((kv, (kr, kc)), shape=(n, n)),
                               scipy.sparse.coo_matrix((mv, (mr, mc)), shape=(n, n)), entries, names, idx.labels,
-                              expected_rigid=3 if free_free else 0)
+                              expected_rigid=3 if free_free else 0, stiff=tuple(k0))
 
 
 def select_model(spec, params=None, *, kinds=DEFAULT_KINDS, threshold=SPARSE_THRESHOLD,

@@ -230,7 +230,9 @@ def test_plane_frame_with_releases_and_joints_is_assembled_sparse(monkeypatch):
     Kd, Md = (np.asarray(a) for a in dense.matrices(jnp.asarray(p)))
     np.testing.assert_allclose(Kp.toarray(), Kd, rtol=0, atol=1e-13 * np.abs(Kd).max())
     np.testing.assert_allclose(Mp.toarray(), Md, rtol=0, atol=1e-13 * np.abs(Md).max())
-    assert sparse.massless == tuple(int(i) for i in np.nonzero(np.diag(Md) == 0.0)[0]) and sparse.massless
+    # the joint DOFs carry the element end's inertia; the rigid candidates are the stiff ones
+    assert sparse.massless == dense.massless == tuple(int(i) for i in np.nonzero(np.diag(Md) == 0.0)[0])
+    assert sparse.stiff == dense.stiff and len(sparse.stiff) == sum(n.startswith("joint.") for n in dense.param_names)
     for q in (None, p):
         s, d = modal_analysis(sparse, q, count=8), modal_analysis(dense, q, count=8)
         np.testing.assert_allclose(s.elastic_frequencies_hz, d.elastic_frequencies_hz, rtol=1e-10)
