@@ -369,34 +369,19 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
 
 
 def _sparse_jointed_plane(spec, names, source) -> SparseAffineModel:
-    """`sparse_frame_affine_model` of a plane frame with releases or joint parameters: the entries of
-    `_structure._jointed_affine_model` (the same element blocks, springs, masses and joint springs) kept as
-    coordinate lists."""
-    from ._joints import joint_of, joint_springs
-    from ._structure import FrameIndex, _entries_for, released_blocks
-    from ._structure3d import _block_coo, _check_stiffness
+    """`sparse_frame_affine_model` of a plane frame with releases or joint parameters: the coordinate lists
+    of `_structure.jointed_coo`, which the dense model sums into arrays."""
+    from ._joints import joint_of
+    from ._structure import jointed_coo
 
     check_x64("sparse_frame_affine_model")
     joints = [j for j in (joint_of(spec, nm, source) for nm in names) if j is not None]
-    idx = FrameIndex(spec, joints)
+    idx, (kr, kc, kv), (mr, mc, mv), entries, stiff = jointed_coo(spec, names, joints, source)
     n = len(idx.free)
-    ka, kb, m, dofs = released_blocks(spec, idx)
-    kr, kc, kv = _block_coo(ka + kb, dofs, n)
-    mr, mc, mv = _block_coo(m, dofs, n)
-    js, k0 = joint_springs(kr, kc, kv, n, idx.joints, idx.dof)
-    sk = np.array([(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs] + js, dtype=np.float64).reshape(-1, 2)
-    pm = np.array([(idx.dof_of(nd, d), float(mass)) for nd, mass in spec.point_masses for d in ("ux", "uy")],
-                  dtype=np.float64).reshape(-1, 2)
-    sk, pm = sk[sk[:, 0] < n], pm[pm[:, 0] < n]  # index n: a fixed DOF
-    sd, pd = sk[:, 0].astype(np.int64), pm[:, 0].astype(np.int64)
-    kr, kc, kv = np.concatenate([kr, sd]), np.concatenate([kc, sd]), np.concatenate([kv, sk[:, 1]])
-    mr, mc, mv = np.concatenate([mr, pd]), np.concatenate([mc, pd]), np.concatenate([mv, pm[:, 1]])
-    _check_stiffness(kr, kc, kv, n, idx.labels, source)
-    entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source, k0) for nm in names]
     free_free = not spec.supports and not spec.springs
     return make_sparse_affine(scipy.sparse.coo_matrix((kv, (kr, kc)), shape=(n, n)),
                               scipy.sparse.coo_matrix((mv, (mr, mc)), shape=(n, n)), entries, names, idx.labels,
-                              expected_rigid=3 if free_free else 0, stiff=tuple(k0))
+                              expected_rigid=3 if free_free else 0, stiff=stiff)
 
 
 def select_model(spec, params=None, *, kinds=DEFAULT_KINDS, threshold=SPARSE_THRESHOLD,

@@ -307,31 +307,42 @@ def released_blocks(spec: FrameSpec, idx: FrameIndex):
     return parts[:, 0], parts[:, 1], m, dofs
 
 
-def _jointed_affine_model(spec: FrameSpec, names, joints, source) -> AffineModel:
-    """`frame_affine_model` of a frame with releases or joint parameters (module notes)."""
+def jointed_coo(spec: FrameSpec, names, joints, source):
+    """The coordinate lists of a plane frame with releases or joint parameters (module notes), for the
+    dense and the sparse model alike.
+
+    **Returns:** `(idx, (kr, kc, kv), (mr, mc, mv), entries, stiff)`: the `FrameIndex`, the entries of
+    `K0` and `M0` on the free DOFs (elements, springs, point masses, joint springs), the parameters'
+    entries and the candidates' stiff DOFs.
+    """
     from ._structure3d import _block_coo, _check_stiffness
 
-    check_x64("frame_affine_model")
     idx = FrameIndex(spec, joints)
     n = len(idx.free)
     ka, kb, m, dofs = released_blocks(spec, idx)
     kr, kc, kv = _block_coo(ka + kb, dofs, n)
     mr, mc, mv = _block_coo(m, dofs, n)
     js, k0 = joint_springs(kr, kc, kv, n, idx.joints, idx.dof)
-    sk = [(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs] + js
-    pm = [(idx.dof_of(nd, d), float(mass)) for nd, mass in spec.point_masses for d in ("ux", "uy")]
-    K0 = np.zeros((n + 1, n + 1))
-    M0 = np.zeros((n + 1, n + 1))
+    sk = np.array([(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs] + js, dtype=np.float64).reshape(-1, 2)
+    pm = np.array([(idx.dof_of(nd, d), float(mass)) for nd, mass in spec.point_masses for d in ("ux", "uy")],
+                  dtype=np.float64).reshape(-1, 2)
+    sk, pm = sk[sk[:, 0] < n], pm[pm[:, 0] < n]  # index n: a fixed DOF
+    sd, pd = sk[:, 0].astype(np.int64), pm[:, 0].astype(np.int64)
+    kr, kc, kv = np.concatenate([kr, sd]), np.concatenate([kc, sd]), np.concatenate([kv, sk[:, 1]])
+    mr, mc, mv = np.concatenate([mr, pd]), np.concatenate([mc, pd]), np.concatenate([mv, pm[:, 1]])
+    _check_stiffness(kr, kc, kv, n, idx.labels, source)
+    entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source, k0) for nm in names]
+    return idx, (kr, kc, kv), (mr, mc, mv), entries, tuple(k0)
+
+
+def _jointed_affine_model(spec: FrameSpec, names, joints, source) -> AffineModel:
+    """`frame_affine_model` of a frame with releases or joint parameters (module notes)."""
+    check_x64("frame_affine_model")
+    idx, (kr, kc, kv), (mr, mc, mv), entries, stiff = jointed_coo(spec, names, joints, source)
+    n = len(idx.free)
+    K0 = np.zeros((n, n))
+    M0 = np.zeros((n, n))
     np.add.at(K0, (kr, kc), kv)
     np.add.at(M0, (mr, mc), mv)
-    for d, k in sk:
-        K0[d, d] += k
-    for d, mass in pm:
-        M0[d, d] += mass
-    K0, M0 = K0[:n, :n], M0[:n, :n]  # row n: fixed DOFs
-    diag = np.nonzero(np.diag(K0))[0]
-    _check_stiffness(diag, diag, np.diag(K0)[diag], n, idx.labels, source)
-    entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source, k0) for nm in names]
     free_free = not spec.supports and not spec.springs
-    stiff = [idx.dof[(joint_key(e, end), d)] for e, end, d, k in idx.joints if k is None]
     return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=3 if free_free else 0, stiff=stiff)
