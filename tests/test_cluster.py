@@ -135,3 +135,32 @@ def test_cluster_derivative_against_central_differences(symmetric_cross, rule):
     np.testing.assert_allclose(jvp[keep], fd[keep], rtol=0, atol=1e-6 * np.max(np.abs(fd[keep])))
     shape_rows = fd[: fd.size - flags.size].reshape(flags.size, -1)[flags]
     assert np.max(np.abs(shape_rows)) > 1e-2 * np.max(np.abs(fd))  # the clusters' shapes do move
+
+
+def test_tracking_groups_hold_repeated_eigenvalues_not_near_crossings():
+    from jaxupdate._distance import tracking_groups
+
+    pairs = np.array([0, 1, 2, 3])
+    # a repeated pair (a symmetric structure): its slots share its modes by the test pairing
+    g = tracking_groups(np.array([10.0, 20.0, 20.0 * (1 + 1e-12), 30.0]), pairs)
+    assert g[0] < 0 and g[3] < 0 and g[1] == g[2] >= 0
+    # two distinct modes 8.7e-4 apart (a crossing nearby, GARTEUR seed 4): tracked, no group
+    assert np.all(tracking_groups(np.array([10.0, 20.0, 20.0 * (1 + 8.7e-4), 30.0]), pairs) < 0)
+
+
+@pytest.mark.slow
+def test_a_nested_fit_near_a_mode_crossing_fits_at_least_as_well():
+    # GARTEUR seed 4: with D01_2.EI alone the fit reaches chi2 1694; adding D11_2.A it ends where modes 5
+    # and 6 are 8.7e-4 apart. Grouped there as a cluster, the slots were re-shared by the test pairing and
+    # the residual jumped (chi2 6232, worse than the nested fit); tracked, it is 835.
+    from jaxupdate import LoadedModel, correct, correlate, default_hold_out
+    from jaxupdate.examples.garteur import garteur_measured, garteur_model, garteur_nominal, garteur_perturbation
+
+    model = LoadedModel(garteur_model(), garteur_nominal(), "garteur")
+    meas = garteur_measured(4, perturbation=garteur_perturbation(4))
+    before = correlate(model, meas, np.zeros(model.affine.n_params))
+    held = default_hold_out([r["test"] for r in before.pairs])
+    data = meas.select([k for k in range(meas.n_modes) if k + 1 not in held])
+    one = correct(model, data, ["D01_2.EI"])
+    two = correct(model, data, ["D01_2.EI", "D11_2.A"])
+    assert two.converged and two.chi2 < 0.6 * one.chi2, (one.chi2, two.chi2)
