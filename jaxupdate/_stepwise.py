@@ -21,7 +21,9 @@ nonlinearly, modes re-paired):
 4. *eliminate* (`_backward`, Efroymson 1960): an earlier choice whose removal
    raises the chi-square by less than the `1 - alpha` quantile of `chi2(1)`
    is dropped (the least significant first, the rest refitted), so a
-   parameter picked while the linearization misled gives way.
+   parameter picked while the linearization misled gives way. Only up to
+   the rule's stop: with `stop=False` the picks past it are a ranking of
+   insignificant candidates, which elimination would only make cycle.
 
 **Significance** (level `alpha`, default 0.01). The omnibus chi-square is
 reported, not a gate: a single clear discrepancy must not hide behind many
@@ -553,7 +555,11 @@ def stepwise_selection(
         steps.append(step)
         state.selected.append(names.index(step.name))
         state.take(res)
-        steps += _backward(setup, state, max_params - sum(s.action == "remove" for s in steps))
+        if stop_index is None:
+            # past its own rule the search only ranks: every pick there is insignificant, so backward
+            # elimination had nothing to test and made the ranking cycle (GARTEUR seed 4: D10_3.EI and
+            # D01_3.EI added and removed in turn for 20 steps)
+            steps += _backward(setup, state, max_params - sum(s.action == "remove" for s in steps))
         path.append(state.chi2)
     return _finish(setup, state, path, steps, warns, stop_reason, stop_index, rule)
 

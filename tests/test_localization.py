@@ -370,6 +370,10 @@ def test_ranking_on_past_the_rule_keeps_the_rules_selection_and_fit(ei_case, mod
     assert len(ranked.selected) == len(res.selected) + 2
     assert ranked.details["stop_index"] == len(res.selected)
     assert ranked.details["rule_selected"] == list(res.selected)
+    # past the rule the picks are only ranked: no backward elimination there (it made the GARTEUR
+    # ranking cycle, one pair added and removed in turn, and dropped perturbed subdomains it had named)
+    past = [k for k, s in enumerate(ranked.steps) if s.action == "add past rule"]
+    assert past and not any(s.action == "remove" for s in ranked.steps[past[0]:])
     p_rule = np.asarray(ranked.details["rule_p"])
     for name, value, std in zip(res.selected, res.values, res.std):
         assert p_rule[model.affine.param_index(name)] == pytest.approx(value, abs=0.1 * std)
