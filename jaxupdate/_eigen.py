@@ -50,8 +50,9 @@ def generalized_eigh(K: Float[Array, "dof dof"], M: Float[Array, "dof dof"]):
     return lam, normalize_sign(phi)
 
 
-#: The shift of the inverted pencil in units of the largest `K_ii / M_ii` off the stiff DOFs (`_host` has
-#: the same constant, `INVERSE_SHIFT`).
+#: The shift of the inverted pencil in units of the largest `K_ii / M_ii` off the stiff DOFs (`_host`'s
+#: `rayleigh_scale`): positive, so that `K + s M` is definite with rigid-body modes, and small, so that it
+#: costs the low modes no digits (`inverted_eigh`).
 INVERSE_SHIFT = 1e-6
 
 

@@ -33,7 +33,7 @@ import scipy.sparse
 from scipy.linalg.lapack import dgbsv
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from ._eigen import SIGN_TIE_RTOL, condensation_sets
+from ._eigen import INVERSE_SHIFT, SIGN_TIE_RTOL, condensation_sets
 from ._errors import NumericalError
 
 #: Use the banded LU when `(2 b + 1) * BAND_RATIO <= n` (half-bandwidth `b`).
@@ -206,11 +206,6 @@ def host_eigh(K, M, massless=(), subset: tuple[int, int] | None = None, *, check
     else:
         phi = pt
     return lam, sign_normalize(phi), scale
-
-
-#: The shift of the inverted pencil, in units of `rayleigh_scale`: positive, so that `K + s M` is definite
-#: with rigid-body modes, and small, so that it costs the low modes no digits (`_eigen.inverted_eigh`).
-INVERSE_SHIFT = 1e-6
 
 
 def _eigh_inverted(K, M, subset, n_stiff: int, s: float):
