@@ -310,10 +310,10 @@ def two_bay(releases=()):
 TWO_BAY_SENSORS = ((2, "ux"), (5, "uy"), (6, "uy"), (10, "uy"), (11, "ux"))
 KINDS = ("EA", "EI", "rhoA", "mass", "spring", "joint")
 # At node 2 only the column top (element 2, end j) and the beam's end (element
-# 5, end i) meet: a spring on either side of the node is one physics, up to
-# which member's share of the node's rotary inertia turns with the node (the
-# joint DOF is massless, `_joints`), an effect far below the noise; the data
-# may name either. Any other joint, subdomain or extension is wrong.
+# 5, end i) meet: a spring on either side of the node is one physics (each
+# member's inertia turns with its own end, `_joints`: the two differ only in
+# which rotation is called the node's); the data may name either. Any other
+# joint, subdomain or extension is wrong.
 SAME_JOINT = {"joint.5.i.rz", "joint.2.j.rz"}
 
 
@@ -328,16 +328,13 @@ def candidates():
 @pytest.mark.parametrize("case", ["flexible", "pinned"])
 def test_hidden_joint_is_named_first(candidates, case, seed):
     # Pinned: a free release in truth, condensed; the nearest candidate, a
-    # joint at k -> 0, differs from it by the joint's mass convention (the
-    # element's inertia follows the node): measured here 0.2 % to 1.5 % in
-    # modes 3 to 6, above the noise. It is a model-form error that grows with
-    # the mode: the pinned case is measured on the four lowest modes (on six,
-    # the stepwise method stops at the first step or names a mass: the
-    # residual it cannot explain). The one-bay portal is no test of a pin: its
-    # first mode drops by 25 % and pairs with no model mode.
+    # joint at k -> 0, differs from it by 0.05 % at most in the six modes (the
+    # element's inertia turns with the joint's end, `_joints`; when it followed
+    # the node they differed by 0.2 % to 1.5 % in modes 3 to 6, and this case
+    # was measured on four modes only). The one-bay portal is no test of a
+    # pin: its first mode drops by 25 % and pairs with no model mode.
     k = 0.5 * A_BEAM if case == "flexible" else None
-    measured = measured_of(two_bay(releases=[(5, "i", ("rz",), k)]), seed, count=6 if case == "flexible" else 4,
-                           sensors=TWO_BAY_SENSORS)
+    measured = measured_of(two_bay(releases=[(5, "i", ("rz",), k)]), seed, count=6, sensors=TWO_BAY_SENSORS)
     result = localize(candidates, measured)
     assert result.selected and result.selected[0] in SAME_JOINT, (case, seed, result.selected)
     if case == "flexible":
