@@ -12,8 +12,7 @@ mass acts on the turned end too. A joint candidate stands at a nominal
 stiffness of `RIGID_JOINT` times the element's own end stiffness; its
 `delta` is a `stiff` DOF of the model, which the eigensolvers take by the
 inverted pencil so that the stiff spring costs no digits (`_joints` notes).
-Rigid links
-then reduce the free DOFs to the independent ones by `T^T A T` (`_links.py`)
+Rigid links then reduce the free DOFs to the independent ones by `T^T A T` (`_links.py`)
 and bring the dependent nodal DOFs back, last, as massless observers that
 read the master's rigid-body motion exactly, so that a sensor may sit on
 them (`_links.observer_entries`). Nothing forms a dense `n x n` matrix unless a dense `AffineModel` is asked
