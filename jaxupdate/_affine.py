@@ -198,6 +198,11 @@ def find_massless(M0: np.ndarray, rows: np.ndarray, m_vals: np.ndarray) -> tuple
     return tuple(int(i) for i in np.nonzero(~has_mass)[0])
 
 
+def kept_stiff(stiff, massless) -> tuple[int, ...]:
+    """The `stiff` DOFs of a model, sorted, less the massless ones (those are condensed exactly)."""
+    return tuple(sorted(set(int(i) for i in stiff) - set(massless)))
+
+
 def make_affine(
     K0, M0, entries, param_names, dof_labels, expected_rigid=None, stiff=()
 ) -> AffineModel:
@@ -218,5 +223,5 @@ def make_affine(
         dof_labels=tuple(dof_labels),
         massless=massless,
         expected_rigid=expected_rigid,
-        stiff=tuple(sorted(set(int(i) for i in stiff) - set(massless))),  # a massless one is condensed exactly
+        stiff=kept_stiff(stiff, massless),
     )

@@ -286,31 +286,29 @@ def _window_modes(p, model, which):
 
 #: Relative frequency gap within which model modes next to a cluster join its tracking group.
 GROUP_RTOL = 0.02
-#: Model modes this close (relative, in frequency) at the reference point form a cluster whose basis is
-#: arbitrary (repeated eigenvalues, as Nelson's method calls them: `_nelson.CLUSTER_RTOL`), which only the
-#: test shapes can sort out. Two distinct modes near a crossing are no such cluster: their references are
-#: well defined and the tracking follows them. At 1e-3 (the pairing's `CLUSTER_RTOL`) a fit on the GARTEUR
-#: frame (seed 4) ended where modes 5 and 6 were 8.7e-4 apart; re-sharing them by the test pairing there
-#: made its residual jump, chi-square 6232 where the tracked one is 835, and derailed the stepwise search.
-TRACK_CLUSTER_RTOL = 1e-6
 
 
 def tracking_groups(f_window, pairs) -> np.ndarray:
     """The tracking group of each slot (`-1`: none) from the window frequencies at the reference point.
 
-    The slots that track the modes of a cluster (`model_clusters` within
-    `TRACK_CLUSTER_RTOL`) have references that are an arbitrary basis of it: when the cluster splits,
-    their overlaps with the split modes say nothing about which slot is
-    which, and a split mode may veer with a mode next to the cluster. A
-    group is a chain of window modes within `GROUP_RTOL` of each other that
-    holds a cluster; its slots take its modes in the order of their test
-    eigenvalues (`_tracked.assign_slots`): frequency sense where the shapes
-    have none.
+    The slots that track the modes of a cluster of repeated eigenvalues
+    (`model_clusters` within Nelson's `CLUSTER_RTOL`, 1e-6, where a basis of
+    the eigenspace is arbitrary) have references that are an arbitrary basis
+    of it: when the cluster splits, their overlaps with the split modes say
+    nothing about which slot is which, and a split mode may veer with a mode
+    next to the cluster. A group is a chain of window modes within
+    `GROUP_RTOL` of each other that holds such a cluster; its slots share its
+    modes by the pairing of their test modes (`_tracked.assign_slots`).
+    Two distinct modes near a crossing are no such cluster: their references
+    are well defined and the tracking follows them. (At the pairing's 1e-3 a
+    fit on the GARTEUR frame, seed 4, ended where modes 5 and 6 were 8.7e-4
+    apart; re-shared by the test pairing there, its residual jumped to
+    chi-square 6232 where the tracked one is 835.)
     """
     f = np.asarray(f_window, dtype=np.float64)
     pairs = np.asarray(pairs)
     group = np.full(pairs.shape, -1.0)
-    clustered = {i for c in model_clusters(f, TRACK_CLUSTER_RTOL) for i in c}
+    clustered = {i for c in model_clusters(f, CLUSTER_RTOL) for i in c}
     for g, chain in enumerate(model_clusters(f, GROUP_RTOL)):
         if clustered.intersection(chain):
             group[np.isin(pairs, chain)] = g

@@ -40,7 +40,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 from jaxtyping import Array, Float, Int
 
-from ._affine import AbstractAffineModel, AffineModel, make_affine, pad_coo
+from ._affine import AbstractAffineModel, AffineModel, kept_stiff, make_affine, pad_coo
 from ._config import check_x64
 from ._errors import NumericalError
 from ._host import host_eigh, rayleigh_scale, sign_normalize
@@ -288,7 +288,7 @@ def make_sparse_affine(K0, M0, entries, param_names, dof_labels, expected_rigid=
         pattern=pattern,
         massless=massless,
         expected_rigid=expected_rigid,
-        stiff=tuple(sorted(set(int(i) for i in stiff) - set(massless))),
+        stiff=kept_stiff(stiff, massless),
     )
 
 
@@ -321,7 +321,7 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
     (`_sparse_jointed_plane`); any other plane frame the JAX `Frame2D`'s.
     """
     from ._errors import InputError
-    from ._structure import _entries_for, candidate_names, frame_from_spec, idx_dofs
+    from ._structure import _entries_for, candidate_names, frame_from_spec, idx_dofs, plane_rigid_modes
 
     if getattr(spec, "kind", "frame2d") == "frame3d":
         from ._structure3d import frame3d_affine_model
@@ -356,7 +356,6 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
     M0 = (np.concatenate([r[keep], mr[m_keep]]), np.concatenate([c[keep], mr[m_keep]]),
           np.concatenate([m.ravel()[keep], mvals[m_keep]]))
     entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source) for nm in names]
-    free_free = not spec.supports and not spec.springs
     shape = (n, n)
     return make_sparse_affine(
         scipy.sparse.coo_matrix((K0[2], (K0[0], K0[1])), shape=shape),
@@ -364,7 +363,7 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
         entries,
         names,
         idx.labels,
-        expected_rigid=3 if free_free else 0,
+        expected_rigid=plane_rigid_modes(spec),
     )
 
 
@@ -372,16 +371,15 @@ def _sparse_jointed_plane(spec, names, source) -> SparseAffineModel:
     """`sparse_frame_affine_model` of a plane frame with releases or joint parameters: the coordinate lists
     of `_structure.jointed_coo`, which the dense model sums into arrays."""
     from ._joints import joint_of
-    from ._structure import jointed_coo
+    from ._structure import jointed_coo, plane_rigid_modes
 
     check_x64("sparse_frame_affine_model")
     joints = [j for j in (joint_of(spec, nm, source) for nm in names) if j is not None]
     idx, (kr, kc, kv), (mr, mc, mv), entries, stiff = jointed_coo(spec, names, joints, source)
     n = len(idx.free)
-    free_free = not spec.supports and not spec.springs
     return make_sparse_affine(scipy.sparse.coo_matrix((kv, (kr, kc)), shape=(n, n)),
                               scipy.sparse.coo_matrix((mv, (mr, mc)), shape=(n, n)), entries, names, idx.labels,
-                              expected_rigid=3 if free_free else 0, stiff=stiff)
+                              expected_rigid=plane_rigid_modes(spec), stiff=stiff)
 
 
 def select_model(spec, params=None, *, kinds=DEFAULT_KINDS, threshold=SPARSE_THRESHOLD,

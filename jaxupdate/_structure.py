@@ -268,8 +268,7 @@ def frame_affine_model(
     ka, kb, m = (np.asarray(a) for a in frame.element_matrices())
     dofs_all = idx_dofs(spec, idx)
     entries = [_entries_for(nm, spec, idx, dofs_all, ka, kb, m, source) for nm in names]
-    free_free = not spec.supports and not spec.springs
-    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=3 if free_free else 0)
+    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=plane_rigid_modes(spec))
 
 
 def released_blocks(spec: FrameSpec, idx: FrameIndex):
@@ -305,6 +304,11 @@ def released_blocks(spec: FrameSpec, idx: FrameIndex):
             (idx.dof[(joint_key(e, end), d)], np.array([5 if end == "j" else 2]), np.ones(1)))
     parts, m, dofs = joint_blocks(np.stack([ka, kb], axis=1), m, dofs, len(idx.free), columns)
     return parts[:, 0], parts[:, 1], m, dofs
+
+
+def plane_rigid_modes(spec) -> int:
+    """The rigid-body modes a plane frame's supports leave: 3 free-free (no support, no spring), else 0."""
+    return 0 if spec.supports or spec.springs else 3
 
 
 def jointed_coo(spec: FrameSpec, names, joints, source):
@@ -344,5 +348,4 @@ def _jointed_affine_model(spec: FrameSpec, names, joints, source) -> AffineModel
     M0 = np.zeros((n, n))
     np.add.at(K0, (kr, kc), kv)
     np.add.at(M0, (mr, mc), mv)
-    free_free = not spec.supports and not spec.springs
-    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=3 if free_free else 0, stiff=stiff)
+    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=plane_rigid_modes(spec), stiff=stiff)
