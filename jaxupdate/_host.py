@@ -341,6 +341,15 @@ class DenseProblem:
         return out
 
 
+    def solve_deflated(self, lam: float, pc: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        r"""`(I - \Phi_c \Phi_c^T M) (K - \lambda M + M \Phi_c \Phi_c^T M)^{-1} rhs`: the out-of-cluster
+        solution of `(K - \lambda M) x = (I - M \Phi_c \Phi_c^T) rhs`, `\Phi_c^T M x = 0` (a cluster's
+        modes `pc` `(dof, c)`, mass-normalized; `rhs` `(dof, r)`). Dense LU."""
+        u = self.M @ pc
+        x = scipy.linalg.solve(self.K - lam * self.M + u @ u.T, rhs, assume_a="sym", check_finite=False)
+        return x - pc @ (u.T @ x)
+
+
 def adjoint_rhs(mphi: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     """Right sides `[E_s, M phi_i]` of the sensor-row (adjoint) form of Nelson's method, `(mode, dof, s + 1)`."""
     n, n_modes = mphi.shape

@@ -274,35 +274,43 @@ def known_modes(model, p, which, solver: str):
 def _cluster_eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale=None):
     """Adjacent-basis eigenvalue derivatives `(param, mode)` of every wanted mode.
 
-    For wanted mode `i` a window of `2h + 1` neighbouring modes is taken; the
-    members of `i`'s cluster keep their block of `Phi_W^T (K_j - lambda_i M_j)
-    Phi_W`, the others are decoupled onto the diagonal at `-B` (before `i`) or
-    `+B` (after `i`), `B` above the spectral radius of the block. The sorted
-    eigenvalue in the window position of `i` is then `i`'s derivative.
+    For wanted mode `i` a window of `2h + 1` consecutive modes is taken that
+    holds `i`'s whole cluster (the cluster centred in it, clipped to the spectrum); the
+    members keep their block of `Phi_W^T (K_j - lambda_i M_j) Phi_W`, the
+    others are decoupled onto the diagonal at `-B` (before `i`) or `+B`
+    (after `i`), `B` twice the block's Frobenius norm, above its spectral
+    radius (twice its largest entry was not: a rank-one block over five
+    modes has eigenvalue five times its entries). The sorted
+    eigenvalue in the window position of `i` is then `i`'s derivative: the
+    eigenvalues of the cluster's block do not depend on the basis of the
+    eigenspace. A cluster of more than `2h + 1` modes is cut to the window (a
+    window centred on `i` alone cut a fivefold cluster's end members, whose
+    derivatives then turned with the eigensolver's basis).
     """
-    h = CLUSTER_HALF_WIDTH
     n_modes = lam_all.shape[0]
+    width = min(2 * CLUSTER_HALF_WIDTH + 1, n_modes)
     w = jnp.asarray(which)
-    offsets = jnp.arange(-h, h + 1)
-    win = w[:, None] + offsets[None, :]  # (mode, 2h+1)
-    valid = (win >= 0) & (win < n_modes)
-    win_c = jnp.clip(win, 0, n_modes - 1)
     lam_w = lam_all[w]
-    close = close_matrix(lam_w, lam_all, lam_all, cluster_rtol, scale=scale)
-    member = valid & close[jnp.arange(len(which))[:, None], win_c]
+    close = close_matrix(lam_w, lam_all, lam_all, cluster_rtol, scale=scale)  # (mode, all), itself included
+    index = jnp.arange(n_modes)
+    first = jnp.min(jnp.where(close, index, n_modes), axis=1)
+    last = jnp.max(jnp.where(close, index, -1), axis=1)
+    start = jnp.clip(first - (width - (last - first + 1)) // 2, 0, n_modes - width)
+    win = start[:, None] + jnp.arange(width)[None, :]  # (mode, width)
+    member = close[jnp.arange(w.shape[0])[:, None], win]
 
-    def one_mode(win_i, member_i, lam_i):
+    def one_mode(win_i, member_i, lam_i, w_i, start_i):
         phi_w = phi_all[:, win_i]
-        qk, qm = influence_forms(model, phi_w, phi_w)  # (param, 2h+1, 2h+1)
+        qk, qm = influence_forms(model, phi_w, phi_w)  # (param, width, width)
         d = qk - lam_i * qm
         keep = member_i[:, None] & member_i[None, :]
         d = jnp.where(keep, d, 0.0)
-        big = 1.0 + 2.0 * jnp.max(jnp.abs(d), axis=(1, 2))  # (param,)
-        pad = jnp.where(member_i, 0.0, jnp.where(offsets < 0, -1.0, 1.0))
+        big = 1.0 + 2.0 * jnp.sqrt(jnp.sum(d * d, axis=(1, 2)))  # (param,) above the spectral radius
+        pad = jnp.where(member_i, 0.0, jnp.where(win_i < w_i, -1.0, 1.0))
         d = d + big[:, None, None] * jnp.diag(pad)[None]
-        return jnp.linalg.eigvalsh(d)[:, h]
+        return jnp.linalg.eigvalsh(d)[:, w_i - start_i]
 
-    return jax.vmap(one_mode, out_axes=1)(win_c, member, lam_w)
+    return jax.vmap(one_mode, out_axes=1)(win, member, lam_w, w, start)
 
 
 def eigenvalue_derivatives(model, lam_all, phi_all, which, cluster_rtol, scale=None, quadratic=None):

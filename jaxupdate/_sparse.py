@@ -151,6 +151,23 @@ class SparseProblem:
             out[i] = lu.solve(r)
         return out
 
+    def solve_deflated(self, lam: float, pc: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        r"""As `_host.DenseProblem.solve_deflated`, by the bordered system
+        `[[K - \lambda M, M \Phi_c], [\Phi_c^T M, 0]] [x; \mu] = [rhs; 0]` (one SuperLU factorization;
+        nonsingular when the cluster is apart from the rest of the spectrum). For a cluster of equal
+        eigenvalues its `x` is the deflated one exactly; for close ones the two differ by the order of
+        the eigenvalues' spread over the gap to the rest of the spectrum."""
+        u = self.M @ pc
+        A = scipy.sparse.bmat([[self.K - lam * self.M, scipy.sparse.csc_matrix(u)],
+                               [scipy.sparse.csc_matrix(u.T), None]], format="csc")
+        try:
+            lu = scipy.sparse.linalg.splu(A, permc_spec=PERMC_SPEC)
+        except RuntimeError as err:
+            raise NumericalError(f"the bordered K - lambda M of a cluster is singular: {err}") from None
+        b = np.zeros((self.n + pc.shape[1], rhs.shape[1]))
+        b[: self.n] = rhs
+        return lu.solve(b)[: self.n]
+
 
 class SparseAffineModel(AbstractAffineModel):
     """Like `AffineModel`, with the nominal matrices as coordinate lists too.

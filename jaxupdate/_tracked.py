@@ -52,8 +52,9 @@ $(K - \lambda_i M + M\Phi_c \Phi_c^T M) v = -(I - M \Phi_c \Phi_c^T)(K_t - \lamb
 $-\tfrac12 \Phi_c \Phi_c^T M_t \phi_i$, which keeps the basis
 mass-orthonormal. The in-cluster rotation is left out: it is arbitrary, and
 the residual that uses these rows (`_distance.cluster_turn`) does not depend
-on it when all of a cluster's modes are slots. Dense models (host and JAX);
-a sparse model's cluster rows stay NaN.
+on it when all of a cluster's modes are slots. Dense models solve the
+deflated system (host LU or JAX); sparse ones the equivalent bordered
+system `[[K - lambda_i M, M Phi_c], [Phi_c^T M, 0]]` (`SparseProblem.solve_deflated`).
 
 The slot assignment can be guided (`order`): slots whose references span a
 cluster of the reference model share its modes by the pairing of their test
@@ -71,7 +72,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 
 from . import _host
@@ -344,20 +344,14 @@ def product_rows(model, lam, phi, z, W, mphi):
 
 
 def _host_cluster_adjoint(problem, lam, phi_k, member, live, sensors):
-    """`W'_i` of `cluster_adjoint` on the host: a dense LU per slot in a cluster; NaN for a sparse model."""
+    """`W'_i` of `cluster_adjoint` on the host: one deflated solve per slot in a cluster (a dense LU, or a
+    sparse model's bordered system: `solve_deflated`)."""
     n, ns = phi_k.shape[0], len(sensors)
     out = np.zeros((lam.size, n, ns))
-    live = np.flatnonzero(live)
-    if not isinstance(problem, _host.DenseProblem):
-        out[live] = np.nan  # no deflated sparse solve (yet): the flags say so
-        return out
     E = np.zeros((n, ns))
     E[sensors, np.arange(ns)] = 1.0
-    for i in live:
-        pc = phi_k[:, member[i]]
-        u = problem.M @ pc
-        x = scipy.linalg.solve(problem.K - lam[i] * problem.M + u @ u.T, E, assume_a="sym", check_finite=False)
-        out[i] = x - pc @ (u.T @ x)
+    for i in np.flatnonzero(live):
+        out[i] = problem.solve_deflated(lam[i], phi_k[:, member[i]], E)
     return out
 
 

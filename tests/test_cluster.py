@@ -15,7 +15,8 @@ from test_stepwise import _all_sensors, cross, measure
 
 from jaxupdate._correlation import modal_scale_factor
 from jaxupdate._distance import ModalProblem, _modes, distance_of_modes, polar_factor, whitened_distance
-from jaxupdate._nelson import cluster_flags_of
+from jaxupdate._nelson import _cluster_eigenvalue_derivatives, cluster_flags_of
+from jaxupdate._sparse import sparse_from_dense
 from jaxupdate._structure import frame_affine_model
 from jaxupdate._tracked import tracked_modes
 
@@ -105,9 +106,17 @@ def _symmetric_point(model):
     return jnp.asarray(p), jnp.asarray(t)
 
 
-@pytest.mark.parametrize("rule", ["directional", "products", "forward", "jax"])
-def test_cluster_derivative_against_central_differences(symmetric_cross, rule):
+@pytest.fixture(scope="module")
+def symmetric_cross_sparse(symmetric_cross):
+    """The same cross as a sparse model (its cluster rows from the bordered solve)."""
     model, problem = symmetric_cross
+    sparse = sparse_from_dense(model)
+    return sparse, ModalProblem(sparse, problem.measured)
+
+
+@pytest.mark.parametrize("rule", ["directional", "products", "forward", "jax", "sparse", "sparse-forward"])
+def test_cluster_derivative_against_central_differences(symmetric_cross, symmetric_cross_sparse, rule):
+    model, problem = symmetric_cross_sparse if rule.startswith("sparse") else symmetric_cross
     p, t = _symmetric_point(model)
     pairs, _ = problem.pair(np.asarray(p))
     args = problem.jax_args(pairs, np.asarray(p))
@@ -117,9 +126,9 @@ def test_cluster_derivative_against_central_differences(symmetric_cross, rule):
             lam, z, _, _ = tracked_modes(model, q, args.phi_ref, args.use, window=args.window, sensors=args.sensors,
                                          solver="jax", order=args.order)
             return distance_of_modes(lam, z, args)
-        if rule == "forward":
+        if rule.endswith("forward"):
             return whitened_distance(q, args, active=jnp.arange(model.n_params))
-        return whitened_distance(q, args, rule=rule)
+        return whitened_distance(q, args, rule="directional" if rule == "sparse" else rule)
 
     flags = np.asarray(_modes(p, args, "directional")[3])
     assert flags.sum() == 4, flags
@@ -135,6 +144,30 @@ def test_cluster_derivative_against_central_differences(symmetric_cross, rule):
     np.testing.assert_allclose(jvp[keep], fd[keep], rtol=0, atol=1e-6 * np.max(np.abs(fd[keep])))
     shape_rows = fd[: fd.size - flags.size].reshape(flags.size, -1)[flags]
     assert np.max(np.abs(shape_rows)) > 1e-2 * np.max(np.abs(fd))  # the clusters' shapes do move
+
+
+def test_eigenvalue_derivatives_of_a_fivefold_cluster_do_not_turn_with_its_basis():
+    # the eightfold cross: a fivefold cluster (modes 3..7) wider than the half-width of 3 the window of
+    # one mode spans; each member's derivative is a sorted eigenvalue of the whole cluster's block
+    from test_stepwise import cross8
+
+    model = frame_affine_model(cross8(), kinds=("EI",))
+    K, M = (np.asarray(a) for a in model.matrices(jnp.zeros(model.n_params)))
+    lam, phi = scipy.linalg.eigh(K, M, subset_by_index=(0, 11))
+    members = np.flatnonzero(np.abs(lam - lam[5]) <= 1e-6 * lam[5])
+    assert members.tolist() == [3, 4, 5, 6, 7]
+    which = tuple(range(10))
+    rng = np.random.default_rng(3)
+    turned = phi.copy()
+    turned[:, members] = phi[:, members] @ _random_orthogonal(rng, members.size)
+    for basis in (phi, turned):
+        d = np.asarray(_cluster_eigenvalue_derivatives(model, jnp.asarray(lam), jnp.asarray(basis), which, 1e-6))
+        for j in range(model.n_params):
+            Kj, Mj = model.influence_dense(j)
+            pc = basis[:, members]
+            block = pc.T @ (Kj - lam[5] * Mj) @ pc
+            np.testing.assert_allclose(d[j, members], np.linalg.eigvalsh(block), rtol=0,
+                                       atol=1e-9 * np.max(np.abs(block)))
 
 
 def test_tracking_groups_hold_repeated_eigenvalues_not_near_crossings():
