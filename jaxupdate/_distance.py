@@ -451,6 +451,14 @@ class ModalProblem:
         macs[self.test[t_idx]] = macs_k
         return out, macs
 
+    def paired_in_cluster(self, p, pairs) -> bool:
+        """Whether a used test mode is paired at `p` with a model mode of repeated eigenvalues (within
+        `CLUSTER_RTOL`): a symmetric point, where the modes split along most directions."""
+        lam_w = np.asarray(_window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window)[0])
+        mine = lam_w[np.asarray(pairs)[self.test]]
+        close = np.abs(mine[:, None] - lam_w[None, :]) <= CLUSTER_RTOL * np.abs(lam_w)[None, :]
+        return bool(np.any(np.sum(close, axis=1) > 1))
+
     @property
     def nominal_pairs(self) -> np.ndarray:
         return self._pairs0.copy()

@@ -88,6 +88,9 @@ STEP_FIT = {"rtol": 1e-5, "atol": 1e-5}
 #: and leads by 9 % after 16).
 SCREEN_FIRST = 8
 SCREEN_MARGIN = 0.1
+#: Relative changes a candidate is tried at from a symmetric point (paired modes of repeated
+#: eigenvalues), its fit starting at the best of them (`_scan_start`).
+CLUSTER_SCAN = (-0.5, -0.25, 0.25, 0.5)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -346,30 +349,56 @@ def _linear_scores(setup: _Setup, state: _State):
 
 
 def _screen_in_stages(setup: _Setup, jobs: dict, pairs) -> dict:
-    """Screening fits of `jobs` (`key -> (indices, start, p_base)`) in the two stages of `SCREEN_FIRST`.
+    """Screening fits of `jobs` (`key -> (indices, start, p_base)`, or `(indices, start, p_base, pairs)`
+    with pairs of their own) in the two stages of `SCREEN_FIRST`.
 
     Every job takes `SCREEN_FIRST` steps; those that did not terminate and
     are within the margin of the lowest chi-square continue the same
     iteration for the rest of `SCREEN_STEPS`. **Returns:** `key -> Screening`.
     """
-    fits = {key: setup.screen(idx, start, p_base, pairs, max_steps=SCREEN_FIRST) for key, (idx, start, p_base) in jobs.items()}
+    jobs = {key: job if len(job) == 4 else (*job, pairs) for key, job in jobs.items()}
+    fits = {key: setup.screen(idx, start, p_base, pr, max_steps=SCREEN_FIRST)
+            for key, (idx, start, p_base, pr) in jobs.items()}
     lead = min((f.chi2 for f in fits.values() if np.isfinite(f.chi2)), default=np.inf)
     if not np.isfinite(lead):
         return fits
     margin = max(SCREEN_MARGIN * lead, 2.0 * float(scipy.stats.chi2.ppf(1.0 - setup.alpha, 1)))
     for key, f in fits.items():
         if not f.converged and f.chi2 - lead <= margin:
-            idx, _, p_base = jobs[key]
-            fits[key] = setup.screen(idx, None, p_base, pairs, max_steps=SCREEN_STEPS - SCREEN_FIRST, resume=f)
+            idx, _, p_base, pr = jobs[key]
+            fits[key] = setup.screen(idx, None, p_base, pr, max_steps=SCREEN_STEPS - SCREEN_FIRST, resume=f)
     return fits
 
 
-def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_cluster: bool = False):
-    """Step 2: refit the shortlist; `(tried, best)` with `best = (j, chi2, start)` or `None`.
+def _scan_start(setup: _Setup, state: _State, j: int):
+    """`(value, p_base, pairs)`: where candidate `j` (a relative change) starts at a symmetric point.
 
-    `at_cluster`: the current model has paired modes in a cluster (no shape
-    derivative there); relative changes then start at their linear estimate
-    (within +-0.5), off the symmetric point, where the modes are split.
+    The best of its current value and `CLUSTER_SCAN` by the chi-square with
+    the modes re-paired there; the fit then starts there, its references the
+    modes at that point. At repeated eigenvalues the modes split, the pairing
+    of the symmetric model is not that of the split one and the linear
+    estimate holds on one side only: on the eightfold cross with a weakened
+    arm, a fit of that arm from the symmetric point kept the nominal pairing
+    and stopped at +1 % with chi-square 4540, against 131 at -29 %.
+    """
+    problem = setup.problem
+    best = (state.chi2, state.p[j], state.p, state.pairs)
+    for delta in CLUSTER_SCAN:
+        p = state.p.copy()
+        p[j] += delta
+        pairs, _ = problem.pair(p)
+        chi = problem.chi2(p, pairs)
+        if np.isfinite(chi) and chi < best[0]:
+            best = (chi, p[j], p, pairs)
+    return best[1:]
+
+
+def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_cluster: bool = False):
+    """Step 2: refit the shortlist; `(tried, best)` with `best = (j, chi2, start, p_base, pairs)` or `None`.
+
+    `at_cluster`: the current model has paired modes of repeated eigenvalues
+    (a symmetric point); relative changes then start where `_scan_start` puts
+    them, off the symmetric point, where the modes are split.
     """
     problem = setup.problem
     fam = _families(problem.kinds)
@@ -389,14 +418,16 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_clus
         elif problem.kinds[j] == "joint":
             start[-1] = compliance_start(state.p[j], dp_lin[j])
         elif at_cluster:
-            start[-1] = state.p[j] + float(np.clip(dp_lin[j], -0.5, 0.5))
-        jobs[j] = (trial, start, state.p)
+            start[-1], p_base, pairs = _scan_start(setup, state, j)
+            jobs[j] = (trial, start, p_base, pairs)
+            continue
+        jobs[j] = (trial, start, state.p, state.pairs)
     fits = _screen_in_stages(setup, jobs, state.pairs)
     tried, best = [], None
     for j, f in fits.items():
         tried.append(Trial(setup.names[j], float(score[j]), float(dp_lin[j]), float(f.chi2)))
         if np.isfinite(f.chi2) and (best is None or f.chi2 < best[1]):
-            best = (j, f.chi2, f.p[state.selected + [j]])
+            best = (j, f.chi2, f.p[state.selected + [j]], *jobs[j][2:])
     return tuple(tried), best
 
 
@@ -500,11 +531,12 @@ def _one_step(setup: _Setup, state: _State):
     order, score, dp_lin, b, warns = _linear_scores(setup, state)
     if not order:
         return "no candidate left that changes the distance", None, warns
-    tried, best = _refit_shortlist(setup, state, order, score, dp_lin, at_cluster=bool(warns))
+    at_cluster = setup.problem.paired_in_cluster(state.p, state.pairs)
+    tried, best = _refit_shortlist(setup, state, order, score, dp_lin, at_cluster=at_cluster)
     if best is None:
         return "no candidate fit gave a finite chi-square", None, warns
-    j, _, start = best
-    res = setup.fit(state.selected + [j], start, state.p, state.pairs, max_outer=3, **STEP_FIT)
+    j, _, start, p_base, pairs = best
+    res = setup.fit(state.selected + [j], start, p_base, pairs, max_outer=3, **STEP_FIT)
     step = _test_step(setup, state, res, j, len(order), b, tried)
     return dataclasses.replace(step, warnings=tuple(warns)), res, warns
 

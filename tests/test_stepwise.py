@@ -28,6 +28,7 @@ from jaxupdate._distance import UNIFORM_STD
 from jaxupdate._frame import FrameSpec, validate
 from jaxupdate._localization import localize
 from jaxupdate._modal import modal_analysis
+from jaxupdate._sparse import sparse_from_dense
 from jaxupdate._stepwise import largest_residual, variance_factors
 from jaxupdate._structure import frame_affine_model
 from jaxupdate._workflow import correlate
@@ -246,6 +247,14 @@ def test_d_eightfold_cross_with_clusters_that_stay_in_the_damaged_structure():
         assert res.selected and res.selected[0] == "arm2.EI", (seed, res.selected, res.stop_reason)
         assert np.all(np.isfinite(res.std)), res.std
         assert res.values[0] == pytest.approx(-0.29, abs=0.08)
+        if seed == SEEDS[0]:
+            # the sparse model's cluster rows (bordered solve) give the dense result; with NaN rows left
+            # out it named nothing (112 of 136 rows lost)
+            sparse = localize(LoadedModel(sparse_from_dense(model.affine), spec, None), meas)
+            assert sparse.selected == res.selected, (sparse.selected, sparse.stop_reason)
+            np.testing.assert_allclose(sparse.values, res.values, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(sparse.std, res.std, rtol=1e-4)
+            assert not [w for w in sparse.warnings if "not finite" in w or "no derivative" in w], sparse.warnings
 
 
 @pytest.mark.slow
