@@ -24,8 +24,10 @@ demo: $(STAMP)
 		--out $(DEMO)/garteur_updated.toml --report $(DEMO)/report --json $(DEMO)/update.json
 	@echo "report: $(DEMO)/report/index.html (updated model: $(DEMO)/garteur_updated.toml)"
 
+# One pytest worker per core (pytest-xdist), each test file on one worker: its
+# module fixtures (and their JAX compiles) are built once.
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sensitivity.py

@@ -231,4 +231,5 @@ def test_refusal_quotes_a_short_excerpt(tmp_path, capsys):
     doc = {"format": "x" * 600}
     bad.write_text(json.dumps(doc))
     line = refused(capsys, ["modes", bad])
-    assert str(bad) in line and len(line) < 200 and "..." in line
+    # the excerpt is short whatever the temporary folder's path (longer under pytest-xdist)
+    assert str(bad) in line and len(line) - len(str(bad)) < 150 and "..." in line
