@@ -10,6 +10,8 @@ import numpy as np
 #: Figure width, inches: at `DPI` it fills the report's 960 px column without scaling the text.
 PAGE_WIDTH = 8.6
 DPI = 110
+#: How the change figures draw a model extension: kind -> (marker, colour).
+EXTENSION_MARKERS = {"mass": ("o", "C1"), "spring": ("D", "C2"), "joint": ("*", "C5")}
 #: One style for every figure of the report (readable at the page's width).
 STYLE = {
     "font.size": 9.5,
@@ -227,6 +229,10 @@ def frame_changes(
     - `alternatives`: subdomains the data cannot tell from a selected one,
       drawn dashed.
     """
+    if getattr(spec, "kind", "frame2d") == "frame3d":
+        from ._plots3d import frame_changes3d
+
+        return frame_changes3d(path, spec, changes, extensions, alternatives, title)
     plt = _plt()
     from matplotlib import colors, lines
 
@@ -256,7 +262,7 @@ def frame_changes(
             cx, cy = pts.mean(axis=0)
             ax.annotate(label, (cx, cy), fontsize=8, xytext=(5, 5), textcoords="offset points",
                         bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.8", "alpha": 0.85}, zorder=4)
-    marker = {"mass": ("o", "C1"), "spring": ("D", "C2"), "joint": ("*", "C5")}
+    marker = EXTENSION_MARKERS
     for nid, items in extensions.items():
         if nid not in xy:
             continue

@@ -68,6 +68,66 @@ def frame_drawing3d(path, spec, highlight: dict[str, str], nodes: dict[int, str]
     _save(fig, path)
 
 
+def frame_changes3d(path, spec, changes, extensions, alternatives=frozenset(), title: str = "") -> None:
+    """`_plots.frame_changes` of a space frame: members coloured by the identified relative change of
+    their subdomain, extensions as symbols at their nodes (hollow: an alternative), alternatives dashed."""
+    from matplotlib import colors, lines
+
+    from ._plots import EXTENSION_MARKERS, _plt, _save
+
+    plt = _plt()
+    pos = {nid: np.array(c, dtype=np.float64) for nid, *c in spec.nodes}
+    owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
+    fig, (ax,) = _axes((6.5, 6.5))
+    vmax = max([abs(v) for v, _ in changes.values()] + [1e-3])
+    norm = colors.TwoSlopeNorm(vcenter=0.0, vmin=-vmax, vmax=vmax)
+    cmap = plt.get_cmap("RdBu")
+    for eid, a, b, *_ in spec.elements:
+        p = np.array([pos[a], pos[b]])
+        sd = owner.get(eid)
+        if sd in changes:
+            ax.plot(*p.T, "-", color=cmap(norm(changes[sd][0])), lw=4.5, zorder=3)
+        elif sd in alternatives:
+            ax.plot(*p.T, "--", color="C4", lw=2.2, zorder=2)
+        else:
+            ax.plot(*p.T, "-", color="0.7", lw=1.1, zorder=1)
+    for master, slaves, _ in spec.rigid_links:
+        for s in slaves:
+            ax.plot(*np.array([pos[master], pos[s]]).T, ":", color="C0", lw=0.6, alpha=0.5)
+    ends = {eid: (a, b) for eid, a, b, *_ in spec.elements}
+    for sd, (_, label) in changes.items():
+        pts = np.array([pos[n] for e in spec.subdomains.get(sd, ()) for n in ends[e]])
+        if len(pts):
+            ax.text(*pts.mean(axis=0), " " + label, fontsize=7.5, zorder=5,
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.8", "alpha": 0.85})
+    for nid, items in extensions.items():
+        if nid not in pos:
+            continue
+        for kind, label in items:
+            m, c = EXTENSION_MARKERS.get(kind.split("-")[0], ("s", "C1"))
+            hollow = kind.endswith("-alternative")
+            ax.scatter(*pos[nid], marker=m, s=80, facecolors="white" if hollow else c, edgecolors=c if hollow else "k",
+                       linewidths=2 if hollow else 1, depthshade=False, zorder=6)
+            ax.text(*pos[nid], "  " + label, fontsize=7.5, zorder=6)
+    linked = {n for m, ss, _ in spec.rigid_links for n in (m, *ss)}
+    for nid, _ in spec.supports:
+        if nid not in linked:
+            ax.scatter(*pos[nid], marker="^", color="k", s=45, depthshade=False)
+    _finish(ax, np.array(list(pos.values())))
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(sm, ax=ax, shrink=0.6, pad=0.1, label="identified relative change (red: less, blue: more)",
+                 format="{x:+.0%}")
+    kinds = {k.split("-")[0] for items in extensions.values() for k, _ in items}
+    handles = [lines.Line2D([], [], marker=m, color=c, ls="", mec="k", label=f"{kind} added")
+               for kind, (m, c) in EXTENSION_MARKERS.items() if kind in kinds]
+    if alternatives:
+        handles.append(lines.Line2D([], [], ls="--", color="C4", lw=2.2, label="alternative the data cannot rule out"))
+    handles.append(lines.Line2D([], [], marker="^", color="k", ls="", label="support"))
+    ax.legend(handles=handles, loc="upper left", fontsize=7, frameon=False)
+    ax.set_title(title, fontsize=9)
+    _save(fig, path)
+
+
 def node_translations(spec, dof_labels, shape) -> dict[int, np.ndarray]:
     """Translations `(ux, uy, uz)` of every node from a shape on the model's DOFs (links expanded)."""
     value = dict(zip(dof_labels, np.asarray(shape, dtype=np.float64)))

@@ -22,7 +22,11 @@ def test_tower_update_names_the_weakened_brace(tmp_path, capsys):
     assert main(["example", "tower", str(tmp_path)]) == 0
     model, measured = tmp_path / "tower_model.toml", tmp_path / "tower_measured.uff"
     out, js = tmp_path / "updated.toml", tmp_path / "u.json"
-    assert main(["update", str(model), str(measured), "--params", "EA,EI", "--out", str(out), "--json", str(js)]) == 0
+    report = tmp_path / "report"
+    assert main(["update", str(model), str(measured), "--params", "EA,EI", "--out", str(out), "--json", str(js),
+                 "--report", str(report)]) == 0
+    # the report of a space frame: its change figure is drawn in 3-D (the plane one failed on x, y, z nodes)
+    assert (report / "changes.png").stat().st_size > 10_000 and "changes.png" in (report / "index.html").read_text()
     data = json.loads(js.read_text())
     first = data["selected"][0]
     assert first["name"] == HIDDEN[0]
