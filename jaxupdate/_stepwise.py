@@ -371,7 +371,7 @@ def _screen_in_stages(setup: _Setup, jobs: dict, pairs) -> dict:
 
 
 def _scan_start(setup: _Setup, state: _State, j: int):
-    """`(value, p_base, pairs)`: where candidate `j` (a relative change) starts at a symmetric point.
+    """`(chi2, value, p_base, pairs)`: where candidate `j` (a relative change) starts at a symmetric point.
 
     The best of its current value and `CLUSTER_SCAN` by the chi-square with
     the modes re-paired there; the fit then starts there, its references the
@@ -390,16 +390,31 @@ def _scan_start(setup: _Setup, state: _State, j: int):
         chi = problem.chi2(p, pairs)
         if np.isfinite(chi) and chi < best[0]:
             best = (chi, p[j], p, pairs)
-    return best[1:]
+    return best
 
 
-def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_cluster: bool = False):
+def _scan_starts(setup: _Setup, state: _State, order) -> dict:
+    """`j -> _scan_start(j)` for the relative-change candidates of `order` at a symmetric point (paired
+    modes of repeated eigenvalues), else `{}`."""
+    problem = setup.problem
+    if not problem.paired_in_cluster(state.p, state.pairs):
+        return {}
+    return {j: _scan_start(setup, state, j) for j in order if problem.kinds[j] not in ("mass", "spring", "joint")}
+
+
+def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, scans=None):
     """Step 2: refit the shortlist; `(tried, best)` with `best = (j, chi2, start, p_base, pairs)` or `None`.
 
-    `at_cluster`: the current model has paired modes of repeated eigenvalues
-    (a symmetric point); relative changes then start where `_scan_start` puts
-    them, off the symmetric point, where the modes are split.
+    `scans`: `_scan_starts` at a symmetric point. The relative changes are
+    then ranked by their scan's chi-square, not by the linear scores (which
+    hold on one side of the split only: on the symmetric tower of
+    `tests/test_symmetric3d.py` with FRF data, they left the damaged brace
+    out of the shortlist and a floor mass was named), and start where their
+    scan puts them, off the symmetric point, where the modes are split.
     """
+    scans = scans or {}
+    if scans:
+        order = sorted(scans, key=lambda j: scans[j][0]) + [j for j in order if j not in scans]
     problem = setup.problem
     fam = _families(problem.kinds)
     short = order[: setup.shortlist]
@@ -417,8 +432,8 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, at_clus
             start[-1] = state.p[j] + dp_lin[j]
         elif problem.kinds[j] == "joint":
             start[-1] = compliance_start(state.p[j], dp_lin[j])
-        elif at_cluster:
-            start[-1], p_base, pairs = _scan_start(setup, state, j)
+        elif j in scans:
+            _, start[-1], p_base, pairs = scans[j]
             jobs[j] = (trial, start, p_base, pairs)
             continue
         jobs[j] = (trial, start, state.p, state.pairs)
@@ -531,8 +546,7 @@ def _one_step(setup: _Setup, state: _State):
     order, score, dp_lin, b, warns = _linear_scores(setup, state)
     if not order:
         return "no candidate left that changes the distance", None, warns
-    at_cluster = setup.problem.paired_in_cluster(state.p, state.pairs)
-    tried, best = _refit_shortlist(setup, state, order, score, dp_lin, at_cluster=at_cluster)
+    tried, best = _refit_shortlist(setup, state, order, score, dp_lin, _scan_starts(setup, state, order))
     if best is None:
         return "no candidate fit gave a finite chi-square", None, warns
     j, _, start, p_base, pairs = best
