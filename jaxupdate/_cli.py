@@ -463,7 +463,7 @@ def _add_localize_update(sub) -> None:
                    help="all: correct every candidate without localizing")
     p.add_argument("--hold-out", type=_hold_out, default=None, metavar="MODES",
                    help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the "
-                        "paired modes)")
+                        "paired modes, and modes identified with MPC < 0.9)")
     p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
     p.set_defaults(func=cmd_update)
 

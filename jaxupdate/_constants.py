@@ -57,3 +57,13 @@ ILL_CONDITIONED = 1e6
 #: components are all below it keeps a finite standard deviation (it is an
 #: estimable function: Searle, *Linear Models*, 1971, ch. 5).
 NULL_COMPONENT_RTOL = 1e-6
+
+#: An identified mode whose modal phase collinearity is below this is far
+#: from a real normal mode (two close modes merged into one pole, or a
+#: complex mode): `identify` says so, and `update` keeps it out of its fit by
+#: default. A real normal mode identified from noisy FRFs keeps MPC near 1
+#: (0.996 and above on the tests' towers); on a square tower whose modes at
+#: 24.4 and 25.0 Hz (2 % apart, 2 % damping) were merged into one at 24.6 Hz,
+#: MPC was 0.59 and the fit on it named a floor mass of 1.2 t instead of the
+#: damaged brace.
+MPC_HOLD_OUT = 0.9

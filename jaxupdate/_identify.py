@@ -42,6 +42,7 @@ import numpy as np
 from ._errors import InputError
 from ._frf_data import MeasuredFRF
 from ._measured import MeasuredModes
+from ._constants import MPC_HOLD_OUT
 from ._modal_fit import PoleResidueFit, fit_pole_residue, frequency_and_damping
 from ._stabilization import Stabilization, lscf_poles, pick_columns, stabilization
 
@@ -49,8 +50,8 @@ from ._stabilization import Stabilization, lscf_poles, pick_columns, stabilizati
 HALF_WIDTH_SIGMAS = math.sqrt(3.0)
 #: Probability that a Gaussian error falls inside +- sqrt(3) standard deviations.
 INTERVAL_COVERAGE = math.erf(HALF_WIDTH_SIGMAS / math.sqrt(2.0))
-#: A mode whose MPC is below this is reported as far from real.
-MPC_WARNING = 0.9
+#: A mode whose MPC is below this is reported as far from real (the threshold `update` holds out at).
+MPC_WARNING = MPC_HOLD_OUT
 DEFAULT_MAX_ORDER = 40
 _SHAPE_SAMPLES = 200
 
@@ -110,7 +111,7 @@ class IdentifiedModes:
         return MeasuredModes(
             sensors=self.sensors, frequencies_hz=self.frequencies_hz, shapes=self.shapes,
             frequency_pct=float(np.sqrt(np.mean(fp**2))), shape_pct=float(np.sqrt(np.mean(sp**2))),
-            source=self.source, frequency_pct_per_mode=fp, shape_pct_per_mode=sp,
+            source=self.source, frequency_pct_per_mode=fp, shape_pct_per_mode=sp, mpc_per_mode=self.mpc,
         )
 
     def identification_json(self, stabilization_png: str | None = None) -> dict:

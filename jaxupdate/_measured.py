@@ -79,6 +79,11 @@ class MeasuredModes:
       differ (identified from FRFs: `jaxupdate identify`). `None` (the default)
       means every mode has the scalar value; the scalars stay what the engine's
       stopping rules read, so a file without per-mode values keeps its meaning.
+    - `mpc_per_mode`: optional `(mode,)` modal phase collinearity of each
+      mode in `[0, 1]` (identified from FRFs: `jaxupdate identify`; read back
+      from a modes file's `identification.modes[j].mpc`). `update` keeps a
+      mode far from real (`MPC_HOLD_OUT`) out of its fit by default. `None`:
+      real normal modes as given.
     """
 
     sensors: tuple[tuple[int, str], ...]
@@ -89,6 +94,7 @@ class MeasuredModes:
     source: str | None = None
     frequency_pct_per_mode: np.ndarray | None = None
     shape_pct_per_mode: np.ndarray | None = None
+    mpc_per_mode: np.ndarray | None = None
 
     def __post_init__(self):
         src = None if self.source is None else str(self.source)
@@ -189,6 +195,14 @@ class MeasuredModes:
             if bad.size:
                 fail(f"mode {bad[0]}: must be a finite number >= 0, got {arr[bad[0]]}", field)
             object.__setattr__(self, name, _frozen(arr))
+        if self.mpc_per_mode is not None:
+            arr = self._numeric(self.mpc_per_mode, "mpc_per_mode", fail)
+            if arr.shape != (m,):
+                fail(f"needs one MPC per mode ({m}), got shape {arr.shape}", "identification.modes")
+            bad = np.flatnonzero(~np.isfinite(arr) | (arr < 0.0) | (arr > 1.0))
+            if bad.size:
+                fail(f"must be a number in [0, 1], got {arr[bad[0]]}", f"identification.modes[{bad[0]}].mpc")
+            object.__setattr__(self, "mpc_per_mode", _frozen(arr))
 
     def frequency_pct_of_modes(self) -> np.ndarray:
         """`(mode,)` frequency imprecision of each mode, percent (the scalar where no per-mode values are given)."""
@@ -249,7 +263,7 @@ class MeasuredModes:
         idx = [int(j) for j in idx]
         per_mode = {
             name: getattr(self, name)[idx]
-            for name in ("frequency_pct_per_mode", "shape_pct_per_mode")
+            for name in ("frequency_pct_per_mode", "shape_pct_per_mode", "mpc_per_mode")
             if getattr(self, name) is not None
         }
         return dataclasses.replace(

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 
 import numpy as np
 
 from ._arguments import count, fraction, open_fraction
-from ._constants import MAC_THRESHOLD
+from ._constants import MAC_THRESHOLD, MPC_HOLD_OUT
 from ._correction import CorrectionResult, correct
 from ._correlation import FREQ_WINDOW
 from ._errors import InputError
@@ -40,7 +41,8 @@ class UpdateResult:
     `model` is the candidate model the parameters belong to, `p` its full
     parameter vector after correction; `used` (the modes the fit saw),
     `not_in_fit` (given to the fit but unpaired at the initial model, so never
-    used) and `held_out` are 1-based test mode numbers.
+    used), `held_out` and `far_from_real` (held out for their MPC:
+    `complex_test_modes`) are 1-based test mode numbers.
     """
 
     model: LoadedModel
@@ -54,6 +56,7 @@ class UpdateResult:
     not_in_fit: list[int]
     method: str
     time_s: float
+    far_from_real: list[int] = dataclasses.field(default_factory=list)
 
     def selected(self) -> list[dict]:
         """The corrected parameters; `alternatives`: the candidates the data cannot tell from each
@@ -95,6 +98,7 @@ class UpdateResult:
             "used_test_modes": self.used,
             "held_out_test_modes": self.held_out,
             "not_in_fit_test_modes": self.not_in_fit,
+            "far_from_real_test_modes": self.far_from_real,
             "gain": self.gain(),
             "correction": {
                 k: v for k, v in self.correction.to_json().items() if k != "selected"
@@ -115,10 +119,29 @@ def default_hold_out(paired_tests: list[int]) -> list[int]:
     return sorted(paired_tests)[-k:]
 
 
-def _resolve_hold_out(hold_out, before: Correlation, n_test: int) -> list[int]:
+def complex_test_modes(measured: MeasuredModes) -> list[int]:
+    """The test modes (1-based) identified far from real: MPC below `MPC_HOLD_OUT` (none without MPCs)."""
+    if measured.mpc_per_mode is None:
+        return []
+    return [int(k) + 1 for k in np.flatnonzero(measured.mpc_per_mode < MPC_HOLD_OUT)]
+
+
+def _resolve_hold_out(hold_out, before: Correlation, measured: MeasuredModes) -> list[int]:
+    n_test = measured.n_modes
     paired = [r["test"] for r in before.pairs]
     if hold_out is None:
-        return default_hold_out(paired)
+        held = default_hold_out(paired)
+        far = [k for k in complex_test_modes(measured) if k in paired and k not in held]
+        if far and set(paired) - set(held) - set(far):
+            mpc = measured.mpc_per_mode
+            warnings.warn(
+                "test mode(s) " + ", ".join(f"{k} (MPC {mpc[k - 1]:.2f})" for k in far)
+                + f" identified far from real (MPC < {MPC_HOLD_OUT:g}: close modes merged, or a complex mode) "
+                "are held out of the fit; --hold-out takes them in",
+                UserWarning, stacklevel=3,
+            )
+            held = sorted(held + far)
+        return held
     out = sorted(set(int(h) for h in hold_out))
     for h in out:
         if not 1 <= h <= n_test:
@@ -153,7 +176,8 @@ def update(
     - `select`: `"auto"` (localize, then correct what it selected) or `"all"`
       (correct every candidate, no localization).
     - `hold_out`: 1-based test modes kept out of the fit; `None` for the
-      default rule (`default_hold_out`), `[]` for none.
+      default rule (`default_hold_out`, and the modes identified far from
+      real: `complex_test_modes`), `[]` for none.
     - `progress`: optional callable taking a one-line message per stage.
     - `freq_window`: the pairing's relative frequency window (`pair_modes`), in every pairing.
     """
@@ -168,7 +192,7 @@ def update(
     cand = LoadedModel(affine, model.spec, model.source)
     say("correlating the initial model")
     before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold, freq_window=freq_window)
-    held = _resolve_hold_out(hold_out, before, measured.n_modes)
+    held = _resolve_hold_out(hold_out, before, measured)
     used0 = [k for k in range(measured.n_modes) if k + 1 not in held]
     data = measured.select(used0)
     loc = None
@@ -192,6 +216,7 @@ def update(
     return UpdateResult(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
+        far_from_real=[k for k in complex_test_modes(measured) if k in held],
     )
 
 

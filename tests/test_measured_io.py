@@ -108,6 +108,8 @@ def test_measured_modes_accepts_matrix_model_dof_names_and_check_dofs():
         (dict(shapes=np.array([[1.0, np.nan], [1.0, 1.0]])), "modes[1].shape"),
         (dict(shape_pct=-1.0), "uncertainty.shape_pct"),
         (dict(frequencies_hz=[], shapes=np.zeros((2, 0))), "modes"),
+        (dict(mpc_per_mode=[0.5, 1.5]), "identification.modes[1].mpc"),
+        (dict(mpc_per_mode=[0.5]), "identification.modes"),
     ],
 )
 def test_measured_modes_validation(kwargs, field):
@@ -200,7 +202,22 @@ BROKEN_JSON = {
     "negative_uncertainty": (EXAMPLE.replace('"frequency_pct": 1.0', '"frequency_pct": -1.0'),
                              "uncertainty.frequency_pct"),
     "uncertainty_not_object": (_broken(lambda d: d.update(uncertainty=[1, 10])), "uncertainty"),
+    "mpc_not_a_number": (_broken(lambda d: d.update(identification={"modes": [{"mpc": "x"}, {"mpc": 1.0}]})),
+                         "identification.modes[0].mpc"),
+    "mpc_above_one": (_broken(lambda d: d.update(identification={"modes": [{"mpc": 1.0}, {"mpc": 1.5}]})),
+                      "identification.modes[1].mpc"),
+    "mpc_per_mode_count": (_broken(lambda d: d.update(identification={"modes": [{"mpc": 1.0}]})),
+                           "identification.modes"),
 }
+
+
+def test_identified_mpc_is_read_back_and_selected(tmp_path):
+    doc = _example_doc()
+    doc["identification"] = {"method": "LSCF", "modes": [{"mpc": 0.999, "damping_ratio": 0.02}, {"mpc": 0.59}]}
+    data = read_modes(_write(tmp_path, "ident.json", json.dumps(doc)))
+    assert data.mpc_per_mode.tolist() == [0.999, 0.59]
+    assert data.select([1]).mpc_per_mode.tolist() == [0.59]
+    assert read_modes(_write(tmp_path, "plain.json", EXAMPLE)).mpc_per_mode is None
 
 
 @pytest.mark.parametrize("case", sorted(BROKEN_JSON))

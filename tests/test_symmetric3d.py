@@ -11,7 +11,11 @@ the bundled tower (a biaxial accelerometer at corner 1 of each floor,
 vertical ones at corners 2 and 3: 12 channels), the 8 lowest modes, noise
 +-0.1 % on frequencies and +-2 % on shapes as stated. The candidates are
 those of the default kinds: 95 of them (EA, EI, GJ, rhoA, floor masses).
+From FRFs, two of its modes 2 % apart merge into one identified pole far
+from real, which `update` holds out of its fit.
 """
+
+import json
 
 import jax
 
@@ -19,14 +23,18 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np
 import pytest
+from _frf_sim import simulated_frf
 
 from jaxupdate import Frame3DSpec, MeasuredModes, sensor_indices, validate_frame3d
+from jaxupdate._cli import main
 from jaxupdate._correlation import model_clusters
 from jaxupdate._localization import localize
 from jaxupdate._modal import modal_analysis
 from jaxupdate._model import LoadedModel
 from jaxupdate._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
+from jaxupdate.io import read_modes, write_model_file
+from jaxupdate.io._frf import write_frf
 
 SIDE, H, FLOOR_MASS, N_STOREYS = 3.0, 3.0, 6000.0, 3
 CORNERS = ((0.0, 0.0), (SIDE, 0.0), (SIDE, SIDE), (0.0, SIDE))
@@ -111,3 +119,31 @@ def test_one_damaged_member_of_a_symmetric_tower_is_named_first(tower, seed):
     assert result.selected and result.selected[0] == name, (seed, result.selected, result.stop_reason)
     assert np.all(np.isfinite(result.std)), result.std
     assert abs(result.values[0] - value) <= 3 * result.std[0] + 0.03, (result.values, result.std)
+
+
+@pytest.mark.slow
+def test_from_frfs_a_merged_pair_is_held_out_and_the_damaged_brace_named(tower, tmp_path, capsys):
+    # FRFs of the tower with brace X11 at -60 % (two shakers at corner 1 of the top floor, 2 % damping):
+    # its modes at 24.45 and 24.96 Hz, 2 % apart, are identified as one pole at 24.63 Hz, MPC 0.59
+    spec, model = tower
+    frf, _ = simulated_frf(spec, ["X11.EA"], [-0.6], SENSORS, [(301, "ux"), (301, "uy")], 40.0, damping=0.02,
+                           n_lines=801, noise=2e-3, seed=1)
+    files = {k: str(tmp_path / k) for k in ("sq.toml", "t.uff", "modes.json", "u.toml", "u.json")}
+    write_model_file(spec, files["sq.toml"])
+    write_frf(frf, files["t.uff"])
+    assert main(["identify", files["t.uff"], "--band", "1", "35", "--out", files["modes.json"]]) == 0
+    measured = read_modes(files["modes.json"])
+    far = np.flatnonzero(measured.mpc_per_mode < 0.9)
+    assert far.tolist() == [5] and 24.4 < measured.frequencies_hz[5] < 25.0, measured.frequencies_hz
+    # with the merged mode in the data, the linear scores of the symmetric start left the brace out of the
+    # refitted shortlist and a floor mass of 1.2 t was named; ranked by the re-paired scan, the brace is first
+    assert localize(model, measured).selected[0] == "X11.EA"
+    # `update` holds the merged mode out of its fit and says so (with it in, the stepwise went on past the
+    # brace to seven more parameters that absorb it)
+    assert main(["update", files["sq.toml"], files["modes.json"], "--out", files["u.toml"], "--json", files["u.json"]]) == 0
+    out = capsys.readouterr()
+    assert "identified far from real" in out.out + out.err
+    data = json.loads((tmp_path / "u.json").read_text())
+    assert data["far_from_real_test_modes"] == [6] and 6 in data["held_out_test_modes"]
+    (pick,) = data["selected"]
+    assert pick["name"] == "X11.EA" and abs(pick["value"] + 0.6) <= 3 * pick["std"] + 0.01, pick

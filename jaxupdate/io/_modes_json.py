@@ -19,7 +19,9 @@ from ._atomic import atomic_write_text, check_readable
 FORMAT = "jaxupdate.modes/1"
 
 # `identification` (written by `jaxupdate identify`: damping, complexity, the
-# stabilization rule) is information for the reader of the file, not input.
+# stabilization rule) is information for the reader of the file; of it only
+# each mode's MPC is read back (`identification.modes[j].mpc`: `update` keeps a
+# mode far from real out of its fit).
 _TOP_KEYS = ("format", "sensors", "modes", "uncertainty", "identification")
 _MODE_KEYS = ("frequency_hz", "shape")
 _UNCERTAINTY_KEYS = ("frequency_pct", "shape_pct", "per_mode")
@@ -100,6 +102,7 @@ def read_modes_json(path, sensors: Sequence[tuple[int, str]] | None = None) -> M
         shapes=shapes,
         source=src,
         **_read_uncertainty(doc, freqs.size, src, fail),
+        mpc_per_mode=_read_mpc(doc, freqs.size, fail),
     )
     return data if sensors is None else data.select_sensors(sensors)
 
@@ -157,6 +160,23 @@ def _read_modes(doc: dict, n_sensors: int, src: str, fail) -> tuple[np.ndarray, 
                 fail(f"component {i} is {json.dumps(v)}, not a number", f"{here}.shape")
         shapes[:, j] = shape
     return freqs, shapes
+
+
+def _read_mpc(doc: dict, n_modes: int, fail):
+    """Each mode's MPC from the `identification` block, or `None` where the file has none."""
+    ident = doc.get("identification")
+    if not isinstance(ident, dict) or "modes" not in ident:
+        return None
+    rows = ident["modes"]
+    if not isinstance(rows, list) or len(rows) != n_modes:
+        fail(f"must be a list of one object per mode ({n_modes})", "identification.modes")
+    out = []
+    for j, row in enumerate(rows):
+        value = row.get("mpc") if isinstance(row, dict) else None
+        if not _is_number(value):
+            fail(f"must be a number, got {json.dumps(value)}", f"identification.modes[{j}].mpc")
+        out.append(float(value))
+    return np.array(out)
 
 
 def _read_uncertainty(doc: dict, n_modes: int, src: str, fail) -> dict:
