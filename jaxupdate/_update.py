@@ -41,8 +41,8 @@ class UpdateResult:
     `model` is the candidate model the parameters belong to, `p` its full
     parameter vector after correction; `used` (the modes the fit saw),
     `not_in_fit` (given to the fit but unpaired at the initial model, so never
-    used), `held_out` and `far_from_real` (held out for their MPC:
-    `complex_test_modes`) are 1-based test mode numbers.
+    used), `held_out` and `far_from_real` (the held-out modes identified far
+    from real: `complex_test_modes`) are 1-based test mode numbers.
     """
 
     model: LoadedModel
