@@ -6,9 +6,10 @@ with the faces, rigid floors of 6 t. It is symmetric under a quarter turn,
 so its two lowest bending modes in `x` and `y` share a frequency (three such
 pairs among the eight lowest modes). One damaged column or brace splits
 them (a brace by up to 9 %, a column, weakened about both axes, by 1e-4 at
-most: the test structure then keeps near-repeated pairs); the test data come from the damaged structure at the few sensors of
-the bundled tower (a biaxial accelerometer at corner 1 of each floor,
-vertical ones at corners 2 and 3: 12 channels), the 8 lowest modes, noise
+most: the test structure then keeps near-repeated pairs). The test data
+come from the damaged structure at the few sensors of the bundled tower (a
+biaxial accelerometer at corner 1 of each floor, vertical ones at corners 2
+and 3: 12 channels), the 8 lowest modes, noise
 +-0.1 % on frequencies and +-2 % on shapes as stated. The candidates are
 those of the default kinds: 95 of them (EA, EI, GJ, rhoA, floor masses).
 From FRFs, two of its modes 2 % apart merge into one identified pole far
@@ -25,7 +26,7 @@ import numpy as np
 import pytest
 from _frf_sim import simulated_frf
 
-from jaxupdate import Frame3DSpec, MeasuredModes, sensor_indices, validate_frame3d
+from jaxupdate import Frame3DSpec, MeasuredModes, sensor_indices
 from jaxupdate._cli import main
 from jaxupdate._correlation import model_clusters
 from jaxupdate._localization import localize
@@ -33,57 +34,24 @@ from jaxupdate._modal import modal_analysis
 from jaxupdate._model import LoadedModel
 from jaxupdate._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
+from jaxupdate.examples.tower import tower_nominal
 from jaxupdate.io import read_modes, write_model_file
 from jaxupdate.io._frf import write_frf
 
-SIDE, H, FLOOR_MASS, N_STOREYS = 3.0, 3.0, 6000.0, 3
-CORNERS = ((0.0, 0.0), (SIDE, 0.0), (SIDE, SIDE), (0.0, SIDE))
-FACES = ((1, 2), (2, 3), (3, 4), (4, 1))
+N_STOREYS = 3
 #: hidden effect per seed: a brace, a column's bending, another storey's brace
 HIDDEN = {0: ("X11.EA", -0.6), 1: ("C12.EI", -0.4), 2: ("X23.EA", -0.5)}
+#: square tubes for the columns, equal inertias for the beams: nothing tells x from y
+SECTIONS = {
+    "column": {"A": 5.0e-3, "Iy": 2.5e-5, "Iz": 2.5e-5, "J": 4.0e-5},
+    "beam": {"A": 2.85e-3, "Iy": 1.0e-5, "Iz": 1.0e-5, "J": 1.0e-6},
+    "brace": {"A": 9.0e-4, "Iy": 0.0, "Iz": 0.0, "J": 0.0},
+}
 
 
 def square_tower(n_storeys: int = N_STOREYS) -> Frame3DSpec:
-    nodes, els, subs, supports, links, masses = [], [], {}, [], [], []
-    for s in range(n_storeys + 1):
-        nodes += [(100 * s + c, x, y, H * s) for c, (x, y) in enumerate(CORNERS, 1)]
-        if s == 0:
-            supports += [(c, ("ux", "uy", "uz", "rx", "ry", "rz")) for c in range(1, 5)]
-            continue
-        centre = 100 * s + 9
-        nodes.append((centre, SIDE / 2, SIDE / 2, H * s))
-        links.append((100 * s + 1, (100 * s + 2, 100 * s + 3, 100 * s + 4, centre), ("ux", "uy", "rz")))
-        supports.append((centre, ("uz", "rx", "ry")))
-        masses.append((centre, FLOOR_MASS, (0.0, 0.0, FLOOR_MASS * SIDE**2 / 6.0)))
-    eid = 0
-    for s in range(1, n_storeys + 1):
-        for c in range(1, 5):
-            eid += 1
-            els.append((eid, 100 * (s - 1) + c, 100 * s + c, "steel", "column", (1.0, 0.0, 0.0)))
-            subs[f"C{s}{c}"] = (eid,)
-        beams = []
-        for a, b in FACES:
-            eid += 1
-            els.append((eid, 100 * s + a, 100 * s + b, "steel", "beam", (0.0, 0.0, 1.0)))
-            beams.append(eid)
-        subs[f"B{s}"] = tuple(beams)
-        for face, (a, b) in enumerate(FACES, 1):
-            lo, hi = (a, b) if s % 2 else (b, a)
-            eid += 1
-            els.append((eid, 100 * (s - 1) + lo, 100 * s + hi, "steel", "brace", None))
-            subs[f"X{s}{face}"] = (eid,)
-    spec = Frame3DSpec(
-        name="square tower", mass="consistent",
-        materials={"steel": {"E": 2.1e11, "nu": 0.3, "rho": 7850.0}},
-        sections={
-            "column": {"A": 5.0e-3, "Iy": 2.5e-5, "Iz": 2.5e-5, "J": 4.0e-5},
-            "beam": {"A": 2.85e-3, "Iy": 1.0e-5, "Iz": 1.0e-5, "J": 1.0e-6},
-            "brace": {"A": 9.0e-4, "Iy": 0.0, "Iz": 0.0, "J": 0.0},
-        },
-        nodes=tuple(nodes), elements=tuple(els), supports=tuple(supports), rigid_links=tuple(links),
-        point_masses=tuple(masses), subdomains=subs,
-    )
-    return validate_frame3d(spec, "square tower")
+    """The bundled tower's layout on a 3 m x 3 m plan with the sections above (`examples/tower.py`)."""
+    return tower_nominal(n_storeys, plan=(3.0, 3.0), sections=SECTIONS, name="square tower")
 
 
 SENSORS = [(100 * s + c, d) for s in range(1, N_STOREYS + 1) for c, d in ((1, "ux"), (1, "uy"), (2, "uz"), (3, "uz"))]

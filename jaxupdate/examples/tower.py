@@ -30,24 +30,34 @@ FLOOR_MASS = 6000.0
 HIDDEN = ("X12.EA", -0.6)
 EIG_PCT, SHAPE_PCT = 0.2, 2.0
 ALL6 = ("ux", "uy", "uz", "rx", "ry", "rz")
-CORNERS = ((0.0, 0.0), (AX, 0.0), (AX, AY), (0.0, AY))
 FACES = ((1, 2), (2, 3), (3, 4), (4, 1))
 
 
-def tower_nominal(n_storeys: int = N_STOREYS) -> Frame3DSpec:
-    """The nominal model of the tower (no damage); `n_storeys` for smaller variants in tests."""
+SECTIONS = {
+    "column": {"A": 5.43e-3, "Iy": 3.69e-5, "Iz": 1.32e-5, "J": 4.0e-7},  # HEB 200-like
+    "beam": {"A": 2.85e-3, "Iy": 1.94e-5, "Iz": 1.42e-6, "J": 7.0e-8},  # IPE 220-like
+    "brace": {"A": 9.0e-4, "Iy": 0.0, "Iz": 0.0, "J": 0.0},  # a rod: axial only
+}
+
+
+def tower_nominal(n_storeys: int = N_STOREYS, plan: tuple[float, float] = (AX, AY), sections: dict | None = None,
+                  name: str = "braced four-storey tower") -> Frame3DSpec:
+    """The nominal model of the tower (no damage); `n_storeys`, `plan` (x and y sides, m) and `sections`
+    (default `SECTIONS`) for variants in tests."""
+    ax, ay = plan
+    corners = ((0.0, 0.0), (ax, 0.0), (ax, ay), (0.0, ay))
     nodes, els, subs, supports, links, masses = [], [], {}, [], [], []
     eid = 0
     for s in range(n_storeys + 1):
-        nodes += [(100 * s + c, x, y, H * s) for c, (x, y) in enumerate(CORNERS, 1)]
+        nodes += [(100 * s + c, x, y, H * s) for c, (x, y) in enumerate(corners, 1)]
         if s == 0:
             supports += [(c, ALL6) for c in range(1, 5)]
             continue
         centre = 100 * s + 9
-        nodes.append((centre, AX / 2, AY / 2, H * s))
+        nodes.append((centre, ax / 2, ay / 2, H * s))
         links.append((100 * s + 1, (100 * s + 2, 100 * s + 3, 100 * s + 4, centre), ("ux", "uy", "rz")))
         supports.append((centre, ("uz", "rx", "ry")))  # the floor's centre carries only its in-plane motion
-        masses.append((centre, FLOOR_MASS, (0.0, 0.0, FLOOR_MASS * (AX**2 + AY**2) / 12.0)))
+        masses.append((centre, FLOOR_MASS, (0.0, 0.0, FLOOR_MASS * (ax**2 + ay**2) / 12.0)))
     for s in range(1, n_storeys + 1):
         for c in range(1, 5):
             eid += 1
@@ -65,13 +75,9 @@ def tower_nominal(n_storeys: int = N_STOREYS) -> Frame3DSpec:
             els.append((eid, 100 * (s - 1) + lo, 100 * s + hi, "steel", "brace", None))
             subs[f"X{s}{face}"] = (eid,)
     spec = Frame3DSpec(
-        name="braced four-storey tower", mass="consistent",
+        name=name, mass="consistent",
         materials={"steel": {"E": 2.1e11, "nu": 0.3, "rho": 7850.0}},
-        sections={
-            "column": {"A": 5.43e-3, "Iy": 3.69e-5, "Iz": 1.32e-5, "J": 4.0e-7},  # HEB 200-like
-            "beam": {"A": 2.85e-3, "Iy": 1.94e-5, "Iz": 1.42e-6, "J": 7.0e-8},  # IPE 220-like
-            "brace": {"A": 9.0e-4, "Iy": 0.0, "Iz": 0.0, "J": 0.0},  # a rod: axial only
-        },
+        sections=SECTIONS if sections is None else sections,
         nodes=tuple(nodes), elements=tuple(els), supports=tuple(supports), rigid_links=tuple(links),
         point_masses=tuple(masses), subdomains=subs,
     )
