@@ -288,6 +288,24 @@ def _window_modes(p, model, which):
 GROUP_RTOL = 0.02
 
 
+def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    """`(test frequencies, model frequencies)` of each cluster of the nominal model (`model_clusters`,
+    0.1 %) that some but not all of its members' test modes pair with.
+
+    The residual turns a cluster's basis to the test shapes only when every
+    member is paired; on the square tower of `tests/test_symmetric3d.py`
+    measured as FRFs, a column's damage split each bending pair by 2e-5 and
+    the identification gave one mode per pair, so the true parameters fitted
+    worse than the nominal model (chi-square 43,782 against 25,657).
+    """
+    out = []
+    for members in model_clusters(np.asarray(f_model)):
+        mine = [int(t) for t, m in zip(pairing.test, pairing.model) if int(m) in members]
+        if mine and len(mine) < len(members):
+            out.append((tuple(float(f_test[t]) for t in mine), tuple(float(f_model[i]) for i in members)))
+    return out
+
+
 def tracking_groups(f_window, pairs) -> np.ndarray:
     """The tracking group of each slot (`-1`: none) from the window frequencies at the reference point.
 
@@ -376,6 +394,7 @@ class ModalProblem:
                 field="modes",
             )
         self.nominal_pairing = pairing
+        self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz)
         self.test = np.asarray(pairing.test)
         # All test modes stay in the arrays (unused ones masked), so the jitted
         # residuals keep one shape per model and data size.
@@ -410,6 +429,18 @@ class ModalProblem:
         if len(self._turns) >= 8:
             self._turns.pop(next(iter(self._turns)))
         self._turns[np.asarray(p, dtype=np.float64).tobytes()] = tuple(clusters)
+
+    def partial_cluster_warnings(self) -> list[str]:
+        """One line per cluster of (nearly) repeated nominal model modes that fewer test modes pair with
+        than it has members (`_partial_clusters`)."""
+        return [
+            f"test mode(s) at {', '.join(f'{f:.4g}' for f in ft)} Hz pair with (nearly) repeated model modes at "
+            f"{', '.join(f'{f:.4g}' for f in fm)} Hz, whose other member(s) no test mode pairs with: a test mode of a "
+            "pair the structure barely splits is one combination of its members, and its shape rows compare it with "
+            "one member only (a cluster's basis is turned to the test shapes when every member has a test mode); "
+            "such a mode is better held out, or measured as two"
+            for ft, fm in self._partial
+        ]
 
     # -- pairing -----------------------------------------------------------
     def pair(self, p) -> tuple[np.ndarray, np.ndarray]:

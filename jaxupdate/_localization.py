@@ -485,7 +485,7 @@ def _context(model, measured, method, kinds, tol, max_params, stop, weighting, m
         S_pap, b_pap, half_widths = S_pap[finite_rows], b_pap[finite_rows], half_widths[finite_rows]
     S0 = problem.distance_and_sensitivity(p0, pairs0)[1] if method == "stepwise" else S_pap
     groups, dead = collinear_groups(np.where(np.isfinite(S0), S0, 0.0), problem.names)
-    warns = _identifiability_warnings(groups, dead)
+    warns = _identifiability_warnings(groups, dead) + problem.partial_cluster_warnings()
     if dropped:
         warns.append(dropped)
     pairing = problem.nominal_pairing

@@ -29,6 +29,7 @@ from _frf_sim import simulated_frf
 from jaxupdate import Frame3DSpec, MeasuredModes, sensor_indices
 from jaxupdate._cli import main
 from jaxupdate._correlation import model_clusters
+from jaxupdate._distance import ModalProblem
 from jaxupdate._localization import localize
 from jaxupdate._modal import modal_analysis
 from jaxupdate._model import LoadedModel
@@ -67,6 +68,20 @@ def test_the_square_tower_has_repeated_bending_pairs(tower):
     spec, _ = tower
     f = modal_analysis(frame_affine_model(spec, params=[]), count=8).elastic_frequencies_hz
     assert model_clusters(f) == [[0, 1], [3, 4], [5, 6]], f
+
+
+def test_a_test_mode_for_one_member_of_a_repeated_pair_is_named_in_a_warning(tower):
+    # the nominal modes at the sensors, the second member of the first bending pair not measured
+    spec, model = tower
+    modes = modal_analysis(model.affine, count=8)
+    rows = list(sensor_indices(model.affine, SENSORS))
+    f, z = modes.elastic_frequencies_hz, modes.elastic_shapes[rows]
+    keep = [0, 2, 3, 4, 5, 6]
+    partial = MeasuredModes(sensors=tuple(SENSORS), frequencies_hz=f[keep], shapes=z[:, keep])
+    (line,) = ModalProblem(model.affine, partial).partial_cluster_warnings()
+    assert f"at {f[0]:.4g} Hz pair with (nearly) repeated model modes at {f[0]:.4g}, {f[1]:.4g} Hz" in line
+    whole = MeasuredModes(sensors=tuple(SENSORS), frequencies_hz=f[:7], shapes=z[:, :7])
+    assert ModalProblem(model.affine, whole).partial_cluster_warnings() == []
 
 
 @pytest.mark.slow
