@@ -52,7 +52,7 @@ from ._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._correlation import FREQ_WINDOW, Pairing, modal_scale_factor, model_clusters, pair_modes
 from ._errors import InputError
 from ._modal import modal_analysis
-from ._nelson import CLUSTER_RTOL, close_matrix, mode_subset
+from ._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
 from ._structure import SUBDOMAIN_KINDS
 from ._tracked import tracked_modes
 from ._model import sensor_rows
@@ -486,9 +486,7 @@ class ModalProblem:
         """Whether a used test mode is paired at `p` with a model mode of repeated eigenvalues (within
         `CLUSTER_RTOL`): a symmetric point, where the modes split along most directions."""
         lam_w = np.asarray(_window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window)[0])
-        mine = lam_w[np.asarray(pairs)[self.test]]
-        close = np.abs(mine[:, None] - lam_w[None, :]) <= CLUSTER_RTOL * np.abs(lam_w)[None, :]
-        return bool(np.any(np.sum(close, axis=1) > 1))
+        return bool(np.any(cluster_flags_of(lam_w, np.asarray(pairs)[self.test], xp=np)))
 
     @property
     def nominal_pairs(self) -> np.ndarray:

@@ -340,7 +340,6 @@ class DenseProblem:
                 out[i] = scipy.linalg.lu_solve(lu, r, overwrite_b=True, check_finite=False)
         return out
 
-
     def solve_deflated(self, lam: float, pc: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         r"""`(I - \Phi_c \Phi_c^T M) (K - \lambda M + M \Phi_c \Phi_c^T M)^{-1} rhs`: the out-of-cluster
         solution of `(K - \lambda M) x = (I - M \Phi_c \Phi_c^T) rhs`, `\Phi_c^T M x = 0` (a cluster's

@@ -50,8 +50,6 @@ from ._stabilization import Stabilization, lscf_poles, pick_columns, stabilizati
 HALF_WIDTH_SIGMAS = math.sqrt(3.0)
 #: Probability that a Gaussian error falls inside +- sqrt(3) standard deviations.
 INTERVAL_COVERAGE = math.erf(HALF_WIDTH_SIGMAS / math.sqrt(2.0))
-#: A mode whose MPC is below this is reported as far from real (the threshold `update` holds out at).
-MPC_WARNING = MPC_HOLD_OUT
 DEFAULT_MAX_ORDER = 40
 _SHAPE_SAMPLES = 200
 
@@ -244,7 +242,7 @@ def identify(
     shapes, mpc, mpd = np.empty((n_out, fit.poles.size)), np.empty(fit.poles.size), np.empty(fit.poles.size)
     for j in range(fit.poles.size):
         shapes[:, j], mpc[j], mpd[j] = real_mode(complex_shapes[:, j])
-        if mpc[j] < MPC_WARNING:
+        if mpc[j] < MPC_HOLD_OUT:  # far from real: reported here, held out of the fit by `update`
             notes.append(f"mode at {f[j]:.2f} Hz is far from real (MPC {mpc[j]:.2f}, MPD {mpd[j]:.0f} deg)")
     shape_std = _shape_std(fit, n_out, n_in, shapes, np.random.default_rng(seed))
     _weak_excitation(frf, fit, f, notes)

@@ -262,12 +262,11 @@ def frame_changes(
             cx, cy = pts.mean(axis=0)
             ax.annotate(label, (cx, cy), fontsize=8, xytext=(5, 5), textcoords="offset points",
                         bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.8", "alpha": 0.85}, zorder=4)
-    marker = EXTENSION_MARKERS
     for nid, items in extensions.items():
         if nid not in xy:
             continue
         for k, (kind, label) in enumerate(items):
-            m, c = marker.get(kind.split("-")[0], ("s", "C1"))
+            m, c = EXTENSION_MARKERS.get(kind.split("-")[0], ("s", "C1"))
             hollow = kind.endswith("-alternative")
             ax.plot(*xy[nid], m, color=c, mfc="white" if hollow else c, ms=11 if m == "*" else 9, mec=c if hollow else "k",
                     mew=2 if hollow else 1, zorder=5)
@@ -276,7 +275,7 @@ def frame_changes(
         ax.plot(*xy[nid], "^", color="k", ms=9, zorder=3)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=ax, shrink=0.8, label="identified relative change (red: less, blue: more)", format="{x:+.0%}")
-    handles = [lines.Line2D([], [], marker=m, color=c, ls="", mec="k", label=f"{kind} added") for kind, (m, c) in marker.items()
+    handles = [lines.Line2D([], [], marker=m, color=c, ls="", mec="k", label=f"{kind} added") for kind, (m, c) in EXTENSION_MARKERS.items()
                if any(kind == k for items in extensions.values() for k, _ in items)]
     if alternatives:
         handles.append(lines.Line2D([], [], ls="--", color="C4", lw=2.5, label="alternative the data cannot rule out"))

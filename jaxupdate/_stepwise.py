@@ -69,7 +69,7 @@ import numpy as np
 import scipy.stats
 
 from ._correction import SCREEN_STEPS, CorrectionResult, Screening, fit_parameters, screening_fit
-from ._distance import ModalProblem
+from ._distance import EXTENSIONS, ModalProblem
 from ._joints import compliance_start
 
 #: Tolerances of the fits between steps (the final fit uses
@@ -348,15 +348,13 @@ def _linear_scores(setup: _Setup, state: _State):
     return order, score, dp_lin, b, warns
 
 
-def _screen_in_stages(setup: _Setup, jobs: dict, pairs) -> dict:
-    """Screening fits of `jobs` (`key -> (indices, start, p_base)`, or `(indices, start, p_base, pairs)`
-    with pairs of their own) in the two stages of `SCREEN_FIRST`.
+def _screen_in_stages(setup: _Setup, jobs: dict) -> dict:
+    """Screening fits of `jobs` (`key -> (indices, start, p_base, pairs)`) in the two stages of `SCREEN_FIRST`.
 
     Every job takes `SCREEN_FIRST` steps; those that did not terminate and
     are within the margin of the lowest chi-square continue the same
     iteration for the rest of `SCREEN_STEPS`. **Returns:** `key -> Screening`.
     """
-    jobs = {key: job if len(job) == 4 else (*job, pairs) for key, job in jobs.items()}
     fits = {key: setup.screen(idx, start, p_base, pr, max_steps=SCREEN_FIRST)
             for key, (idx, start, p_base, pr) in jobs.items()}
     lead = min((f.chi2 for f in fits.values() if np.isfinite(f.chi2)), default=np.inf)
@@ -399,7 +397,7 @@ def _scan_starts(setup: _Setup, state: _State, order) -> dict:
     problem = setup.problem
     if not problem.paired_in_cluster(state.p, state.pairs):
         return {}
-    return {j: _scan_start(setup, state, j) for j in order if problem.kinds[j] not in ("mass", "spring", "joint")}
+    return {j: _scan_start(setup, state, j) for j in order if problem.kinds[j] not in EXTENSIONS}
 
 
 def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, scans=None):
@@ -424,6 +422,7 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, scans=N
     for j in short:
         trial = state.selected + [j]
         start = state.p[trial].copy()
+        p_base, pairs = state.p, state.pairs
         # A relative change starts where it is and lets the damped steps find
         # their length (the linear estimate overshoots when the error is
         # large); an extension starts at its linear estimate (it cannot start
@@ -434,10 +433,8 @@ def _refit_shortlist(setup: _Setup, state: _State, order, score, dp_lin, scans=N
             start[-1] = compliance_start(state.p[j], dp_lin[j])
         elif j in scans:
             _, start[-1], p_base, pairs = scans[j]
-            jobs[j] = (trial, start, p_base, pairs)
-            continue
-        jobs[j] = (trial, start, state.p, state.pairs)
-    fits = _screen_in_stages(setup, jobs, state.pairs)
+        jobs[j] = (trial, start, p_base, pairs)
+    fits = _screen_in_stages(setup, jobs)
     tried, best = [], None
     for j, f in fits.items():
         tried.append(Trial(setup.names[j], float(score[j]), float(dp_lin[j]), float(f.chi2)))
@@ -477,8 +474,8 @@ def _backward(setup: _Setup, state: _State, max_removals: int) -> list[Step]:
             rest = [s for s in state.selected if s != i]
             p_rest = state.p.copy()
             p_rest[i] = 0.0
-            jobs[i] = (rest, state.p[rest], p_rest)
-        costs = [(f.chi2 - state.chi2, i) for i, f in _screen_in_stages(setup, jobs, state.pairs).items()]
+            jobs[i] = (rest, state.p[rest], p_rest, state.pairs)
+        costs = [(f.chi2 - state.chi2, i) for i, f in _screen_in_stages(setup, jobs).items()]
         cost, i = min(costs)
         if cost >= keep:
             break

@@ -77,7 +77,7 @@ def tower_nominal(n_storeys: int = N_STOREYS, plan: tuple[float, float] = (AX, A
     spec = Frame3DSpec(
         name=name, mass="consistent",
         materials={"steel": {"E": 2.1e11, "nu": 0.3, "rho": 7850.0}},
-        sections=SECTIONS if sections is None else sections,
+        sections={k: dict(v) for k, v in (SECTIONS if sections is None else sections).items()},
         nodes=tuple(nodes), elements=tuple(els), supports=tuple(supports), rigid_links=tuple(links),
         point_masses=tuple(masses), subdomains=subs,
     )
