@@ -43,7 +43,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float
 
 from ._affine import AffineModel
 from ._arguments import count, fraction
@@ -142,28 +142,36 @@ class DistanceArgs(eqx.Module):
 
     Arrays are traced and the mode window and sensor rows are static, so one
     compilation serves every data set of the same sizes (a new uncertainty
-    statement or hold-out does not recompile). `phi_ref` `(dof, slot)` are the
-    model shapes the slots track (`tracked_modes`); `use` `(slot,)` is 1 for a
-    used test mode and 0 for one left out (its rows are exactly zero);
-    `order` `(2 + sensor, slot)` the group (`tracking_groups`, `-1` for
-    none), the test eigenvalue and the test shape of each slot
-    (`_tracked.assign_slots`).
+    statement or hold-out does not recompile). The slots are the test modes,
+    then the companions (`companions`: model modes of a partially paired
+    cluster, tracked so that a test mode's shape is compared with the best
+    vector of the cluster's span; none mostly). `phi_ref` `(dof, slot)` are the
+    model shapes the slots track (`tracked_modes`); `lam_t`, `z_t` and `use`
+    are per test mode (`use` is 1 for a used test mode and 0 for one left out:
+    its rows are exactly zero; companions are always tracked); `order`
+    `(2 + sensor, slot)` the group (`tracking_groups`, `-1` for none), the
+    test eigenvalue (0 for a companion) and the test shape of each slot
+    (`_tracked.assign_slots`); `joined` `(slot, slot)` the slots of each
+    partially paired cluster, or `None` without companions.
     """
 
     model: AffineModel
     phi_ref: Float[Array, "dof slot"]
-    lam_t: Float[Array, " slot"]
-    z_t: Float[Array, "sensor slot"]
+    lam_t: Float[Array, " test"]
+    z_t: Float[Array, "sensor test"]
     w_lam: Float[Array, ""]
     w_z: Float[Array, ""]
-    use: Float[Array, " slot"]
+    use: Float[Array, " test"]
     order: Float[Array, "guide slot"]
+    joined: Bool[Array, "slot slot"] | None
     window: tuple[int, ...] = eqx.field(static=True)
     sensors: tuple[int, ...] = eqx.field(static=True)
 
 
 def _modes(p, args: DistanceArgs, rule: str, active=None):
-    return tracked_modes(args.model, p, args.phi_ref, args.use, window=args.window, sensors=args.sensors,
+    n_companions = args.phi_ref.shape[1] - args.use.shape[0]
+    use = jnp.concatenate([args.use, jnp.ones(n_companions, args.use.dtype)])
+    return tracked_modes(args.model, p, args.phi_ref, use, window=args.window, sensors=args.sensors,
                          solver=MODE_SOLVER, rule=rule, active=active, order=args.order)
 
 
@@ -178,12 +186,16 @@ def whitened_distance(p, args: DistanceArgs, rule: str = "directional", active=N
     return distance_of_modes(lam, z, args)
 
 
+#: Ridge of the sensor Gram matrix of a partially paired cluster (relative to its mean
+#: diagonal, `cluster_turn`): keeps the projection defined where the sensors barely tell
+#: the cluster's modes apart, and moves a well-seen one's by rounding only.
+GRAM_RIDGE = 1e-10
 #: Iterations of the scaled Newton iteration of `polar_factor` (quadratic convergence after
 #: the scaling stage: 15 reach rounding for condition numbers far beyond those of a pairing).
 POLAR_ITERATIONS = 15
 
 
-def polar_factor(B):
+def polar_factor(B, empty=None):
     r"""The orthogonal polar factor `Q` of a nonsingular square `B` (`B = Q H`, `H` symmetric positive).
 
     Newton's iteration $X \leftarrow (\gamma X + X^{-T}/\gamma)/2$ from $X_0 = B$
@@ -192,16 +204,22 @@ def polar_factor(B):
     7(4), 1986), a fixed number of steps so that it differentiates through
     (`jnp.linalg.svd`'s derivative is NaN at repeated singular values, which a
     block-diagonal `B` has; this iteration keeps the blocks apart and has none).
+
+    `empty` `(column,)`: columns of `B` that are zero. The others are then
+    turned to the orthonormal polar factor `B_c (B_c^T B_c)^{-1/2}` of their
+    tall block `B_c` and the empty ones stay zero: the iteration with the
+    pseudo-inverse, $X^{+T} = X (X^T X + D)^{-1}$, `D` the identity on the
+    empty columns (Higham, "Functions of Matrices", 2008, sec. 8.3).
     """
     def step(X, _):
-        Xi = jnp.linalg.inv(X)
-        g = jnp.sqrt(jnp.linalg.norm(Xi) / jnp.linalg.norm(X))
-        return 0.5 * (g * X + Xi.T / g), None
+        Xi_t = jnp.linalg.inv(X).T if empty is None else X @ jnp.linalg.inv(X.T @ X + jnp.diag(empty * 1.0))
+        g = jnp.sqrt(jnp.linalg.norm(Xi_t) / jnp.linalg.norm(X))
+        return 0.5 * (g * X + Xi_t / g), None
 
     return jax.lax.scan(step, B, None, length=POLAR_ITERATIONS)[0]
 
 
-def cluster_turn(lam, z, z_t, used, cluster_rtol: float = CLUSTER_RTOL):
+def cluster_turn(lam, z, z_t, used, cluster_rtol: float = CLUSTER_RTOL, joined=None):
     r"""The model sensor rows `z` with each cluster's basis turned to the test shapes `z_t`.
 
     Slots `i, j` are in one cluster when both are used and their eigenvalues
@@ -215,17 +233,47 @@ def cluster_turn(lam, z, z_t, used, cluster_rtol: float = CLUSTER_RTOL):
     `R^T B_c` and `z_c Q_c` is unchanged, so the residual depends on the
     eigenspace only, when every mode of the cluster is a slot. A slot outside
     every cluster keeps its column as it is.
+
+    **Partially paired clusters** (`joined` given, `(slot, slot)`; `z` then has
+    a column per companion after the test modes' `z_t.shape[1]`, `used` one
+    entry per slot): a cluster's test modes, fewer than its modes (a repeated
+    pair that the test structure barely splits, measured as one mode), are
+    compared with the vectors of the cluster's span that fit them best. The
+    columns of `Q` for the test modes are the orthonormal polar factor of the
+    coefficients `C = (z_c^T z_c)^{-1} z_c^T \hat z_t` of the test shapes'
+    projection on the span (each column normalized, as `pair_modes` turns a
+    cluster): for one test mode the normalized projection, the model vector
+    of the span with the largest MAC. `z_c` the cluster's columns, companions
+    included; those get no column of their own (zero). Under `z_c R` the
+    coefficients become `R^T C` and the turned columns are unchanged, so the
+    residual depends on the span only.
     """
     lam_s = jax.lax.stop_gradient(lam)
     close = close_matrix(lam_s, lam_s, lam_s, cluster_rtol)
-    n = lam.shape[0]
+    n, n_test = lam.shape[0], z_t.shape[1]
     eye = jnp.eye(n, dtype=bool)
     C = close & used[:, None] & used[None, :]
+    if joined is not None:
+        C = C | joined
     inside = jnp.any(C & ~eye, axis=1)
     block = C & inside[:, None] & inside[None, :]
     zt_hat = z_t / jnp.maximum(jnp.linalg.norm(z_t, axis=0, keepdims=True), jnp.finfo(z_t.dtype).tiny)
+    zt_hat = jnp.pad(zt_hat, ((0, 0), (0, n - n_test)))  # a companion has no test shape
     B = jnp.where(block, z.T @ zt_hat, jnp.eye(n, dtype=z.dtype))
-    Q = polar_factor(B)
+    if joined is None:
+        Q = polar_factor(B)
+    else:
+        part = jnp.any(joined & ~eye, axis=1)
+        P = block & part[:, None] & part[None, :]
+        zp = jnp.where(part[None, :], z, 0.0)
+        G = zp.T @ zp
+        ridge = GRAM_RIDGE * jnp.trace(G) / jnp.maximum(jnp.count_nonzero(part), 1)
+        G = jnp.where(P, G + ridge * jnp.eye(n), jnp.eye(n, dtype=z.dtype))
+        coef = jnp.linalg.solve(G, jnp.where(P, zp.T @ zt_hat, 0.0))
+        empty = part & (jnp.arange(n) >= n_test)  # the companions' columns: zero
+        # (the norm of a zero column has no derivative: 1 there instead)
+        coef = coef / jnp.sqrt(jnp.sum(coef**2, axis=0, keepdims=True) + ~part[None, :] + empty[None, :])
+        Q = polar_factor(jnp.where(P, coef, B), empty=empty)
     # the columns outside clusters zeroed first: a NaN of an unused slot must not reach a used one
     return jnp.where(inside[None, :], jnp.where(inside[None, :], z, 0.0) @ Q, z)
 
@@ -234,10 +282,14 @@ def distance_of_modes(lam, z, args: DistanceArgs):
     """`b` from the slots' eigenvalues `lam` `(slot,)` and sensor rows `z` `(sensor, slot)`.
 
     Slots in a cluster of close eigenvalues compare the test shapes with the
-    model basis turned to them (`cluster_turn`).
+    model basis turned to them (`cluster_turn`); the companions' columns
+    (after the test modes') enter the turn only.
     """
     used = args.use > 0
-    z = cluster_turn(lam, z, args.z_t, used)
+    n_test = used.shape[0]
+    used_all = jnp.concatenate([used, jnp.ones(lam.shape[0] - n_test, dtype=bool)])
+    z = cluster_turn(lam, z, args.z_t, used_all, joined=args.joined)[:, :n_test]
+    lam = lam[:n_test]
     zs = args.z_t * modal_scale_factor(z, args.z_t)[None, :]
     scale = jnp.max(jnp.abs(z), axis=0)
     # `where`, not a product with `use`: a NaN in an unused slot stays out of the residual
@@ -304,6 +356,31 @@ def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[flo
         if mine and len(mine) < len(members):
             out.append((tuple(float(f_test[t]) for t in mine), tuple(float(f_model[i]) for i in members)))
     return out
+
+
+def companions(f_window, pairs) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The window modes of the clusters (`model_clusters`, 0.1 %) that some but not all of the used
+    test modes pair with, and each such cluster's slots.
+
+    `pairs`: the window mode of each used test mode. **Returns:**
+    `(companions, blocks)`: the unpaired members (window indices, by cluster)
+    and per cluster the slot indices of its members, the test modes' first
+    (their positions in `pairs`), then the companions' (`len(pairs) + k`,
+    `k` their position in `companions`). The residual compares such a
+    cluster's test modes with the best vectors of its span (`cluster_turn`):
+    the structure may split the cluster too little for its modes to be
+    measured apart, and the one measured is then a combination of them.
+    """
+    pairs = np.asarray(pairs)
+    extra, blocks = [], []
+    for chain in model_clusters(np.asarray(f_window, dtype=np.float64)):
+        tested = np.flatnonzero(np.isin(pairs, chain))
+        rest = [int(i) for i in chain if i not in pairs]
+        if tested.size and rest:
+            slots = np.arange(len(rest)) + pairs.size + len(extra)
+            blocks.append(np.concatenate([tested, slots]))
+            extra += rest
+    return np.asarray(extra, dtype=np.int64), blocks
 
 
 def tracking_groups(f_window, pairs) -> np.ndarray:
@@ -395,6 +472,8 @@ class ModalProblem:
             )
         self.nominal_pairing = pairing
         self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz)
+        # a cluster's test modes turned in its span (`cluster_turn`): m (n - m) angles for m of n members
+        self.n_turns = sum(len(ft) * (len(fm) - len(ft)) for ft, fm in self._partial)
         self.test = np.asarray(pairing.test)
         # All test modes stay in the arrays (unused ones masked), so the jitted
         # residuals keep one shape per model and data size.
@@ -436,9 +515,8 @@ class ModalProblem:
         return [
             f"test mode(s) at {', '.join(f'{f:.4g}' for f in ft)} Hz pair with (nearly) repeated model modes at "
             f"{', '.join(f'{f:.4g}' for f in fm)} Hz, whose other member(s) no test mode pairs with: a test mode of a "
-            "pair the structure barely splits is one combination of its members, and its shape rows compare it with "
-            "one member only (a cluster's basis is turned to the test shapes when every member has a test mode); "
-            "such a mode is better held out, or measured as two"
+            "pair the structure barely splits is one combination of its members, so its shape rows compare it with "
+            "the best-fitting vector of their span, and its shape cannot tell which way the structure splits them"
             for ft, fm in self._partial
         ]
 
@@ -516,11 +594,24 @@ class ModalProblem:
     def _build_args(self, pairs, p_ref) -> DistanceArgs:
         j = self._j
         lam_w, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
-        group = tracking_groups(np.sqrt(np.maximum(np.asarray(lam_w), 0.0)), pairs)
+        f_w = np.sqrt(np.maximum(np.asarray(lam_w), 0.0))
+        pairs = np.asarray(pairs)
+        extra, blocks = companions(f_w, pairs[self.test])
+        joined = None
+        if extra.size:
+            # slot numbers: the blocks count used test modes; the slots are all test modes, then companions
+            n_all = self.n_slots + extra.size
+            slot_of = np.concatenate([self.test, self.n_slots + np.arange(extra.size)])
+            joined = np.zeros((n_all, n_all), dtype=bool)
+            for b in blocks:
+                joined[np.ix_(slot_of[b], slot_of[b])] = True
+            pairs = np.concatenate([pairs, extra])
+        group = tracking_groups(f_w, pairs)
         turns = self._turns.get(np.asarray(p_ref, dtype=np.float64).tobytes())
         if turns:
             # in a cluster the pairs track the basis the pairing turned to the test shapes
             phi_w = jnp.asarray(Pairing.rotate_columns(np.asarray(phi_w), turns))
+        pad = np.zeros((1 + self.n_sensors, extra.size))  # a companion: no test eigenvalue, no test shape
         return DistanceArgs(
             model=self.model,
             phi_ref=phi_w[:, jnp.asarray(pairs)],
@@ -529,7 +620,8 @@ class ModalProblem:
             w_lam=jnp.asarray(self.w_lam, dtype=jnp.float64),
             w_z=jnp.asarray(self.w_z, dtype=jnp.float64),
             use=j["use"],
-            order=jnp.asarray(np.vstack([group, self.lam_test, self.z_test])),
+            order=jnp.asarray(np.vstack([group, np.hstack([np.vstack([self.lam_test, self.z_test]), pad])])),
+            joined=None if joined is None else jnp.asarray(joined),
             window=self.window,
             sensors=tuple(int(r) for r in self.rows),
         )
@@ -596,8 +688,9 @@ class ModalProblem:
         return np.concatenate([np.full(self.n_pairs * self.n_sensors, hz), np.full(self.n_pairs, hl)])
 
     def dof(self, k: int) -> int:
-        """Degrees of freedom of the chi-square with `k` fitted parameters (one MSF per mode fitted too)."""
-        return self.n_rows - self.n_pairs - int(k)
+        """Degrees of freedom of the chi-square with `k` fitted parameters (one MSF per mode fitted too,
+        and the turn of each partially paired nominal cluster's test modes in its span: `n_turns`)."""
+        return self.n_rows - self.n_pairs - self.n_turns - int(k)
 
     def transform_codes(self, bounds: bool = True) -> np.ndarray:
         """Per parameter: `PLAIN`, `RELATIVE` (p > -1), `POSITIVE` (log scale) or `JOINT` (log scale of

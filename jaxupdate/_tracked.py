@@ -140,18 +140,21 @@ def _pair_groups(out, used, guide, z_window, lam_window):
     for g in np.unique(group[used]):
         mine = used[group[used] == g] if g >= 0 else used[:0]
         modes = np.sort(out[mine])
-        if mine.size < 2 or not np.all(np.isfinite(z_window[:, modes])):
+        tested = lam_t[mine] > 0  # a companion slot (`_distance.companions`) has no test mode
+        if np.count_nonzero(tested) < 1 or mine.size < 2 or not np.all(np.isfinite(z_window[:, modes])):
             continue
         f_m = np.sqrt(np.maximum(lam_window[modes], 0.0))
-        pr = pair_modes(z_t[:, mine], z_window[:, modes], np.sqrt(np.maximum(lam_t[mine], 0.0)), f_m,
+        mt = mine[tested]
+        pr = pair_modes(z_t[:, mt], z_window[:, modes], np.sqrt(np.maximum(lam_t[mt], 0.0)), f_m,
                         mac_threshold=0.0, freq_window=FREQ_WINDOW)
-        taken = np.zeros(mine.size, dtype=bool)
+        taken = np.zeros(modes.size, dtype=bool)
         new = np.full(mine.size, -1)
-        new[pr.test] = modes[pr.model]
+        new[np.flatnonzero(tested)[pr.test]] = modes[pr.model]
         taken[pr.model] = True
-        # a test mode without an admissible partner takes what is left, by frequency
-        left = np.flatnonzero(new < 0)
-        new[left[np.argsort(lam_t[mine[left]], kind="stable")]] = modes[~taken]
+        # a test mode without an admissible partner takes what is left, by frequency, then the companions
+        left = np.flatnonzero((new < 0) & tested)
+        left = np.concatenate([left[np.argsort(lam_t[mine[left]], kind="stable")], np.flatnonzero(~tested)])
+        new[left] = modes[~taken]
         out[mine] = new
 
 
