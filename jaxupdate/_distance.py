@@ -344,11 +344,12 @@ def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[flo
     """`(test frequencies, model frequencies)` of each cluster of the nominal model (`model_clusters`,
     0.1 %) that some but not all of its members' test modes pair with.
 
-    The residual turns a cluster's basis to the test shapes only when every
-    member is paired; on the square tower of `tests/test_symmetric3d.py`
-    measured as FRFs, a column's damage split each bending pair by 2e-5 and
-    the identification gave one mode per pair, so the true parameters fitted
-    worse than the nominal model (chi-square 43,782 against 25,657).
+    Such a cluster's test modes are compared with the best vectors of its
+    span (`companions`, `cluster_turn`). On the square tower of
+    `tests/test_symmetric3d.py` measured as FRFs, a column's damage split
+    each bending pair by 2e-5 and the identification gave one mode per pair;
+    compared with one member only, the true parameters fitted worse than the
+    nominal model (chi-square 43,782 against 25,657; with the span, 4 against 5,311).
     """
     out = []
     for members in model_clusters(np.asarray(f_model)):

@@ -197,3 +197,95 @@ def test_a_nested_fit_near_a_mode_crossing_fits_at_least_as_well():
     one = correct(model, data, ["D01_2.EI"])
     two = correct(model, data, ["D01_2.EI", "D11_2.A"])
     assert two.converged and two.chi2 < 0.6 * one.chi2, (one.chi2, two.chi2)
+
+
+def test_polar_factor_with_empty_columns_is_the_tall_polar_factor_of_the_others():
+    # a block of three modes with two test columns, a companion's column zero, and a 1 x 1 block
+    rng = np.random.default_rng(4)
+    tall = rng.normal(size=(3, 2))
+    B = scipy.linalg.block_diag(np.column_stack([tall, np.zeros(3)]), np.array([[0.7]]))
+    empty = jnp.asarray([False, False, True, False])
+    Q = np.asarray(polar_factor(jnp.asarray(B), empty=empty))
+    np.testing.assert_allclose(Q[:3, :2], scipy.linalg.polar(tall)[0], atol=1e-12)
+    np.testing.assert_allclose(Q[:, 2], 0.0, atol=0)
+    assert Q[3, 3] == pytest.approx(1.0, abs=1e-14)
+    dB = scipy.linalg.block_diag(np.column_stack([rng.normal(size=(3, 2)), np.zeros(3)]), np.array([[0.2]]))
+    _, jvp = jax.jvp(lambda b: polar_factor(b, empty=empty), (jnp.asarray(B),), (jnp.asarray(dB),))
+    h = 1e-6
+    fd = (scipy.linalg.polar(tall + h * dB[:3, :2])[0] - scipy.linalg.polar(tall - h * dB[:3, :2])[0]) / (2 * h)
+    np.testing.assert_allclose(np.asarray(jvp)[:3, :2], fd, atol=1e-8)
+
+
+@pytest.fixture(scope="module")
+def partially_measured_cross():
+    """The fourfold cross, measured at every translational DOF with one mode for its first repeated pair:
+    a combination of the pair (as a test identifies one mode of a pair the structure barely splits)."""
+    from jaxupdate import MeasuredModes
+    from jaxupdate._modal import modal_analysis
+
+    spec = cross()
+    model = frame_affine_model(spec, kinds=("EI", "rhoA"))
+    sensors = _all_sensors(spec, model)
+    modes = modal_analysis(model, count=7)
+    f, z = modes.elastic_frequencies_hz, modes.elastic_shapes[[model.dof_index(f"{n}:{d}") for n, d in sensors]]
+    (a, b), *_ = [c for c in ([i, i + 1] for i in range(6)) if abs(f[c[1]] - f[c[0]]) <= 1e-9 * f[c[0]]]
+    combined = 0.6 * z[:, a] + 0.8 * z[:, b]
+    keep = [i for i in range(7) if i not in (a, b)]
+    meas = MeasuredModes(sensors=tuple(sensors), frequencies_hz=np.r_[f[a], f[keep]],
+                         shapes=np.column_stack([combined, z[:, keep]]), frequency_pct=0.5, shape_pct=5.0)
+    return model, ModalProblem(model, meas), (a, b), z
+
+
+def test_a_test_mode_of_a_partially_measured_pair_is_compared_with_its_span(partially_measured_cross):
+    model, problem, (a, b), z_nominal = partially_measured_cross
+    p0 = np.zeros(model.n_params)
+    pairs, _ = problem.pair(p0)
+    args = problem.jax_args(pairs, p0)
+    n_test = problem.n_slots
+    assert args.phi_ref.shape[1] == n_test + 1  # the pair's other member tracked as a companion
+    assert problem.n_turns == 1 and problem.dof(0) == problem.n_rows - problem.n_pairs - 1
+    lam, z, _, _ = _modes(jnp.asarray(p0), args, "directional")
+    b_all = np.asarray(distance_of_modes(lam, z, args))
+    # the test shape is a combination of the pair: the span holds it, its shape rows vanish
+    shape_rows = b_all[: n_test * problem.n_sensors].reshape(n_test, -1)
+    assert np.max(np.abs(shape_rows)) < 1e-9, np.max(np.abs(shape_rows), axis=1)
+    # against either member alone (the reference residual of the module notes) they do not
+    for member in (a, b):
+        zs = np.asarray(z).copy()
+        zs[:, 0] = z_nominal[:, member]
+        plain = _reference_residual(lam[:n_test], zs[:, :n_test], args)[: problem.n_sensors]
+        assert np.max(np.abs(plain)) > 1.0
+    # any basis of the pair's span gives the same residual
+    rng = np.random.default_rng(5)
+    zr = np.asarray(z).copy()
+    host, comp = 0, n_test
+    zr[:, [host, comp]] = zr[:, [host, comp]] @ _random_orthogonal(rng, 2)
+    np.testing.assert_allclose(np.asarray(distance_of_modes(lam, jnp.asarray(zr), args)), b_all, rtol=0, atol=1e-12)
+
+
+def test_the_span_residual_against_central_differences_where_the_pair_barely_splits(partially_measured_cross):
+    # arm 2 stiffened by 1e-4: the pair splits by about 1e-5 (less than the 0.1 % of a cluster, more than
+    # Nelson's 1e-6): the members have plain derivatives, large and turning fast, and their span a smooth one
+    model, problem, _, _ = partially_measured_cross
+    names = model.param_names
+    p = np.zeros(model.n_params)
+    p[names.index("arm2.EI")] = 1e-4
+    pairs, _ = problem.pair(p)
+    args = problem.jax_args(pairs, p)
+    assert args.phi_ref.shape[1] == problem.n_slots + 1
+    lam, _, _, flags = _modes(jnp.asarray(p), args, "directional")
+    gap = np.abs(np.asarray(lam)[0] - np.asarray(lam)[-1]) / np.asarray(lam)[0]
+    assert 1e-6 < gap < 1e-3 and not np.any(np.asarray(flags)), (gap, flags)
+    b, S = problem.distance_and_sensitivity(p, pairs)
+    assert np.all(np.isfinite(S))
+    # the rows of the test mode compared with the span (its shape rows and its eigenvalue row); the
+    # other pair, measured whole and split alike, has rows that turn with its members (steps <= 1e-7)
+    ns = problem.n_sensors
+    rows = np.r_[np.arange(ns), problem.n_slots * ns]
+    for name in ("arm2.EI", "arm1.rhoA", "arm3.EI"):
+        j = names.index(name)
+        e = np.zeros(model.n_params)
+        e[j] = 1e-6
+        fd = -(problem.distance(p + e, pairs, p) - problem.distance(p - e, pairs, p))[rows] / 2e-6
+        np.testing.assert_allclose(S[rows, j], fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
+        assert np.max(np.abs(fd[:ns])) > 1e-3 * np.max(np.abs(fd))  # the span's shape does move
