@@ -207,6 +207,7 @@ def _progress(msg: str) -> None:
 
 def cmd_localize(args) -> int:
     from ._localization import localize
+    from ._update import localize_hold_out
     from .io._load import load_model
 
     inputs = [args.model, args.measured]
@@ -214,12 +215,16 @@ def cmd_localize(args) -> int:
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards,
                        groups=args.groups)
     measured = _read_measured(args).modes
+    held = localize_hold_out(args.hold_out, measured)
+    data = measured.select([k for k in range(measured.n_modes) if k + 1 not in held]) if held else measured
     _progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
-    result = localize(model, measured, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold,
+    result = localize(model, data, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold,
                       freq_window=args.freq_window)
     print(result.format_table())
+    if held:
+        print(f"held out test modes: {', '.join(str(k) for k in held)}")
     if args.json:
-        _write_json(args.json, result.to_json(), inputs)
+        _write_json(args.json, {**result.to_json(), "held_out_test_modes": held}, inputs)
     return 0
 
 
@@ -454,6 +459,9 @@ def _add_modes_identify_correlate(sub) -> None:
 def _add_localize_update(sub) -> None:
     p = sub.add_parser("localize", help="rank correction parameters")
     _fit_options(p)
+    p.add_argument("--hold-out", type=_hold_out, default=None, metavar="MODES",
+                   help="test modes kept out of the ranking (comma list, or 'none'; default: modes identified with "
+                        "MPC < 0.9)")
     p.set_defaults(func=cmd_localize)
 
     p = sub.add_parser("update", help="localize, correct, write the updated model and report the gain")

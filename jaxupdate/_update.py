@@ -126,29 +126,48 @@ def complex_test_modes(measured: MeasuredModes) -> list[int]:
     return [int(k) + 1 for k in np.flatnonzero(measured.mpc_per_mode < MPC_HOLD_OUT)]
 
 
-def _resolve_hold_out(hold_out, before: Correlation, measured: MeasuredModes) -> list[int]:
-    n_test = measured.n_modes
-    paired = [r["test"] for r in before.pairs]
-    if hold_out is None:
-        held = default_hold_out(paired)
-        far = [k for k in complex_test_modes(measured) if k in paired and k not in held]
-        if far and set(paired) - set(held) - set(far):
-            mpc = measured.mpc_per_mode
-            warnings.warn(
-                "test mode(s) " + ", ".join(f"{k} (MPC {mpc[k - 1]:.2f})" for k in far)
-                + f" identified far from real (MPC < {MPC_HOLD_OUT:g}: close modes merged, or a complex mode) "
-                "are held out of the fit; --hold-out takes them in",
-                UserWarning, stacklevel=3,
-            )
-            held = sorted(held + far)
+def _hold_far_from_real(held: list[int], candidates: list[int], measured: MeasuredModes, what: str) -> list[int]:
+    """`held` with the `candidates` identified far from real (`complex_test_modes`) added, said in a warning;
+    unchanged when nothing else would be left."""
+    far = [k for k in complex_test_modes(measured) if k in candidates and k not in held]
+    if not (far and set(candidates) - set(held) - set(far)):
         return held
+    mpc = measured.mpc_per_mode
+    warnings.warn(
+        "test mode(s) " + ", ".join(f"{k} (MPC {mpc[k - 1]:.2f})" for k in far)
+        + f" identified far from real (MPC < {MPC_HOLD_OUT:g}: close modes merged, or a complex mode) "
+        f"are held out of the {what}; --hold-out takes them in",
+        UserWarning, stacklevel=4,
+    )
+    return sorted(held + far)
+
+
+def checked_hold_out(hold_out, candidates: list[int], measured: MeasuredModes, what: str = "fit") -> list[int]:
+    """The 1-based test modes `hold_out` checked (each exists, some of `candidates` is left), sorted."""
+    n_test = measured.n_modes
     out = sorted(set(int(h) for h in hold_out))
     for h in out:
         if not 1 <= h <= n_test:
             raise InputError(f"test mode {h} does not exist (1..{n_test})", source="argument", field="--hold-out")
-    if len(set(paired) - set(out)) == 0:
-        raise InputError("no paired test mode is left for the fit", source="argument", field="--hold-out")
+    if len(set(candidates) - set(out)) == 0:
+        raise InputError(f"no paired test mode is left for the {what}", source="argument", field="--hold-out")
     return out
+
+
+def localize_hold_out(hold_out, measured: MeasuredModes) -> list[int]:
+    """The test modes (1-based) `localize` leaves out: `hold_out` checked, or by default (`None`) those
+    identified far from real (`complex_test_modes`, said in a warning), as `update` does."""
+    every = list(range(1, measured.n_modes + 1))
+    if hold_out is None:
+        return _hold_far_from_real([], every, measured, "ranking")
+    return checked_hold_out(hold_out, every, measured, "ranking")
+
+
+def _resolve_hold_out(hold_out, before: Correlation, measured: MeasuredModes) -> list[int]:
+    paired = [r["test"] for r in before.pairs]
+    if hold_out is None:
+        return _hold_far_from_real(default_hold_out(paired), paired, measured, "fit")
+    return checked_hold_out(hold_out, paired, measured)
 
 
 def update(

@@ -123,6 +123,14 @@ def test_from_frfs_a_merged_pair_is_held_out_and_the_damaged_brace_named(tower, 
     # with the merged mode in the data, the linear scores of the symmetric start left the brace out of the
     # refitted shortlist and a floor mass of 1.2 t was named; ranked by the re-paired scan, the brace is first
     assert localize(model, measured).selected[0] == "X11.EA"
+    # the command leaves the merged mode out of its ranking, as `update` does its fit, and says so
+    assert main(["localize", files["sq.toml"], files["modes.json"], "--json", str(tmp_path / "l.json")]) == 0
+    out = capsys.readouterr()
+    assert "held out of the ranking" in out.out + out.err and "held out test modes: 6" in out.out
+    ranked = json.loads((tmp_path / "l.json").read_text())
+    assert ranked["held_out_test_modes"] == [6] and ranked["selected"][0]["name"] == "X11.EA"
+    assert main(["localize", files["sq.toml"], files["modes.json"], "--hold-out", "99"]) != 0
+    assert "--hold-out: test mode 99 does not exist" in capsys.readouterr().err
     # `update` holds the merged mode out of its fit and says so (with it in, the stepwise went on past the
     # brace to seven more parameters that absorb it)
     assert main(["update", files["sq.toml"], files["modes.json"], "--out", files["u.toml"], "--json", files["u.json"]]) == 0
