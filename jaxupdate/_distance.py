@@ -143,7 +143,7 @@ class DistanceArgs(eqx.Module):
     Arrays are traced and the mode window and sensor rows are static, so one
     compilation serves every data set of the same sizes (a new uncertainty
     statement or hold-out does not recompile). The slots are the test modes,
-    then the companions (`companions`: model modes of a partially paired
+    then the companions (`cluster_slots`: model modes of a partially paired
     cluster, tracked so that a test mode's shape is compared with the best
     vector of the cluster's span; none mostly). `phi_ref` `(dof, slot)` are the
     model shapes the slots track (`tracked_modes`); `lam_t`, `z_t` and `use`
@@ -152,7 +152,7 @@ class DistanceArgs(eqx.Module):
     `(2 + sensor, slot)` the group (`tracking_groups`, `-1` for none), the
     test eigenvalue (0 for a companion) and the test shape of each slot
     (`_tracked.assign_slots`); `joined` `(slot, slot)` the slots of each
-    partially paired cluster, or `None` without companions.
+    cluster of the reference point (`cluster_slots`), or `None` without one.
     """
 
     model: AffineModel
@@ -232,11 +232,13 @@ def cluster_turn(lam, z, z_t, used, cluster_rtol: float = CLUSTER_RTOL, joined=N
     Under a change `z_c R` of a cluster's basis (`R` orthogonal) `B_c` becomes
     `R^T B_c` and `z_c Q_c` is unchanged, so the residual depends on the
     eigenspace only, when every mode of the cluster is a slot. A slot outside
-    every cluster keeps its column as it is.
+    every cluster keeps its column as it is. `joined` `(slot, slot)`: slots
+    turned together besides the close ones (`cluster_slots`: the clusters
+    of the pairing's 0.1 % at the reference point).
 
-    **Partially paired clusters** (`joined` given, `(slot, slot)`; `z` then has
-    a column per companion after the test modes' `z_t.shape[1]`, `used` one
-    entry per slot): a cluster's test modes, fewer than its modes (a repeated
+    **Partially paired clusters** (`z` has a column per companion after the
+    test modes' `z_t.shape[1]`, `used` one entry per slot, `joined` holds
+    them): a cluster's test modes, fewer than its modes (a repeated
     pair that the test structure barely splits, measured as one mode), are
     compared with the vectors of the cluster's span that fit them best. The
     columns of `Q` for the test modes are the orthonormal polar factor of the
@@ -260,17 +262,18 @@ def cluster_turn(lam, z, z_t, used, cluster_rtol: float = CLUSTER_RTOL, joined=N
     zt_hat = z_t / jnp.maximum(jnp.linalg.norm(z_t, axis=0, keepdims=True), jnp.finfo(z_t.dtype).tiny)
     zt_hat = jnp.pad(zt_hat, ((0, 0), (0, n - n_test)))  # a companion has no test shape
     B = jnp.where(block, z.T @ zt_hat, jnp.eye(n, dtype=z.dtype))
-    if joined is None:
+    if n == n_test:
         Q = polar_factor(B)
     else:
-        part = jnp.any(joined & ~eye, axis=1)
+        companion = jnp.arange(n) >= n_test
+        part = jnp.any(joined & companion[None, :], axis=1)  # the slots of a cluster with a companion
         P = block & part[:, None] & part[None, :]
         zp = jnp.where(part[None, :], z, 0.0)
         G = zp.T @ zp
         ridge = GRAM_RIDGE * jnp.trace(G) / jnp.maximum(jnp.count_nonzero(part), 1)
         G = jnp.where(P, G + ridge * jnp.eye(n), jnp.eye(n, dtype=z.dtype))
         coef = jnp.linalg.solve(G, jnp.where(P, zp.T @ zt_hat, 0.0))
-        empty = part & (jnp.arange(n) >= n_test)  # the companions' columns: zero
+        empty = part & companion  # the companions' columns: zero
         # (the norm of a zero column has no derivative: 1 there instead)
         coef = coef / jnp.sqrt(jnp.sum(coef**2, axis=0, keepdims=True) + ~part[None, :] + empty[None, :])
         Q = polar_factor(jnp.where(P, coef, B), empty=empty)
@@ -359,25 +362,38 @@ def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[flo
     return out
 
 
-def companions(f_window, pairs) -> tuple[np.ndarray, list[np.ndarray]]:
-    """The window modes of the clusters (`model_clusters`, 0.1 %) that some but not all of the used
-    test modes pair with, and each such cluster's slots.
+def _turn_count(pairing: Pairing, f_model) -> int:
+    """The angles fitted where the residual turns the test modes of a nominal cluster (0.1 %) in its span
+    (`cluster_turn`): `n m - m (m + 1) / 2` for `m` test modes of an `n`-fold cluster (the dimension of
+    the orthonormal `m`-frames in `R^n`: one angle for one mode of a pair, or for both)."""
+    out = 0
+    for members in model_clusters(np.asarray(f_model)):
+        m = sum(int(k) in members for k in pairing.model)
+        out += len(members) * m - m * (m + 1) // 2 if m else 0
+    return out
+
+
+def cluster_slots(f_window, pairs) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The clusters of the window modes (`model_clusters`, 0.1 %, the pairing's) that used test modes
+    pair with: the members no test mode pairs with (the *companions*), and each cluster's slots.
 
     `pairs`: the window mode of each used test mode. **Returns:**
     `(companions, blocks)`: the unpaired members (window indices, by cluster)
-    and per cluster the slot indices of its members, the test modes' first
-    (their positions in `pairs`), then the companions' (`len(pairs) + k`,
-    `k` their position in `companions`). The residual compares such a
-    cluster's test modes with the best vectors of its span (`cluster_turn`):
-    the structure may split the cluster too little for its modes to be
-    measured apart, and the one measured is then a combination of them.
+    and, per cluster with at least two slots, the slot indices of its
+    members, the test modes' first (their positions in `pairs`), then the
+    companions' (`len(pairs) + k`, `k` their position in `companions`). The
+    residual compares a cluster's test modes with the vectors of its span
+    that fit them best (`cluster_turn`): the structure may split the cluster
+    too little for a test to measure its own modes, and the test modes are
+    then a basis of the span (two at one frequency from several references,
+    or one where a single pole takes the pair).
     """
     pairs = np.asarray(pairs)
     extra, blocks = [], []
     for chain in model_clusters(np.asarray(f_window, dtype=np.float64)):
         tested = np.flatnonzero(np.isin(pairs, chain))
         rest = [int(i) for i in chain if i not in pairs]
-        if tested.size and rest:
+        if tested.size and tested.size + len(rest) > 1:
             slots = np.arange(len(rest)) + pairs.size + len(extra)
             blocks.append(np.concatenate([tested, slots]))
             extra += rest
@@ -473,8 +489,7 @@ class ModalProblem:
             )
         self.nominal_pairing = pairing
         self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz)
-        # a cluster's test modes turned in its span (`cluster_turn`): m (n - m) angles for m of n members
-        self.n_turns = sum(len(ft) * (len(fm) - len(ft)) for ft, fm in self._partial)
+        self.n_turns = _turn_count(pairing, modes.elastic_frequencies_hz)
         self.test = np.asarray(pairing.test)
         # All test modes stay in the arrays (unused ones masked), so the jitted
         # residuals keep one shape per model and data size.
@@ -597,9 +612,9 @@ class ModalProblem:
         lam_w, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
         f_w = np.sqrt(np.maximum(np.asarray(lam_w), 0.0))
         pairs = np.asarray(pairs)
-        extra, blocks = companions(f_w, pairs[self.test])
+        extra, blocks = cluster_slots(f_w, pairs[self.test])
         joined = None
-        if extra.size:
+        if blocks:
             # slot numbers: the blocks count used test modes; the slots are all test modes, then companions
             n_all = self.n_slots + extra.size
             slot_of = np.concatenate([self.test, self.n_slots + np.arange(extra.size)])
@@ -690,7 +705,7 @@ class ModalProblem:
 
     def dof(self, k: int) -> int:
         """Degrees of freedom of the chi-square with `k` fitted parameters (one MSF per mode fitted too,
-        and the turn of each partially paired nominal cluster's test modes in its span: `n_turns`)."""
+        and the turns of the nominal clusters' test modes in their spans: `n_turns`)."""
         return self.n_rows - self.n_pairs - self.n_turns - int(k)
 
     def transform_codes(self, bounds: bool = True) -> np.ndarray:

@@ -243,7 +243,8 @@ def test_a_test_mode_of_a_partially_measured_pair_is_compared_with_its_span(part
     args = problem.jax_args(pairs, p0)
     n_test = problem.n_slots
     assert args.phi_ref.shape[1] == n_test + 1  # the pair's other member tracked as a companion
-    assert problem.n_turns == 1 and problem.dof(0) == problem.n_rows - problem.n_pairs - 1
+    # one angle for the pair measured as one mode, one for the other pair's basis (measured whole)
+    assert problem.n_turns == 2 and problem.dof(0) == problem.n_rows - problem.n_pairs - 2
     lam, z, _, _ = _modes(jnp.asarray(p0), args, "directional")
     b_all = np.asarray(distance_of_modes(lam, z, args))
     # the test shape is a combination of the pair: the span holds it, its shape rows vanish

@@ -147,9 +147,11 @@ def test_from_frfs_a_merged_pair_is_held_out_and_the_damaged_brace_named(tower, 
 COLUMNS = {0: ("C12.EI", -0.4), 1: ("C14.EI", -0.5), 2: ("C21.EI", -0.5)}
 
 
-def _one_mode_per_pair(spec, name, value, seed):
-    """The damaged tower's 8 lowest modes at the sensors with each near-repeated pair measured as one mode,
-    a random combination of its members at their mean frequency, noise as in the test above."""
+def _measured_pairs(spec, name, value, seed, *, one_per_pair: bool):
+    """The damaged tower's 8 lowest modes at the sensors, each near-repeated pair measured as a random
+    basis of its span (two modes, as several references give a pair they cannot split) or as one
+    random combination of its members at their mean frequency (one pole takes the pair); noise as in
+    the test above."""
     truth = frame_affine_model(spec, params=[name])
     modes = modal_analysis(truth, np.array([value]), count=8)
     f, phi = modes.elastic_frequencies_hz, modes.elastic_shapes[list(sensor_indices(truth, SENSORS))]
@@ -159,10 +161,15 @@ def _one_mode_per_pair(spec, name, value, seed):
     freqs, shapes = [], []
     for i in (0, 2, 3, 5, 7):
         pair = next((c for c in pairs if c[0] == i), [i])
-        c = np.cos(rng.uniform(0.0, np.pi, size=1)) if len(pair) == 2 else np.ones(1)
-        weights = np.r_[c, np.sqrt(1.0 - c**2)][: len(pair)]
-        freqs.append(f[pair].mean())
-        shapes.append(phi[:, pair] @ weights)
+        angle = rng.uniform(0.0, np.pi)
+        c, s = np.cos(angle), np.sin(angle)
+        turned = phi[:, pair] @ (np.array([[c, -s], [s, c]]) if len(pair) == 2 else np.ones((1, 1)))
+        if one_per_pair:
+            freqs.append(f[pair].mean())
+            shapes.append(turned[:, 0])
+        else:
+            freqs += list(f[pair])
+            shapes += list(turned.T)
     fz, zz = add_noise(np.array(freqs), np.array(shapes).T, 0.2, 2.0, rng)
     return MeasuredModes(sensors=tuple(SENSORS), frequencies_hz=fz, shapes=zz, frequency_pct=0.1, shape_pct=2.0)
 
@@ -175,7 +182,7 @@ def test_a_column_measured_as_one_mode_per_pair_is_named_first(tower, seed):
     # best vector of each pair's span, the truth fits at the noise and each is named first
     spec, model = tower
     name, value = COLUMNS[seed]
-    measured = _one_mode_per_pair(spec, name, value, seed)
+    measured = _measured_pairs(spec, name, value, seed, one_per_pair=True)
     problem = ModalProblem(model.affine, measured)
     assert len(problem.partial_cluster_warnings()) == 3 and problem.n_turns == 3
     p = np.zeros(model.affine.n_params)
@@ -186,6 +193,27 @@ def test_a_column_measured_as_one_mode_per_pair_is_named_first(tower, seed):
     result = localize(model, measured)
     assert result.selected and result.selected[0] == name, (seed, result.selected, result.stop_reason)
     assert np.all(np.isfinite(result.std)), result.std
+    assert abs(result.values[0] - value) <= 3 * result.std[0] + 0.03, (result.values, result.std)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", sorted(COLUMNS))
+def test_a_column_measured_as_a_turned_basis_of_each_pair_is_named_first(tower, seed):
+    # both modes of each pair measured, in a basis of its span that is not the damaged structure's split
+    # modes (they differ by 2e-5): compared mode by mode, the truth fitted worse than the nominal model
+    # (seed 0: chi-square 32,157 against 270) and a beam was named; turned in the pair's span, each is first
+    spec, model = tower
+    name, value = COLUMNS[seed]
+    measured = _measured_pairs(spec, name, value, seed, one_per_pair=False)
+    problem = ModalProblem(model.affine, measured)
+    assert problem.partial_cluster_warnings() == [] and problem.n_turns == 3
+    p = np.zeros(model.affine.n_params)
+    nominal = problem.chi2(p, problem.pair(p)[0])
+    p[model.affine.param_names.index(name)] = value
+    truth = problem.chi2(p, problem.pair(p)[0])
+    assert truth < 0.5 * nominal and truth < 2.0 * problem.dof(1), (truth, nominal, problem.dof(1))
+    result = localize(model, measured)
+    assert result.selected and result.selected[0] == name, (seed, result.selected, result.stop_reason)
     assert abs(result.values[0] - value) <= 3 * result.std[0] + 0.03, (result.values, result.std)
 
 
