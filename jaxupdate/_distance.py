@@ -373,11 +373,20 @@ def _turn_count(pairing: Pairing, f_model) -> int:
     return out
 
 
-def cluster_slots(f_window, pairs) -> tuple[np.ndarray, list[np.ndarray]]:
+def cluster_slots(f_window, pairs, symmetric) -> tuple[np.ndarray, list[np.ndarray]]:
     """The clusters of the window modes (`model_clusters`, 0.1 %, the pairing's) that used test modes
-    pair with: the members no test mode pairs with (the *companions*), and each cluster's slots.
+    of nominal clusters pair with: the members no test mode pairs with (the *companions*), and each
+    cluster's slots.
 
-    `pairs`: the window mode of each used test mode. **Returns:**
+    `pairs`: the window mode of each used test mode; `symmetric`: per used
+    test mode, whether it paired with a member of a nominal cluster (a
+    symmetric structure's, whose near-repeated eigenvalues the test
+    structure keeps). A near crossing of distinct modes is no such cluster:
+    the test measures the test structure's own modes there, and turning
+    them to the test shapes would lose what tells them apart (on the GARTEUR
+    frame, whose nominal modes are at least 0.42 % apart, turning every
+    cluster of the reference point made the fits stop early and worse:
+    smallest used MAC 0.958 against 0.968, 8 seeds). **Returns:**
     `(companions, blocks)`: the unpaired members (window indices, by cluster)
     and, per cluster with at least two slots, the slot indices of its
     members, the test modes' first (their positions in `pairs`), then the
@@ -393,7 +402,7 @@ def cluster_slots(f_window, pairs) -> tuple[np.ndarray, list[np.ndarray]]:
     for chain in model_clusters(np.asarray(f_window, dtype=np.float64)):
         tested = np.flatnonzero(np.isin(pairs, chain))
         rest = [int(i) for i in chain if i not in pairs]
-        if tested.size and tested.size + len(rest) > 1:
+        if np.any(np.asarray(symmetric)[tested]) and tested.size + len(rest) > 1:
             slots = np.arange(len(rest)) + pairs.size + len(extra)
             blocks.append(np.concatenate([tested, slots]))
             extra += rest
@@ -490,6 +499,9 @@ class ModalProblem:
         self.nominal_pairing = pairing
         self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz)
         self.n_turns = _turn_count(pairing, modes.elastic_frequencies_hz)
+        nominal_clusters = {i for c in model_clusters(modes.elastic_frequencies_hz) for i in c}
+        # per used test mode: paired with a member of a nominal cluster (`cluster_slots`)
+        self._symmetric = np.array([int(m) in nominal_clusters for m in pairing.model], dtype=bool)
         self.test = np.asarray(pairing.test)
         # All test modes stay in the arrays (unused ones masked), so the jitted
         # residuals keep one shape per model and data size.
@@ -612,7 +624,7 @@ class ModalProblem:
         lam_w, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
         f_w = np.sqrt(np.maximum(np.asarray(lam_w), 0.0))
         pairs = np.asarray(pairs)
-        extra, blocks = cluster_slots(f_w, pairs[self.test])
+        extra, blocks = cluster_slots(f_w, pairs[self.test], self._symmetric)
         joined = None
         if blocks:
             # slot numbers: the blocks count used test modes; the slots are all test modes, then companions
