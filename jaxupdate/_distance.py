@@ -348,7 +348,7 @@ def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[flo
     0.1 %) that some but not all of its members' test modes pair with.
 
     Such a cluster's test modes are compared with the best vectors of its
-    span (`companions`, `cluster_turn`). On the square tower of
+    span (`cluster_slots`, `cluster_turn`). On the square tower of
     `tests/test_symmetric3d.py` measured as FRFs, a column's damage split
     each bending pair by 2e-5 and the identification gave one mode per pair;
     compared with one member only, the true parameters fitted worse than the

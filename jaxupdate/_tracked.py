@@ -140,7 +140,7 @@ def _pair_groups(out, used, guide, z_window, lam_window):
     for g in np.unique(group[used]):
         mine = used[group[used] == g] if g >= 0 else used[:0]
         modes = np.sort(out[mine])
-        tested = lam_t[mine] > 0  # a companion slot (`_distance.companions`) has no test mode
+        tested = lam_t[mine] > 0  # a companion slot (`_distance.cluster_slots`) has no test mode
         if np.count_nonzero(tested) < 1 or mine.size < 2 or not np.all(np.isfinite(z_window[:, modes])):
             continue
         f_m = np.sqrt(np.maximum(lam_window[modes], 0.0))

@@ -177,9 +177,10 @@ def _measured_pairs(spec, name, value, seed, *, one_per_pair: bool):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", sorted(COLUMNS))
 def test_a_column_measured_as_one_mode_per_pair_is_named_first(tower, seed):
-    # compared with one member of each pair, the true parameters fitted worse than the nominal model
-    # (seed 0: chi-square 16,741 against 3,514) and one of five such cases was named; compared with the
-    # best vector of each pair's span, the truth fits at the noise and each is named first
+    # compared with one member of each pair, the truth fitted about as badly as the nominal model (seed 0:
+    # chi-square 3,973 against 6,094; seed 2: 12,579 against 10,908) and no seed named the column first
+    # (seed 0: C24.EI, B3.EI, B2.rhoA); compared with the best vector of each pair's span, the truth fits
+    # at the noise (52 against 161) and each seed names it first
     spec, model = tower
     name, value = COLUMNS[seed]
     measured = _measured_pairs(spec, name, value, seed, one_per_pair=True)
@@ -200,8 +201,9 @@ def test_a_column_measured_as_one_mode_per_pair_is_named_first(tower, seed):
 @pytest.mark.parametrize("seed", sorted(COLUMNS))
 def test_a_column_measured_as_a_turned_basis_of_each_pair_is_named_first(tower, seed):
     # both modes of each pair measured, in a basis of its span that is not the damaged structure's split
-    # modes (they differ by 2e-5): compared mode by mode, the truth fitted worse than the nominal model
-    # (seed 0: chi-square 32,157 against 270) and a beam was named; turned in the pair's span, each is first
+    # modes (they differ by 2e-5): compared mode by mode, the truth fitted far worse than the nominal model
+    # (seed 0: chi-square 7,856 against 242) and a beam was named on every seed (B1.rhoA, B1.rhoA, B3.EI);
+    # turned in the pair's span, the truth fits at the noise (95 against 242) and each seed names it first
     spec, model = tower
     name, value = COLUMNS[seed]
     measured = _measured_pairs(spec, name, value, seed, one_per_pair=False)
