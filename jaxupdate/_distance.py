@@ -369,7 +369,7 @@ def _turn_count(pairing: Pairing, f_model) -> int:
     out = 0
     for members in model_clusters(np.asarray(f_model)):
         m = sum(int(k) in members for k in pairing.model)
-        out += len(members) * m - m * (m + 1) // 2 if m else 0
+        out += len(members) * m - m * (m + 1) // 2
     return out
 
 

@@ -13,9 +13,8 @@ import pytest
 import scipy.linalg
 from test_stepwise import _all_sensors, cross, measure
 
-from jaxupdate._correlation import modal_scale_factor
 from jaxupdate._distance import ModalProblem, _modes, distance_of_modes, polar_factor, whitened_distance
-from jaxupdate._nelson import _cluster_eigenvalue_derivatives, cluster_flags_of
+from jaxupdate._nelson import _cluster_eigenvalue_derivatives
 from jaxupdate._sparse import sparse_from_dense
 from jaxupdate._structure import frame_affine_model
 from jaxupdate._tracked import tracked_modes
@@ -277,7 +276,7 @@ def test_the_span_residual_against_central_differences_where_the_pair_barely_spl
     lam, _, _, flags = _modes(jnp.asarray(p), args, "directional")
     gap = np.abs(np.asarray(lam)[0] - np.asarray(lam)[-1]) / np.asarray(lam)[0]
     assert 1e-6 < gap < 1e-3 and not np.any(np.asarray(flags)), (gap, flags)
-    b, S = problem.distance_and_sensitivity(p, pairs)
+    _, S = problem.distance_and_sensitivity(p, pairs)
     assert np.all(np.isfinite(S))
     # the rows of the test mode compared with the span (its shape rows and its eigenvalue row); the
     # other pair, measured whole and split alike, has rows that turn with its members (steps <= 1e-7)

@@ -1,0 +1,136 @@
+"""The square tower of `test_symmetric3d.py` with a damaged column: pairs the test structure barely splits.
+
+A column weakened about both axes alike splits the tower's repeated bending
+pairs by 2e-5 to 8e-5, too little for a test to measure the split modes: it
+gives one mode per pair (one pole takes the pair) or two in a basis of the
+pair's span that is not the split one (several references). The residual
+compares them with the best vectors of each pair's span (`_distance.cluster_slots`,
+`cluster_turn`); compared mode by mode, the true parameters fitted worse
+than the nominal model and the column was named first in none of these cases.
+"""
+
+import json
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np
+import pytest
+from _frf_sim import simulated_frf
+from test_symmetric3d import SENSORS, square_tower
+
+from jaxupdate import MeasuredModes, sensor_indices
+from jaxupdate._cli import main
+from jaxupdate._correlation import model_clusters
+from jaxupdate._distance import ModalProblem
+from jaxupdate._localization import localize
+from jaxupdate._modal import modal_analysis
+from jaxupdate._model import LoadedModel
+from jaxupdate._structure import frame_affine_model
+from jaxupdate.examples.garteur import add_noise
+from jaxupdate.io import read_modes, write_model_file
+from jaxupdate.io._frf import write_frf
+
+
+@pytest.fixture(scope="module")
+def tower():
+    spec = square_tower()
+    return spec, LoadedModel(frame_affine_model(spec), spec, "square tower")
+
+
+#: a column's bending per seed (storeys 1 and 2: a column above moves the frequencies too little to be named
+#: at this noise, C23.EI -30 % fits as well as C31.EI)
+COLUMNS = {0: ("C12.EI", -0.4), 1: ("C14.EI", -0.5), 2: ("C21.EI", -0.5)}
+
+
+def _measured_pairs(spec, name, value, seed, *, one_per_pair: bool):
+    """The damaged tower's 8 lowest modes at the sensors, each near-repeated pair measured as a random
+    basis of its span (two modes, as several references give a pair they cannot split) or as one
+    random combination of its members at their mean frequency (one pole takes the pair); noise as in
+    `test_symmetric3d.py`."""
+    truth = frame_affine_model(spec, params=[name])
+    modes = modal_analysis(truth, np.array([value]), count=8)
+    f, phi = modes.elastic_frequencies_hz, modes.elastic_shapes[list(sensor_indices(truth, SENSORS))]
+    pairs = model_clusters(f)
+    assert pairs == [[0, 1], [3, 4], [5, 6]], f
+    rng = np.random.default_rng(seed)
+    freqs, shapes = [], []
+    for i in (0, 2, 3, 5, 7):
+        pair = next((c for c in pairs if c[0] == i), [i])
+        angle = rng.uniform(0.0, np.pi)
+        c, s = np.cos(angle), np.sin(angle)
+        turned = phi[:, pair] @ (np.array([[c, -s], [s, c]]) if len(pair) == 2 else np.ones((1, 1)))
+        if one_per_pair:
+            freqs.append(f[pair].mean())
+            shapes.append(turned[:, 0])
+        else:
+            freqs += list(f[pair])
+            shapes += list(turned.T)
+    fz, zz = add_noise(np.array(freqs), np.array(shapes).T, 0.2, 2.0, rng)
+    return MeasuredModes(sensors=tuple(SENSORS), frequencies_hz=fz, shapes=zz, frequency_pct=0.1, shape_pct=2.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", sorted(COLUMNS))
+def test_a_column_measured_as_one_mode_per_pair_is_named_first(tower, seed):
+    # compared with one member of each pair, the truth fitted about as badly as the nominal model (seed 0:
+    # chi-square 3,973 against 6,094; seed 2: 12,579 against 10,908) and no seed named the column first
+    # (seed 0: C24.EI, B3.EI, B2.rhoA); compared with the best vector of each pair's span, the truth fits
+    # at the noise (52 against 161) and each seed names it first
+    spec, model = tower
+    name, value = COLUMNS[seed]
+    measured = _measured_pairs(spec, name, value, seed, one_per_pair=True)
+    problem = ModalProblem(model.affine, measured)
+    assert len(problem.partial_cluster_warnings()) == 3 and problem.n_turns == 3
+    p = np.zeros(model.affine.n_params)
+    nominal = problem.chi2(p, problem.pair(p)[0])
+    p[model.affine.param_names.index(name)] = value
+    truth = problem.chi2(p, problem.pair(p)[0])
+    assert truth < 0.5 * nominal and truth < 2.0 * problem.dof(1), (truth, nominal, problem.dof(1))
+    result = localize(model, measured)
+    assert result.selected and result.selected[0] == name, (seed, result.selected, result.stop_reason)
+    assert np.all(np.isfinite(result.std)), result.std
+    assert abs(result.values[0] - value) <= 3 * result.std[0] + 0.03, (result.values, result.std)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", sorted(COLUMNS))
+def test_a_column_measured_as_a_turned_basis_of_each_pair_is_named_first(tower, seed):
+    # both modes of each pair measured, in a basis of its span that is not the damaged structure's split
+    # modes (they differ by 2e-5): compared mode by mode, the truth fitted far worse than the nominal model
+    # (seed 0: chi-square 7,856 against 242) and a beam was named on every seed (B1.rhoA, B1.rhoA, B3.EI);
+    # turned in the pair's span, the truth fits at the noise (95 against 242) and each seed names it first
+    spec, model = tower
+    name, value = COLUMNS[seed]
+    measured = _measured_pairs(spec, name, value, seed, one_per_pair=False)
+    problem = ModalProblem(model.affine, measured)
+    assert problem.partial_cluster_warnings() == [] and problem.n_turns == 3
+    p = np.zeros(model.affine.n_params)
+    nominal = problem.chi2(p, problem.pair(p)[0])
+    p[model.affine.param_names.index(name)] = value
+    truth = problem.chi2(p, problem.pair(p)[0])
+    assert truth < 0.5 * nominal and truth < 2.0 * problem.dof(1), (truth, nominal, problem.dof(1))
+    result = localize(model, measured)
+    assert result.selected and result.selected[0] == name, (seed, result.selected, result.stop_reason)
+    assert abs(result.values[0] - value) <= 3 * result.std[0] + 0.03, (result.values, result.std)
+
+
+@pytest.mark.slow
+def test_from_frfs_a_column_that_barely_splits_the_pairs_is_named(tower, tmp_path, capsys):
+    # a column's bending at -40 % splits each bending pair by 2e-5: identified from FRFs, one mode per pair
+    spec, _ = tower
+    frf, _ = simulated_frf(spec, ["C12.EI"], [-0.4], SENSORS, [(301, "ux"), (301, "uy")], 40.0, damping=0.02,
+                           n_lines=801, noise=2e-3, seed=1)
+    files = {k: str(tmp_path / k) for k in ("sq.toml", "t.uff", "modes.json", "u.toml", "u.json")}
+    write_model_file(spec, files["sq.toml"])
+    write_frf(frf, files["t.uff"])
+    assert main(["identify", files["t.uff"], "--band", "1", "35", "--out", files["modes.json"]]) == 0
+    assert read_modes(files["modes.json"]).n_modes == 5  # three pairs, two single modes
+    # before the span residual: C34.EA, C13.EI, C12.EI and a mass were named, the fit did not converge
+    assert main(["update", files["sq.toml"], files["modes.json"], "--out", files["u.toml"], "--json", files["u.json"]]) == 0
+    out = capsys.readouterr()
+    assert (out.out + out.err).count("best-fitting vector of their span") == 3, out.out
+    data = json.loads((tmp_path / "u.json").read_text())
+    (pick,) = data["selected"]
+    assert pick["name"] == "C12.EI" and abs(pick["value"] + 0.4) <= 3 * pick["std"] + 0.01, pick
