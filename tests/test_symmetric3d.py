@@ -106,17 +106,25 @@ def test_one_damaged_member_of_a_symmetric_tower_is_named_first(tower, seed):
     assert abs(result.values[0] - value) <= 3 * result.std[0] + 0.03, (result.values, result.std)
 
 
-@pytest.mark.slow
-def test_from_frfs_a_merged_pair_is_held_out_and_the_damaged_brace_named(tower, tmp_path, capsys):
-    # FRFs of the tower with brace X11 at -60 % (two shakers at corner 1 of the top floor, 2 % damping):
-    # its modes at 24.45 and 24.96 Hz, 2 % apart, are identified as one pole at 24.63 Hz, MPC 0.59
-    spec, model = tower
-    frf, _ = simulated_frf(spec, ["X11.EA"], [-0.6], SENSORS, [(301, "ux"), (301, "uy")], 40.0, damping=0.02,
+def identified_from_frfs(spec, name: str, value: float, folder) -> dict[str, str]:
+    """FRFs of the tower with `name` changed by `value` (two shakers at corner 1 of the top floor, 2 %
+    damping, 801 lines to 40 Hz, noise 2e-3), the model file, and the modes `identify` gives in 1-35 Hz:
+    the paths (`sq.toml`, `t.uff`, `modes.json`, and `u.toml`, `u.json` for an update)."""
+    frf, _ = simulated_frf(spec, [name], [value], SENSORS, [(301, "ux"), (301, "uy")], 40.0, damping=0.02,
                            n_lines=801, noise=2e-3, seed=1)
-    files = {k: str(tmp_path / k) for k in ("sq.toml", "t.uff", "modes.json", "u.toml", "u.json")}
+    files = {k: str(folder / k) for k in ("sq.toml", "t.uff", "modes.json", "u.toml", "u.json")}
     write_model_file(spec, files["sq.toml"])
     write_frf(frf, files["t.uff"])
     assert main(["identify", files["t.uff"], "--band", "1", "35", "--out", files["modes.json"]]) == 0
+    return files
+
+
+@pytest.mark.slow
+def test_from_frfs_a_merged_pair_is_held_out_and_the_damaged_brace_named(tower, tmp_path, capsys):
+    # brace X11 at -60 %: the modes at 24.45 and 24.96 Hz, 2 % apart, are identified as one pole at
+    # 24.63 Hz, MPC 0.59
+    spec, model = tower
+    files = identified_from_frfs(spec, "X11.EA", -0.6, tmp_path)
     measured = read_modes(files["modes.json"])
     far = np.flatnonzero(measured.mpc_per_mode < 0.9)
     assert far.tolist() == [5] and 24.4 < measured.frequencies_hz[5] < 25.0, measured.frequencies_hz

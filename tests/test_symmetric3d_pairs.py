@@ -17,8 +17,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np
 import pytest
-from _frf_sim import simulated_frf
-from test_symmetric3d import SENSORS, square_tower
+from test_symmetric3d import SENSORS, identified_from_frfs, square_tower
 
 from jaxupdate import MeasuredModes, sensor_indices
 from jaxupdate._cli import main
@@ -29,8 +28,7 @@ from jaxupdate._modal import modal_analysis
 from jaxupdate._model import LoadedModel
 from jaxupdate._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
-from jaxupdate.io import read_modes, write_model_file
-from jaxupdate.io._frf import write_frf
+from jaxupdate.io import read_modes
 
 
 @pytest.fixture(scope="module")
@@ -72,17 +70,22 @@ def _measured_pairs(spec, name, value, seed, *, one_per_pair: bool):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("one_per_pair", [True, False], ids=["one mode per pair", "a turned basis"])
 @pytest.mark.parametrize("seed", sorted(COLUMNS))
-def test_a_column_measured_as_one_mode_per_pair_is_named_first(tower, seed):
-    # compared with one member of each pair, the truth fitted about as badly as the nominal model (seed 0:
-    # chi-square 3,973 against 6,094; seed 2: 12,579 against 10,908) and no seed named the column first
-    # (seed 0: C24.EI, B3.EI, B2.rhoA); compared with the best vector of each pair's span, the truth fits
-    # at the noise (52 against 161) and each seed names it first
+def test_a_column_measured_through_pairs_it_barely_splits_is_named_first(tower, seed, one_per_pair):
+    # Compared mode by mode (with one member of each pair, or each test mode with its own member):
+    # - one mode per pair: the truth fitted about as badly as the nominal model (seed 0: chi-square 3,973
+    #   against 6,094; seed 2: 12,579 against 10,908), and no seed named the column first (seed 0:
+    #   C24.EI, B3.EI, B2.rhoA);
+    # - a turned basis: the truth fitted far worse (seed 0: 7,856 against 242), and a beam was named on
+    #   every seed (B1.rhoA, B1.rhoA, B3.EI).
+    # Turned in each pair's span, the truth fits at the noise (seed 0: 52 against 161; 95 against 242)
+    # and every seed names the column first.
     spec, model = tower
     name, value = COLUMNS[seed]
-    measured = _measured_pairs(spec, name, value, seed, one_per_pair=True)
+    measured = _measured_pairs(spec, name, value, seed, one_per_pair=one_per_pair)
     problem = ModalProblem(model.affine, measured)
-    assert len(problem.partial_cluster_warnings()) == 3 and problem.n_turns == 3
+    assert len(problem.partial_cluster_warnings()) == (3 if one_per_pair else 0) and problem.n_turns == 3
     p = np.zeros(model.affine.n_params)
     nominal = problem.chi2(p, problem.pair(p)[0])
     p[model.affine.param_names.index(name)] = value
@@ -95,37 +98,10 @@ def test_a_column_measured_as_one_mode_per_pair_is_named_first(tower, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", sorted(COLUMNS))
-def test_a_column_measured_as_a_turned_basis_of_each_pair_is_named_first(tower, seed):
-    # both modes of each pair measured, in a basis of its span that is not the damaged structure's split
-    # modes (they differ by 2e-5): compared mode by mode, the truth fitted far worse than the nominal model
-    # (seed 0: chi-square 7,856 against 242) and a beam was named on every seed (B1.rhoA, B1.rhoA, B3.EI);
-    # turned in the pair's span, the truth fits at the noise (95 against 242) and each seed names it first
-    spec, model = tower
-    name, value = COLUMNS[seed]
-    measured = _measured_pairs(spec, name, value, seed, one_per_pair=False)
-    problem = ModalProblem(model.affine, measured)
-    assert problem.partial_cluster_warnings() == [] and problem.n_turns == 3
-    p = np.zeros(model.affine.n_params)
-    nominal = problem.chi2(p, problem.pair(p)[0])
-    p[model.affine.param_names.index(name)] = value
-    truth = problem.chi2(p, problem.pair(p)[0])
-    assert truth < 0.5 * nominal and truth < 2.0 * problem.dof(1), (truth, nominal, problem.dof(1))
-    result = localize(model, measured)
-    assert result.selected and result.selected[0] == name, (seed, result.selected, result.stop_reason)
-    assert abs(result.values[0] - value) <= 3 * result.std[0] + 0.03, (result.values, result.std)
-
-
-@pytest.mark.slow
 def test_from_frfs_a_column_that_barely_splits_the_pairs_is_named(tower, tmp_path, capsys):
     # a column's bending at -40 % splits each bending pair by 2e-5: identified from FRFs, one mode per pair
     spec, _ = tower
-    frf, _ = simulated_frf(spec, ["C12.EI"], [-0.4], SENSORS, [(301, "ux"), (301, "uy")], 40.0, damping=0.02,
-                           n_lines=801, noise=2e-3, seed=1)
-    files = {k: str(tmp_path / k) for k in ("sq.toml", "t.uff", "modes.json", "u.toml", "u.json")}
-    write_model_file(spec, files["sq.toml"])
-    write_frf(frf, files["t.uff"])
-    assert main(["identify", files["t.uff"], "--band", "1", "35", "--out", files["modes.json"]]) == 0
+    files = identified_from_frfs(spec, "C12.EI", -0.4, tmp_path)
     assert read_modes(files["modes.json"]).n_modes == 5  # three pairs, two single modes
     # before the span residual: C34.EA, C13.EI, C12.EI and a mass were named, the fit did not converge
     assert main(["update", files["sq.toml"], files["modes.json"], "--out", files["u.toml"], "--json", files["u.json"]]) == 0
