@@ -142,15 +142,17 @@ def _hold_far_from_real(held: list[int], candidates: list[int], measured: Measur
     return sorted(held + far)
 
 
-def checked_hold_out(hold_out, candidates: list[int], measured: MeasuredModes, what: str = "fit") -> list[int]:
-    """The 1-based test modes `hold_out` checked (each exists, some of `candidates` is left), sorted."""
+def checked_hold_out(hold_out, candidates: list[int], measured: MeasuredModes, what: str = "paired test mode",
+                     use: str = "fit") -> list[int]:
+    """The 1-based test modes `hold_out` checked (each exists, some of `candidates`, each a `what`, is left
+    for the `use`), sorted."""
     n_test = measured.n_modes
     out = sorted(set(int(h) for h in hold_out))
     for h in out:
         if not 1 <= h <= n_test:
             raise InputError(f"test mode {h} does not exist (1..{n_test})", source="argument", field="--hold-out")
     if len(set(candidates) - set(out)) == 0:
-        raise InputError(f"no paired test mode is left for the {what}", source="argument", field="--hold-out")
+        raise InputError(f"no {what} is left for the {use}", source="argument", field="--hold-out")
     return out
 
 
@@ -160,7 +162,7 @@ def localize_hold_out(hold_out, measured: MeasuredModes) -> list[int]:
     every = list(range(1, measured.n_modes + 1))
     if hold_out is None:
         return _hold_far_from_real([], every, measured, "ranking")
-    return checked_hold_out(hold_out, every, measured, "ranking")
+    return checked_hold_out(hold_out, every, measured, "test mode", "ranking")
 
 
 def _resolve_hold_out(hold_out, before: Correlation, measured: MeasuredModes) -> list[int]:

@@ -98,3 +98,21 @@ def test_localize_command_writes_selected(tmp_path, method, capsys):
     assert data["selected"] and {"name", "value"} <= set(data["selected"][0])
     assert all(r["name"].endswith(".EI") or r["name"].startswith("mass.") for r in data["selected"])
     assert data["method"] == method and "stopped" in capsys.readouterr().out
+
+
+def test_hold_out_for_the_ranking_defaults_to_the_modes_identified_far_from_real():
+    from jaxupdate._errors import InputError
+    from jaxupdate._update import localize_hold_out
+
+    shapes = np.array([[1.0, 0.2, 0.1], [0.3, 1.0, -0.4]])
+    plain = MeasuredModes(sensors=((1, "ux"), (2, "ux")), frequencies_hz=np.array([1.0, 2.0, 3.0]), shapes=shapes)
+    assert localize_hold_out(None, plain) == []  # no MPC: nothing is far from real
+    merged = MeasuredModes(sensors=plain.sensors, frequencies_hz=plain.frequencies_hz, shapes=shapes,
+                           mpc_per_mode=np.array([0.99, 0.59, 0.95]))
+    with pytest.warns(UserWarning, match=r"test mode\(s\) 2 \(MPC 0.59\) identified far from real .* ranking"):
+        assert localize_hold_out(None, merged) == [2]
+    assert localize_hold_out([], merged) == [] and localize_hold_out([3, 1, 3], merged) == [1, 3]
+    with pytest.raises(InputError, match="--hold-out: test mode 4 does not exist"):
+        localize_hold_out([4], merged)
+    with pytest.raises(InputError, match="no test mode is left for the ranking"):
+        localize_hold_out([1, 2, 3], merged)
