@@ -349,7 +349,7 @@ def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[flo
 
     Such a cluster's test modes are compared with the best vectors of its
     span (`cluster_slots`, `cluster_turn`). On the square tower of
-    `tests/test_symmetric3d.py` measured as FRFs, a column's damage split
+    `tests/test_symmetric3d_pairs.py` measured as FRFs, a column's damage split
     each bending pair by 2e-5 and the identification gave one mode per pair;
     compared with one member only, the true parameters fitted worse than the
     nominal model (chi-square 43,782 against 25,657; with the span, 4 against 5,311).
