@@ -373,7 +373,7 @@ def _turn_count(pairing: Pairing, f_model) -> int:
     return out
 
 
-def cluster_slots(f_window, pairs, symmetric) -> tuple[np.ndarray, list[np.ndarray]]:
+def cluster_slots(f_window, pairs, symmetric, capacity: int | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
     """The clusters of the window modes (`model_clusters`, 0.1 %, the pairing's) that used test modes
     of nominal clusters pair with: the members no test mode pairs with (the *companions*), and each
     cluster's slots.
@@ -395,14 +395,18 @@ def cluster_slots(f_window, pairs, symmetric) -> tuple[np.ndarray, list[np.ndarr
     that fit them best (`cluster_turn`): the structure may split the cluster
     too little for a test to measure its own modes, and the test modes are
     then a basis of the span (two at one frequency from several references,
-    or one where a single pole takes the pair).
+    or one where a single pole takes the pair). `capacity`: the most
+    companions the slots can take (the window holds one mode per slot); a
+    cluster whose companions would not fit is left out, its test modes
+    compared with their own members (a warning says so: `partial_cluster_warnings`).
     """
     pairs = np.asarray(pairs)
     extra, blocks = [], []
     for chain in model_clusters(np.asarray(f_window, dtype=np.float64)):
         tested = np.flatnonzero(np.isin(pairs, chain))
         rest = [int(i) for i in chain if i not in pairs]
-        if np.any(np.asarray(symmetric)[tested]) and tested.size + len(rest) > 1:
+        fits = capacity is None or len(extra) + len(rest) <= capacity
+        if np.any(np.asarray(symmetric)[tested]) and tested.size + len(rest) > 1 and fits:
             slots = np.arange(len(rest)) + pairs.size + len(extra)
             blocks.append(np.concatenate([tested, slots]))
             extra += rest
@@ -546,6 +550,17 @@ class ModalProblem:
             "pair the structure barely splits is one combination of its members, so its shape rows compare it with "
             "the best-fitting vector of their span, and its shape cannot tell which way the structure splits them"
             for ft, fm in self._partial
+        ] + self._companion_capacity_warning()
+
+    def _companion_capacity_warning(self) -> list[str]:
+        wanted = sum(len(fm) - len(ft) for ft, fm in self._partial)
+        room = len(self.window) - self.n_slots
+        if wanted <= room:
+            return []
+        return [
+            f"the unmeasured members of those clusters ({wanted}) do not all fit the {len(self.window)} model modes "
+            f"tracked beside the {self.n_slots} test modes: the test modes of the clusters left out are compared "
+            "with their own member only (better held out)"
         ]
 
     # -- pairing -----------------------------------------------------------
@@ -624,7 +639,7 @@ class ModalProblem:
         lam_w, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
         f_w = np.sqrt(np.maximum(np.asarray(lam_w), 0.0))
         pairs = np.asarray(pairs)
-        extra, blocks = cluster_slots(f_w, pairs[self.test], self._symmetric)
+        extra, blocks = cluster_slots(f_w, pairs[self.test], self._symmetric, len(self.window) - self.n_slots)
         joined = None
         if blocks:
             # slot numbers: the blocks count used test modes; the slots are all test modes, then companions

@@ -289,3 +289,34 @@ def test_the_span_residual_against_central_differences_where_the_pair_barely_spl
         fd = -(problem.distance(p + e, pairs, p) - problem.distance(p - e, pairs, p))[rows] / 2e-6
         np.testing.assert_allclose(S[rows, j], fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
         assert np.max(np.abs(fd[:ns])) > 1e-3 * np.max(np.abs(fd))  # the span's shape does move
+
+
+def test_cluster_slots_take_the_companions_that_fit_and_only_at_nominal_clusters():
+    from jaxupdate._distance import cluster_slots
+
+    # three pairs (0.01 % apart) and a single mode; test modes at the first member of each pair and the single
+    f = np.array([10.0, 10.001, 20.0, 20.002, 30.0, 30.003, 40.0])
+    pairs = np.array([0, 2, 4, 6])
+    extra, blocks = cluster_slots(f, pairs, np.ones(4, dtype=bool))
+    assert extra.tolist() == [1, 3, 5]
+    assert [b.tolist() for b in blocks] == [[0, 4], [1, 5], [2, 6]]  # test positions, then companion slots
+    # room for two companions: the third pair is left out, not cut
+    extra, blocks = cluster_slots(f, pairs, np.ones(4, dtype=bool), capacity=2)
+    assert extra.tolist() == [1, 3] and [b.tolist() for b in blocks] == [[0, 4], [1, 5]]
+    # a pair whose test mode paired with no nominal cluster (a near crossing): not turned
+    extra, blocks = cluster_slots(f, pairs, np.array([True, False, True, False]))
+    assert extra.tolist() == [1, 5] and [b.tolist() for b in blocks] == [[0, 4], [2, 5]]
+    # both members measured: a block of two test modes, no companion
+    extra, blocks = cluster_slots(f, np.array([0, 1, 6]), np.ones(3, dtype=bool))
+    assert extra.size == 0 and [b.tolist() for b in blocks] == [[0, 1]]
+
+
+def test_companions_beyond_the_window_are_left_out_and_said(partially_measured_cross):
+    model, problem, _, _ = partially_measured_cross
+    narrow = ModalProblem(model, problem.measured, n_extra=0)  # as many window modes as test modes
+    p0 = np.zeros(model.n_params)
+    pairs, _ = narrow.pair(p0)
+    assert narrow.jax_args(pairs, p0).phi_ref.shape[1] == narrow.n_slots  # no room for the companion
+    assert np.all(np.isfinite(narrow.distance(p0, pairs)))
+    assert any("do not all fit" in w for w in narrow.partial_cluster_warnings())
+    assert not any("do not all fit" in w for w in problem.partial_cluster_warnings())
