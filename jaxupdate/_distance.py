@@ -343,9 +343,9 @@ def _window_modes(p, model, which):
 GROUP_RTOL = 0.02
 
 
-def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
-    """`(test frequencies, model frequencies)` of each cluster of the nominal model (`model_clusters`,
-    0.1 %) that some but not all of its members' test modes pair with.
+def _partial_clusters(pairing: Pairing, f_test, f_model, clusters) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    """`(test frequencies, model frequencies)` of each cluster of the nominal model (`clusters`:
+    `model_clusters`, 0.1 %) that some but not all of its members' test modes pair with.
 
     Such a cluster's test modes are compared with the best vectors of its
     span (`cluster_slots`, `cluster_turn`). On the square tower of
@@ -355,19 +355,19 @@ def _partial_clusters(pairing: Pairing, f_test, f_model) -> list[tuple[tuple[flo
     nominal model (chi-square 43,782 against 25,657; with the span, 4 against 5,311).
     """
     out = []
-    for members in model_clusters(np.asarray(f_model)):
+    for members in clusters:
         mine = [int(t) for t, m in zip(pairing.test, pairing.model) if int(m) in members]
         if mine and len(mine) < len(members):
             out.append((tuple(float(f_test[t]) for t in mine), tuple(float(f_model[i]) for i in members)))
     return out
 
 
-def _turn_count(pairing: Pairing, f_model) -> int:
-    """The angles fitted where the residual turns the test modes of a nominal cluster (0.1 %) in its span
+def _turn_count(pairing: Pairing, clusters) -> int:
+    """The angles fitted where the residual turns the test modes of the nominal `clusters` in their spans
     (`cluster_turn`): `n m - m (m + 1) / 2` for `m` test modes of an `n`-fold cluster (the dimension of
     the orthonormal `m`-frames in `R^n`: one angle for one mode of a pair, or for both)."""
     out = 0
-    for members in model_clusters(np.asarray(f_model)):
+    for members in clusters:
         m = sum(int(k) in members for k in pairing.model)
         out += len(members) * m - m * (m + 1) // 2
     return out
@@ -501,11 +501,11 @@ class ModalProblem:
                 field="modes",
             )
         self.nominal_pairing = pairing
-        self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz)
-        self.n_turns = _turn_count(pairing, modes.elastic_frequencies_hz)
-        nominal_clusters = {i for c in model_clusters(modes.elastic_frequencies_hz) for i in c}
+        clusters = model_clusters(modes.elastic_frequencies_hz)
+        self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz, clusters)
+        self.n_turns = _turn_count(pairing, clusters)
         # per used test mode: paired with a member of a nominal cluster (`cluster_slots`)
-        self._symmetric = np.array([int(m) in nominal_clusters for m in pairing.model], dtype=bool)
+        self._symmetric = np.isin(np.asarray(pairing.model), [i for c in clusters for i in c])
         self.test = np.asarray(pairing.test)
         # All test modes stay in the arrays (unused ones masked), so the jitted
         # residuals keep one shape per model and data size.
@@ -532,6 +532,7 @@ class ModalProblem:
         # (`Pairing.clusters`, window columns), so that the pairs track the
         # turned basis from there (`jax_args`); the last few points only.
         self._turns: dict[bytes, tuple] = {}
+        self._windows: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._last_linearization = None
         self._last_args = None
         self._remember_turns(p0, pairing.clusters)
@@ -572,7 +573,7 @@ class ModalProblem:
         whose admissible partners are all taken gets the best remaining model
         mode by MAC, outside the window.
         """
-        lam_w, phi_w = (np.asarray(a) for a in _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window))
+        lam_w, phi_w = self._window_at(p)
         z_w = phi_w[self.rows]
         if not np.all(np.isfinite(z_w)):
             # No MAC exists for a shape that is not finite: the nominal pairs
@@ -606,8 +607,21 @@ class ModalProblem:
     def paired_in_cluster(self, p, pairs) -> bool:
         """Whether a used test mode is paired at `p` with a model mode of repeated eigenvalues (within
         `CLUSTER_RTOL`): a symmetric point, where the modes split along most directions."""
-        lam_w = np.asarray(_window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window)[0])
+        lam_w = self._window_at(p)[0]
         return bool(np.any(cluster_flags_of(lam_w, np.asarray(pairs)[self.test], xp=np)))
+
+    def _window_at(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """The window modes at `p` (`_window_modes`), kept for the last few points: the stepwise method
+        re-pairs at a point, tests it for repeated eigenvalues and builds its residual there, each of
+        which needs them (on the square tower, half of the window eigensolves of a localization repeated
+        a point already solved)."""
+        key = np.asarray(p, dtype=np.float64).tobytes()
+        if key not in self._windows:
+            if len(self._windows) >= 8:
+                self._windows.pop(next(iter(self._windows)))
+            lam_w, phi_w = _window_modes(jnp.asarray(p, dtype=jnp.float64), self.model, self.window)
+            self._windows[key] = (np.asarray(lam_w), np.asarray(phi_w))
+        return self._windows[key]
 
     @property
     def nominal_pairs(self) -> np.ndarray:
@@ -636,8 +650,8 @@ class ModalProblem:
 
     def _build_args(self, pairs, p_ref) -> DistanceArgs:
         j = self._j
-        lam_w, phi_w = _window_modes(jnp.asarray(p_ref, dtype=jnp.float64), self.model, self.window)
-        f_w = np.sqrt(np.maximum(np.asarray(lam_w), 0.0))
+        lam_w, phi_w = self._window_at(p_ref)
+        f_w = np.sqrt(np.maximum(lam_w, 0.0))
         pairs = np.asarray(pairs)
         extra, blocks = cluster_slots(f_w, pairs[self.test], self._symmetric, len(self.window) - self.n_slots)
         joined = None
@@ -653,11 +667,11 @@ class ModalProblem:
         turns = self._turns.get(np.asarray(p_ref, dtype=np.float64).tobytes())
         if turns:
             # in a cluster the pairs track the basis the pairing turned to the test shapes
-            phi_w = jnp.asarray(Pairing.rotate_columns(np.asarray(phi_w), turns))
+            phi_w = Pairing.rotate_columns(phi_w, turns)
         pad = np.zeros((1 + self.n_sensors, extra.size))  # a companion: no test eigenvalue, no test shape
         return DistanceArgs(
             model=self.model,
-            phi_ref=phi_w[:, jnp.asarray(pairs)],
+            phi_ref=jnp.asarray(phi_w[:, pairs]),
             lam_t=j["lam_t"],
             z_t=j["z_t"],
             w_lam=jnp.asarray(self.w_lam, dtype=jnp.float64),
