@@ -91,13 +91,13 @@ from ._mac import mac as mac
 from ._mac import modal_scale_factor as modal_scale_factor
 from ._mac import shape_error_pct as shape_error_pct
 from ._mac import shape_norm_error_pct as shape_norm_error_pct
-from ._tables import table as table
+from .base._tables import table as table
 
 # precision and errors
-from ._config import check_x64 as check_x64
-from ._config import enable_x64 as enable_x64
-from ._errors import InputError as InputError
-from ._errors import NumericalError as NumericalError
+from .base._config import check_x64 as check_x64
+from .base._config import enable_x64 as enable_x64
+from .base._errors import InputError as InputError
+from .base._errors import NumericalError as NumericalError
 
 # --- kernels ------------------------------------------------------------------------------------
 from ._eigen import condensed_eigh as condensed_eigh

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._config import check_x64
+from .base._config import check_x64
 
 
 class NamedLookups:

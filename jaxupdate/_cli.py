@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ._constants import EXTRA_MODES, MAC_THRESHOLD
-from ._arguments import count, fraction, open_fraction
+from .base._constants import EXTRA_MODES, MAC_THRESHOLD
+from .base._arguments import count, fraction, open_fraction
 from ._cli_output import print_correlation, print_update
-from ._errors import InputError, NumericalError, excerpt
-from ._output import json_safe
+from .base._errors import InputError, NumericalError, excerpt
+from .base._output import json_safe
 from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
-from ._tables import table
+from .base._tables import table
 
 
 def _option(parse, check, what: str):
@@ -508,8 +508,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from ._config import enable_x64
-    from ._progress import show_progress
+    from .base._config import enable_x64
+    from .base._progress import show_progress
 
     enable_x64()
     _QUIET["on"] = args.quiet

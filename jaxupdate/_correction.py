@@ -57,14 +57,14 @@ import numpy as np
 import optimistix as optx
 
 from ._affine import AffineModel
-from ._arguments import count, fraction
-from ._constants import MAC_THRESHOLD
-from ._progress import report_fit
+from .base._arguments import count, fraction
+from .base._constants import MAC_THRESHOLD
+from .base._progress import report_fit
 from ._correlation import FREQ_WINDOW
 from ._distance import JOINT, PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
 from ._joints import compliance_start
 from ._model import LoadedModel
-from ._output import finite_or_note
+from .base._output import finite_or_note
 from ._uncertainty import parameter_uncertainty
 from ._measured import MeasuredModes
 

@@ -46,11 +46,11 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from ._affine import AffineModel
-from ._arguments import count, fraction
-from ._config import check_x64
-from ._constants import EXTRA_MODES, MAC_THRESHOLD
+from .base._arguments import count, fraction
+from .base._config import check_x64
+from .base._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._correlation import FREQ_WINDOW, Pairing, modal_scale_factor, model_clusters, pair_modes
-from ._errors import InputError
+from .base._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
 from ._structure import SUBDOMAIN_KINDS

@@ -14,7 +14,7 @@ import numpy as np
 from ._frac import frac, model_receptance
 from ._frf_data import MeasuredFRF
 from ._identify import INTERVAL_COVERAGE, IdentifiedModes
-from ._tables import table
+from .base._tables import table
 
 
 def identification_table(ident: IdentifiedModes) -> str:

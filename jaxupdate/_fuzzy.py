@@ -60,7 +60,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constants import FUZZY_DEAD_COLUMN_RTOL
+from .base._constants import FUZZY_DEAD_COLUMN_RTOL
 from ._interval import alpha_cuts, alpha_levels, fuzzy_area, fuzzy_lstsq
 from ._joints import RIGID_JOINT
 

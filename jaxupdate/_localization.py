@@ -36,16 +36,16 @@ from collections.abc import Sequence
 import numpy as np
 
 from ._affine import AffineModel
-from ._arguments import count, fraction, open_fraction
+from .base._arguments import count, fraction, open_fraction
 from ._correction import CorrectionResult
 from ._correlation import FREQ_WINDOW
 from ._distance import ModalProblem, param_kind
-from ._errors import InputError
+from .base._errors import InputError
 from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
-from ._tables import table
+from .base._tables import table
 from ._model import LoadedModel
-from ._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
-from ._output import finite_or_note, fmt
+from .base._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
+from .base._output import finite_or_note, fmt
 from ._measured import MeasuredModes
 from ._stepwise import STEP_FIT, Alternative, Step, StepwiseResult, stepwise_selection  # noqa: F401 (re-exported)
 

@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ._dofs import FRAME2D_DOFS, dof_label
-from ._errors import InputError, excerpt
+from .base._errors import InputError, excerpt
 
 __all__ = ["MeasuredModes", "DEFAULT_FREQUENCY_PCT", "DEFAULT_SHAPE_PCT"]
 

@@ -21,9 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._affine import AffineModel
-from ._config import check_x64
+from .base._config import check_x64
 from ._eigen import condensation_sets, condensed_eigh
-from ._errors import NumericalError
+from .base._errors import NumericalError
 from ._host import host_eigh, massless_directions
 
 RIGID_RTOL = 1e-13

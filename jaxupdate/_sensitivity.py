@@ -59,11 +59,11 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from ._affine import AffineModel
-from ._config import check_x64
+from .base._config import check_x64
 from ._mac import modal_scale_factor
 from ._model import sensor_indices
 from ._eigen import condensation_sets, condensed_eigh
-from ._errors import NumericalError
+from .base._errors import NumericalError
 from ._host import host_eigh
 from ._nelson import (
     CLUSTER_RTOL,

@@ -224,7 +224,7 @@ def report_fields(result, measured, max_panels: int = 9) -> dict:
     import numpy as np
 
     from ._distance import parameter_references
-    from ._units import units_of_model
+    from .base._units import units_of_model
 
     loc = result.localization
     selected = result.selected()

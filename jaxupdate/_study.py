@@ -25,7 +25,7 @@ import traceback
 
 import numpy as np
 
-from ._errors import InputError, NumericalError
+from .base._errors import InputError, NumericalError
 from ._measured import MeasuredModes
 from ._model import LoadedModel, sensor_rows
 
@@ -250,7 +250,7 @@ def run_realization(study: Study, realization: Realization) -> dict:
     `MemoryError` and `KeyboardInterrupt` propagate. A lost worker is not a
     failure of the realization: the scheduler reruns its task.
     """
-    from ._config import check_x64
+    from .base._config import check_x64
     from ._update import update
 
     check_x64("jaxupdate.study")

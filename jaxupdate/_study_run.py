@@ -35,7 +35,7 @@ import sys
 import time
 import uuid
 
-from ._errors import InputError
+from .base._errors import InputError
 from ._study import Realization, Study, run_realization
 from ._study_report import report_files, summarize, summary_lines, table_rows
 
@@ -81,7 +81,7 @@ _CACHE: dict[str, Study] = {}
 
 def _remote(blob: bytes, tag: str, realization: Realization) -> dict:
     """The task as a worker runs it: the study unpickled once per worker process, then `run_realization`."""
-    from ._config import enable_x64
+    from .base._config import enable_x64
 
     enable_x64()  # before unpickling: the model's arrays are float64
     study = _CACHE.get(tag)

@@ -21,16 +21,16 @@ import warnings
 
 import numpy as np
 
-from ._arguments import count, fraction, open_fraction
-from ._constants import MAC_THRESHOLD, MPC_HOLD_OUT
+from .base._arguments import count, fraction, open_fraction
+from .base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
 from ._correction import CorrectionResult, correct
 from ._correlation import FREQ_WINDOW
-from ._errors import InputError
+from .base._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
 from ._workflow import Correlation, correlate
 from ._model import LoadedModel
-from ._output import fmt, is_finite_number
-from ._units import unit_of, units_of_model
+from .base._output import fmt, is_finite_number
+from .base._units import unit_of, units_of_model
 from ._measured import MeasuredModes
 
 

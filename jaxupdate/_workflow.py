@@ -7,9 +7,9 @@ import warnings
 
 import numpy as np
 
-from ._arguments import count, fraction
-from ._checks import unit_slip_message
-from ._constants import EXTRA_MODES, MAC_THRESHOLD
+from .base._arguments import count, fraction
+from .base._checks import unit_slip_message
+from .base._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._correlation import FREQ_WINDOW, correlation_table, pair_modes
 from ._mac import comac, mac
 from ._modal import Modes, modal_analysis

@@ -214,7 +214,7 @@ def test_arguments_are_checked_before_any_work(tmp_path, example, capsys):
 
 
 def test_library_arguments_are_checked():
-    from jaxupdate._errors import InputError
+    from jaxupdate.base._errors import InputError
     from jaxupdate._localization import localize
     from jaxupdate._update import update
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from _frames3d import storey_frame
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._structure import frame_affine_model
 from jaxupdate._updated import updated_spec
 from jaxupdate.io._model_file import read_model_file, write_model_file

@@ -36,7 +36,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from jaxupdate._cli import main
-from jaxupdate._errors import InputError, NumericalError
+from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate._frame import FrameSpec, validate
 from jaxupdate._modal import modal_analysis
 from jaxupdate._structure import frame_affine_model

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._frac import frac
 from jaxupdate._frf_data import MeasuredFRF
 from jaxupdate._identify import INTERVAL_COVERAGE, identify, real_mode

@@ -21,7 +21,7 @@ from _frames3d import ALL6, RHO, E, line_beam
 from test_sensitivity import blockwise_rel
 
 from jaxupdate._correction import correct
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._frame3d import Frame3DSpec, validate3d
 from jaxupdate._joints import RIGID_JOINT, compliance_start, frame_joint_candidates
 from jaxupdate._localization import localize

@@ -18,7 +18,7 @@ from test_joint import _fd_in_stiffness, p_of, spring_cantilever_roots
 from test_sensitivity import blockwise_rel
 
 from jaxupdate._correction import correct
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._frame import FrameSpec, validate
 from jaxupdate._joints import RIGID_JOINT, frame_joint_candidates
 from jaxupdate._localization import localize

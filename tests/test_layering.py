@@ -41,7 +41,7 @@ def _modules():
 def test_resolver_sees_relative_imports():
     # Guard the guard: a module known to import the file layer is seen doing so.
     assert any(n.startswith("jaxupdate.io") for n in _imports(PACKAGE / "_cli.py"))
-    assert "jaxupdate._errors" in _imports(PACKAGE / "io" / "_atomic.py")
+    assert "jaxupdate.base._errors" in _imports(PACKAGE / "io" / "_atomic.py")
 
 
 def test_no_numerical_module_imports_the_file_layer():

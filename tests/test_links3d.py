@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg
 from _frames3d import ALL6, E, G, line_beam
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._frame3d import Frame3DSpec, validate3d
 from jaxupdate._sensitivity import _scipy_eigh
 from jaxupdate._sparse import sparse_eigenpairs, sparse_frame_affine_model

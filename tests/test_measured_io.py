@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import pyuff  # noqa: E402
 
-from jaxupdate._errors import InputError  # noqa: E402
+from jaxupdate.base._errors import InputError  # noqa: E402
 from jaxupdate import MeasuredModes  # noqa: E402
 from jaxupdate.io import (  # noqa: E402
     read_modes,

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jaxupdate import NumericalError, frame_affine_model, make_affine, modal_analysis
-from jaxupdate._config import check_x64
+from jaxupdate.base._config import check_x64
 
 from _frames import beam, portal
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import tomli_w
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._modal import modal_analysis
 from jaxupdate.io._bulk import nastran_real, parse_deck
 from jaxupdate.io._load import load_model

@@ -12,7 +12,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np
 import pytest
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._localization import localize
 from jaxupdate._modal import modal_analysis
 from jaxupdate.io._load import load_model

@@ -17,7 +17,7 @@ import tomli_w
 from test_joint import BEAM, SAME_JOINT, SENSORS, E, frame
 from test_nastran import card_lines
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
 from jaxupdate._structure3d import frame3d_affine_model

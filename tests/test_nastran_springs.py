@@ -16,7 +16,7 @@ import scipy.linalg
 import tomli_w
 from test_nastran import card_lines
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._modal import modal_analysis
 from jaxupdate.elements.frame3d import frame3d_element_matrices
 from jaxupdate.io._load import load_model

@@ -19,9 +19,9 @@ import scipy.io
 import scipy.linalg
 
 from jaxupdate._affine import make_affine
-from jaxupdate._checks import looks_like_rad_per_s, rad_per_s_message
+from jaxupdate.base._checks import looks_like_rad_per_s, rad_per_s_message
 from jaxupdate._cli import main
-from jaxupdate._errors import InputError, NumericalError
+from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate._frame import FrameSpec, validate
 from jaxupdate._modal import modal_analysis
 from jaxupdate._structure import frame_affine_model

@@ -58,7 +58,7 @@ def _small_data(**kw):
 def test_report_refuses_a_folder_of_the_users_and_rewrites_its_own(tmp_path):
     import pytest
 
-    from jaxupdate._errors import InputError
+    from jaxupdate.base._errors import InputError
     from jaxupdate._report import MARKER
 
     mine = tmp_path / "site"

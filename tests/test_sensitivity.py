@@ -8,7 +8,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from jaxupdate._affine import coo_from_dense, make_affine  # noqa: E402
-from jaxupdate._errors import NumericalError  # noqa: E402
+from jaxupdate.base._errors import NumericalError  # noqa: E402
 from jaxupdate._frame import FrameSpec, validate  # noqa: E402
 from jaxupdate._nelson import cluster_flags, mode_derivatives, mode_subset  # noqa: E402
 from jaxupdate._sensitivity import (  # noqa: E402

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from test_joint import BEAM, elastic_hz, frame, p_of
 
-from jaxupdate._errors import InputError
+from jaxupdate.base._errors import InputError
 from jaxupdate._frame3d import validate3d
 from jaxupdate._structure import frame_affine_model
-from jaxupdate._units import unit_of
+from jaxupdate.base._units import unit_of
 from jaxupdate.io import read_model_file, write_model_file
 
 SCALE = {"A": 1e6, "Iy": 1e12, "Iz": 1e12, "J": 1e12, "Ip": 1e12, "Ay": 1e6, "Az": 1e6}

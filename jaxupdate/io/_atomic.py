@@ -16,7 +16,7 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 
 
 def check_readable(path) -> Path:

@@ -28,7 +28,7 @@ import dataclasses
 import re
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 
 #: A deck INCLUDEs at most this deep (a file including itself is a cycle).
 MAX_INCLUDE_DEPTH = 20

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._frf_data import MeasuredFRF
 from .._identify import IdentifiedModes, identify
 from .._measured import MeasuredModes

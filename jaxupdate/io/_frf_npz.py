@@ -13,7 +13,7 @@ import zipfile
 
 import numpy as np
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._frf_data import MeasuredFRF
 from ._atomic import atomic_write_bytes, check_readable
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._model import LoadedModel
 from .._sparse import select_model
 from .._structure import DEFAULT_KINDS

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from .._affine import AffineModel, make_affine
 from .._sparse import SPARSE_THRESHOLD, make_sparse_affine
 from .._dofs import parse_dof_label
-from .._errors import InputError
+from ..base._errors import InputError
 
 SYMMETRY_RTOL = 1e-8
 _KEYS = ("K0", "M0", "Kj", "Mj", "param_names", "dof_labels")

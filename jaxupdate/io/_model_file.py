@@ -16,9 +16,9 @@ from pathlib import Path
 import tomli_w
 
 from .._dofs import FRAME2D_DOFS
-from .._errors import InputError, excerpt
+from ..base._errors import InputError, excerpt
 from .._frame import FrameSpec, validate
-from .._units import unit_system
+from ..base._units import unit_system
 from ._atomic import atomic_write_text
 
 FORMAT = "jaxupdate.model/1"

@@ -11,9 +11,9 @@ import re
 import warnings
 
 from .._dofs import FRAME3D_DOFS
-from .._errors import InputError
+from ..base._errors import InputError
 from .._frame3d import Frame3DSpec, validate3d
-from .._units import unit_system
+from ..base._units import unit_system
 
 KNOWN_3D = {
     "format", "name", "kind", "mass", "beam", "materials", "sections", "nodes", "elements", "supports",

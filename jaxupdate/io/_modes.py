@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._measured import MeasuredModes
 from ._atomic import check_readable
 from ._modes_json import read_modes_json, write_modes_json

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._errors import InputError, excerpt
+from ..base._errors import InputError, excerpt
 from .._measured import DEFAULT_FREQUENCY_PCT, DEFAULT_SHAPE_PCT, MeasuredModes, _is_number
 from ._atomic import atomic_write_text, check_readable
 

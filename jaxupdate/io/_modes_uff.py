@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import InputError, excerpt
+from ..base._errors import InputError, excerpt
 from .._measured import MeasuredModes
 from ._atomic import atomic_path, check_readable
 from ._modes_json import FORMAT

@@ -60,7 +60,7 @@ import math
 import re
 from collections import Counter
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._frame3d import Frame3DSpec, validate3d
 from ._bulk import Card, Deck, nastran_real, parse_deck
 from ._nastran_coords import CoordSystems
@@ -252,7 +252,7 @@ def where_of(model_or_origin, err: InputError, origin) -> InputError:
 
 
 def check_spec(spec: Frame3DSpec, origin, source) -> Frame3DSpec:
-    from .._units import unit_system
+    from ..base._units import unit_system
 
     unit_system(spec.units, source, "$ jaxupdate: units")
     try:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._errors import InputError
+from ..base._errors import InputError
 from ..elements.frame3d import frame3d_rotation
 from ._atomic import atomic_write_bytes
 from ._nastran_joints import ties

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._frame3d import Frame3DSpec
 from ._nastran_sections import READERS, Section
 

@@ -40,7 +40,7 @@ import re
 import tomllib
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 
 DECK_SETS = "deck"
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")

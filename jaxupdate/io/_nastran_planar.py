@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._frame import FrameSpec, validate
 from ..elements.frame3d import frame3d_rotation
 

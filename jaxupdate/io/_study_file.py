@@ -15,7 +15,7 @@ import math
 import re
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._localization import METHODS
 from .._model import LoadedModel
 from .._structure import DEFAULT_KINDS

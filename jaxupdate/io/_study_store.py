@@ -22,7 +22,7 @@ import json
 import math
 from pathlib import Path
 
-from .._errors import InputError
+from ..base._errors import InputError
 from .._study import Study
 from ._atomic import atomic_write_bytes, atomic_write_text
 
