@@ -55,7 +55,8 @@ def child(stats_path: str, argv: list[str]) -> int:
 
     jax.monitoring.register_event_duration_secs_listener(on_duration)
     # Instrumentation, not use: the counts wrap the host solvers' private classes.
-    from jaxupdate import _host, _sparse
+    from jaxupdate.linalg import _host
+    from jaxupdate import _sparse
     from jaxupdate.cli import main
 
     counts = {"eigensolves": 0, "pinned_factorizations": 0}

@@ -100,10 +100,10 @@ from .base._errors import InputError as InputError
 from .base._errors import NumericalError as NumericalError
 
 # --- kernels ------------------------------------------------------------------------------------
-from ._eigen import condensed_eigh as condensed_eigh
-from ._eigen import generalized_eigh as generalized_eigh
+from .linalg._eigen import condensed_eigh as condensed_eigh
+from .linalg._eigen import generalized_eigh as generalized_eigh
 from ._fuzzy import fuzzy_selection as fuzzy_selection
-from ._host import sign_normalize as sign_normalize
+from .linalg._host import sign_normalize as sign_normalize
 from ._nelson import mode_subset as mode_subset
 from ._sensitivity import residual_vector as residual_vector
 from ._sensitivity import sensitivity_array as sensitivity_array

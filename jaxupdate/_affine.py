@@ -136,7 +136,7 @@ class AffineModel(AbstractAffineModel):
         return self.mass(p) @ x
 
     def host_parts(self, p):
-        from ._host import DenseProblem
+        from .linalg._host import DenseProblem
 
         return self.matrices(p), functools.partial(DenseProblem, massless=self.massless, stiff=self.stiff)
 

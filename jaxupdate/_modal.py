@@ -22,9 +22,9 @@ import numpy as np
 
 from ._affine import AffineModel
 from .base._config import check_x64
-from ._eigen import condensation_sets, condensed_eigh
+from .linalg._eigen import condensation_sets, condensed_eigh
 from .base._errors import NumericalError
-from ._host import host_eigh, massless_directions
+from .linalg._host import host_eigh, massless_directions
 
 RIGID_RTOL = 1e-13
 #: An eigenvalue below `-NEGATIVE_RTOL * lambda_max` is not round-off but a
@@ -172,7 +172,7 @@ def _sparse_modal_analysis(model, p, count) -> Modes:
     lam, phi = (np.asarray(a) for a in sparse_eigenpairs(model, p, count=want))
     if not np.all(np.isfinite(lam)):
         raise NumericalError("the eigensolution is not finite (ill-conditioned K or M)")
-    from ._host import rayleigh_scale
+    from .linalg._host import rayleigh_scale
 
     K, M = model.matrices_sparse(np.zeros(model.n_params) if p is None else np.asarray(p, dtype=np.float64))
     scale = max(rayleigh_scale(K.diagonal(), M.diagonal(), model.stiff), float(np.max(np.abs(lam))),

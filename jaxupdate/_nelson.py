@@ -95,9 +95,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from . import _host
+from .linalg import _host
 from ._affine import AffineModel
-from ._eigen import condensed_eigh
+from .linalg._eigen import condensed_eigh
 from ._modal import RIGID_RTOL  # one rigid-body tolerance for the whole engine
 
 #: Relative gap below which two eigenvalues are treated as one cluster.

@@ -62,9 +62,9 @@ from ._affine import AffineModel
 from .base._config import check_x64
 from ._mac import modal_scale_factor
 from ._model import sensor_indices
-from ._eigen import condensation_sets, condensed_eigh
+from .linalg._eigen import condensation_sets, condensed_eigh
 from .base._errors import NumericalError
-from ._host import host_eigh
+from .linalg._host import host_eigh
 from ._nelson import (
     CLUSTER_RTOL,
     RIGID_RTOL,

@@ -43,7 +43,7 @@ from jaxtyping import Array, Float, Int
 from ._affine import AbstractAffineModel, AffineModel, kept_stiff, make_affine, pad_coo
 from .base._config import check_x64
 from .base._errors import NumericalError
-from ._host import host_eigh, rayleigh_scale, sign_normalize
+from .linalg._host import host_eigh, rayleigh_scale, sign_normalize
 from ._structure import DEFAULT_KINDS
 
 #: Size (DOF) from which `select_model` builds a `SparseAffineModel`. Measured on

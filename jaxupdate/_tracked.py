@@ -74,7 +74,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from . import _host
+from .linalg import _host
 from ._correlation import FREQ_WINDOW, pair_modes
 from ._nelson import (
     CLUSTER_RTOL,

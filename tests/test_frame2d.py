@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 
 from jaxupdate import assemble, frame_affine_model, frame_from_spec, modal_analysis
-from jaxupdate._eigen import generalized_eigh
+from jaxupdate.linalg._eigen import generalized_eigh
 
 from _frames import A, E, I, RHO, beam, portal
 

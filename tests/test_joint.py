@@ -126,7 +126,7 @@ def test_rigid_candidates_cost_the_eigensolve_no_digits(nominal, monkeypatch):
     # model's stiff DOFs) resolves it at k0 = 1e6 and 1e7 alike, the dense JAX solve as the host's; the
     # Cholesky reduction by M does not (eps k0 / m of every eigenvalue: 7e-8 of the fundamental here).
     import jaxupdate._joints as joints
-    from jaxupdate._host import host_eigh
+    from jaxupdate.linalg._host import host_eigh
 
     rigid = elastic_hz(frame_affine_model(nominal, params=[]))
     scaled = []

@@ -210,7 +210,7 @@ def test_jacfwd_of_mode_subset_is_nelson(rand):
     assert not np.any(flags)
 
     def reference(q):
-        from jaxupdate._eigen import condensed_eigh
+        from jaxupdate.linalg._eigen import condensed_eigh
 
         lam_all, phi_all = condensed_eigh(*rand.matrices(q), rand.massless)
         return lam_all[jnp.asarray(which)], phi_all[:, jnp.asarray(which)]

@@ -10,7 +10,7 @@ import scipy.sparse  # noqa: E402
 import scipy.sparse.csgraph  # noqa: E402
 
 from jaxupdate._batch import batched_fit, batched_sensitivity  # noqa: E402
-from jaxupdate._host import DenseProblem, band_plan  # noqa: E402
+from jaxupdate.linalg._host import DenseProblem, band_plan  # noqa: E402
 from jaxupdate._nelson import mode_subset  # noqa: E402
 from jaxupdate._sensitivity import scipy_modes, sensitivity_array, sensitivity_matrix, sensor_indices  # noqa: E402
 from jaxupdate._sparse import (  # noqa: E402
@@ -122,7 +122,7 @@ def test_host_and_jax_solvers_agree(garteur):
 def test_band_ordering_of_a_pattern_with_two_components():
     # Cuthill-McKee from one vertex cannot reach a second component: scipy's
     # ordering (which handles components) is kept, and it is a permutation.
-    from jaxupdate._host import band_ordering
+    from jaxupdate.linalg._host import band_ordering
 
     n = 12
     mask = np.eye(n, dtype=bool)

@@ -34,7 +34,7 @@ from scipy.linalg.lapack import dgbsv
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ._eigen import INVERSE_SHIFT, SIGN_TIE_RTOL, condensation_sets
-from .base._errors import NumericalError
+from ..base._errors import NumericalError
 
 #: Use the banded LU when `(2 b + 1) * BAND_RATIO <= n` (half-bandwidth `b`).
 BAND_RATIO = 4
