@@ -56,7 +56,7 @@ def child(stats_path: str, argv: list[str]) -> int:
     jax.monitoring.register_event_duration_secs_listener(on_duration)
     # Instrumentation, not use: the counts wrap the host solvers' private classes.
     from jaxupdate.linalg import _host
-    from jaxupdate import _sparse
+    from jaxupdate.model import _sparse
     from jaxupdate.cli import main
 
     counts = {"eigensolves": 0, "pinned_factorizations": 0}

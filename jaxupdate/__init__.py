@@ -40,31 +40,31 @@ from ._workflow import Correlation as Correlation
 
 # --- building blocks ----------------------------------------------------------------------------
 # models and their construction
-from ._affine import AbstractAffineModel as AbstractAffineModel
-from ._affine import AffineModel as AffineModel
-from ._affine import make_affine as make_affine
-from ._frame import FrameSpec as FrameSpec
-from ._frame import validate as validate_frame
-from ._frame3d import Frame3DSpec as Frame3DSpec
-from ._frame3d import validate3d as validate_frame3d
-from ._model import LoadedModel as LoadedModel
-from ._sparse import make_sparse_affine as make_sparse_affine
-from ._sparse import select_model as select_model
-from ._sparse import sparse_frame_affine_model as sparse_frame_affine_model
-from ._sparse import sparse_from_dense as sparse_from_dense
-from ._sparse import SparseAffineModel as SparseAffineModel
-from ._structure import assemble as assemble
-from ._structure import candidate_names as candidate_names
-from ._structure import Frame2D as Frame2D
-from ._structure import frame_affine_model as frame_affine_model
-from ._structure import frame_from_spec as frame_from_spec
+from .model._affine import AbstractAffineModel as AbstractAffineModel
+from .model._affine import AffineModel as AffineModel
+from .model._affine import make_affine as make_affine
+from .model._frame import FrameSpec as FrameSpec
+from .model._frame import validate as validate_frame
+from .model._frame3d import Frame3DSpec as Frame3DSpec
+from .model._frame3d import validate3d as validate_frame3d
+from .model._loaded import LoadedModel as LoadedModel
+from .model._sparse import make_sparse_affine as make_sparse_affine
+from .model._sparse import select_model as select_model
+from .model._sparse import sparse_frame_affine_model as sparse_frame_affine_model
+from .model._sparse import sparse_from_dense as sparse_from_dense
+from .model._sparse import SparseAffineModel as SparseAffineModel
+from .model._structure import assemble as assemble
+from .model._structure import candidate_names as candidate_names
+from .model._structure import Frame2D as Frame2D
+from .model._structure import frame_affine_model as frame_affine_model
+from .model._structure import frame_from_spec as frame_from_spec
 
 # measured data
 from ._frf_data import MeasuredFRF as MeasuredFRF
 from ._identify import HALF_WIDTH_SIGMAS as HALF_WIDTH_SIGMAS
 from ._identify import INTERVAL_COVERAGE as INTERVAL_COVERAGE
 from ._measured import MeasuredModes as MeasuredModes
-from ._model import sensor_indices as sensor_indices
+from .model._loaded import sensor_indices as sensor_indices
 
 # modes, problems and fits
 from ._batch import batched_fit as batched_fit
@@ -74,7 +74,7 @@ from ._distance import ModalProblem as ModalProblem
 from ._modal import eigenpairs as eigenpairs
 from ._modal import modal_analysis as modal_analysis
 from ._modal import Modes as Modes
-from ._sparse import sparse_eigenpairs as sparse_eigenpairs
+from .model._sparse import sparse_eigenpairs as sparse_eigenpairs
 from ._tracked import tracked_modes as tracked_modes
 
 # correlation, FRFs and tables

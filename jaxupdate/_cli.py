@@ -21,7 +21,7 @@ from .base._arguments import count, fraction, open_fraction
 from ._cli_output import print_correlation, print_update
 from .base._errors import InputError, NumericalError, excerpt
 from .base._output import json_safe
-from ._structure import DEFAULT_KINDS as _DEFAULT_KINDS
+from .model._structure import DEFAULT_KINDS as _DEFAULT_KINDS
 from .base._tables import table
 
 
@@ -244,7 +244,7 @@ def _check_updated_path(path, model_path, inputs) -> None:
 
 
 def _write_updated(result, path, inputs, ignore_cards=(), groups=None) -> None:
-    from ._updated import updated_matrices, updated_spec
+    from .model._updated import updated_matrices, updated_spec
     from .io._matrix_model import write_matrix_model
     from .io._model_file import write_model_file
     from .io._nastran import DECK_SUFFIXES

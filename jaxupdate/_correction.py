@@ -56,14 +56,14 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ._affine import AffineModel
+from .model._affine import AffineModel
 from .base._arguments import count, fraction
 from .base._constants import MAC_THRESHOLD
 from .base._progress import report_fit
 from ._correlation import FREQ_WINDOW
 from ._distance import JOINT, PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
-from ._joints import compliance_start
-from ._model import LoadedModel
+from .model._joints import compliance_start
+from .model._loaded import LoadedModel
 from .base._output import finite_or_note
 from ._uncertainty import parameter_uncertainty
 from ._measured import MeasuredModes

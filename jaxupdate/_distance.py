@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from ._affine import AffineModel
+from .model._affine import AffineModel
 from .base._arguments import count, fraction
 from .base._config import check_x64
 from .base._constants import EXTRA_MODES, MAC_THRESHOLD
@@ -53,9 +53,9 @@ from ._correlation import FREQ_WINDOW, Pairing, modal_scale_factor, model_cluste
 from .base._errors import InputError
 from ._modal import modal_analysis
 from ._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
-from ._structure import SUBDOMAIN_KINDS
+from .model._structure import SUBDOMAIN_KINDS
 from ._tracked import tracked_modes
-from ._model import sensor_rows
+from .model._loaded import sensor_rows
 from ._measured import MeasuredModes
 
 WEIGHTINGS = ("unit", "uncertainty")

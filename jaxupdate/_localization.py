@@ -35,15 +35,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._affine import AffineModel
+from .model._affine import AffineModel
 from .base._arguments import count, fraction, open_fraction
 from ._correction import CorrectionResult
 from ._correlation import FREQ_WINDOW
 from ._distance import ModalProblem, param_kind
 from .base._errors import InputError
-from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
+from .model._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
 from .base._tables import table
-from ._model import LoadedModel
+from .model._loaded import LoadedModel
 from .base._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
 from .base._output import finite_or_note, fmt
 from ._measured import MeasuredModes
@@ -386,7 +386,7 @@ class _Context:
 def _linear_values(problem, names, values) -> np.ndarray:
     """Linear estimates in the contract's units: a joint's (`k / k_0 - 1` in the model) taken in its
     compliance and given as its stiffness (`_joints.compliance_start`); the others as they are."""
-    from ._joints import compliance_start
+    from .model._joints import compliance_start
 
     out = np.asarray(values, dtype=np.float64).copy()
     for k, name in enumerate(names):

@@ -20,7 +20,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ._affine import AffineModel
+from .model._affine import AffineModel
 from .base._config import check_x64
 from .linalg._eigen import condensation_sets, condensed_eigh
 from .base._errors import NumericalError
@@ -165,7 +165,7 @@ SPARSE_DEFAULT_COUNT = 20
 
 def _sparse_modal_analysis(model, p, count) -> Modes:
     """`modal_analysis` of a `SparseAffineModel`: the lowest modes by shift-invert `eigsh`."""
-    from ._sparse import sparse_eigenpairs
+    from .model._sparse import sparse_eigenpairs
 
     n_exp = model.expected_rigid or 0
     want = n_exp + (SPARSE_DEFAULT_COUNT if count is None else int(count)) + 1

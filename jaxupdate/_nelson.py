@@ -96,7 +96,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .linalg import _host
-from ._affine import AffineModel
+from .model._affine import AffineModel
 from .linalg._eigen import condensed_eigh
 from ._modal import RIGID_RTOL  # one rigid-body tolerance for the whole engine
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._dofs import FRAME3D_DOFS
-from ._links import rigid_body_row
+from .model._dofs import FRAME3D_DOFS
+from .model._links import rigid_body_row
 
 VIEW = (22.0, -58.0)
 

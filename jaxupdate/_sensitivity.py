@@ -58,10 +58,10 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
 
-from ._affine import AffineModel
+from .model._affine import AffineModel
 from .base._config import check_x64
 from ._mac import modal_scale_factor
-from ._model import sensor_indices
+from .model._loaded import sensor_indices
 from .linalg._eigen import condensation_sets, condensed_eigh
 from .base._errors import NumericalError
 from .linalg._host import host_eigh

@@ -70,7 +70,7 @@ import scipy.stats
 
 from ._correction import SCREEN_STEPS, CorrectionResult, Screening, fit_parameters, screening_fit
 from ._distance import EXTENSIONS, ModalProblem
-from ._joints import compliance_start
+from .model._joints import compliance_start
 
 #: Tolerances of the fits between steps (the final fit uses
 #: `fit_parameters`' own, 1e-7): parameters to 1e-5 relative are far inside

@@ -27,7 +27,7 @@ import numpy as np
 
 from .base._errors import InputError, NumericalError
 from ._measured import MeasuredModes
-from ._model import LoadedModel, sensor_rows
+from .model._loaded import LoadedModel, sensor_rows
 
 #: Options of `update` a study may set (the study file's `[update]` table).
 UPDATE_OPTIONS = ("params", "method", "select", "hold_out", "tol", "max_params", "mac_threshold")
@@ -144,7 +144,7 @@ def hidden_effects(syn: Synthetic, rng) -> list[tuple[str, float]]:
 def truth_model(model: LoadedModel, names):
     """An `AffineModel` of `model` whose parameters are exactly `names` (the hidden effects)."""
     from ._localization import _subset_model
-    from ._structure import frame_affine_model
+    from .model._structure import frame_affine_model
 
     if model.spec is not None:
         return frame_affine_model(model.spec, params=list(names), source=model.source)
@@ -157,7 +157,7 @@ def truth_model(model: LoadedModel, names):
 def default_sensors(model: LoadedModel) -> tuple[tuple[int, str], ...]:
     """Every free translational DOF of a frame that carries mass (not a rigid link's observer: it repeats
     its master's motion); every DOF of a matrix model."""
-    from ._dofs import parse_dof_label
+    from .model._dofs import parse_dof_label
 
     labels = [parse_dof_label(lab) for lab in model.affine.dof_labels]
     if model.spec is None:

@@ -28,7 +28,7 @@ from ._correlation import FREQ_WINDOW
 from .base._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
 from ._workflow import Correlation, correlate
-from ._model import LoadedModel
+from .model._loaded import LoadedModel
 from .base._output import fmt, is_finite_number
 from .base._units import unit_of, units_of_model
 from ._measured import MeasuredModes

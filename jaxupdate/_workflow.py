@@ -13,7 +13,7 @@ from .base._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._correlation import FREQ_WINDOW, correlation_table, pair_modes
 from ._mac import comac, mac
 from ._modal import Modes, modal_analysis
-from ._model import LoadedModel, sensor_rows
+from .model._loaded import LoadedModel, sensor_rows
 from ._measured import MeasuredModes
 
 DEFAULT_MAC_THRESHOLD = MAC_THRESHOLD

@@ -1,6 +1,6 @@
 """Small frames built in the tests (independent of the bundled example)."""
 
-from jaxupdate._frame import FrameSpec, validate
+from jaxupdate.model._frame import FrameSpec, validate
 
 E = 2.1e11
 RHO = 7850.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxupdate._frame3d import Frame3DSpec, validate3d
+from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 
 ALL6 = ("ux", "uy", "uz", "rx", "ry", "rz")
 E, RHO, NU = 2.0e11, 7800.0, 0.3

@@ -142,7 +142,7 @@ def test_subprocess_refusal_has_no_traceback(tmp_path):
 
 def grid_frame(n_col=9, n_lev=21, n_per=3):
     """A multi-storey, multi-bay frame with clamped bases, members meshed in `n_per` elements."""
-    from jaxupdate._frame import FrameSpec, validate
+    from jaxupdate.model._frame import FrameSpec, validate
 
     joint = lambda c, l: 1 + c + n_col * l
     nodes = [(joint(c, l), 1.0 * c, 1.0 * l) for l in range(n_lev) for c in range(n_col)]

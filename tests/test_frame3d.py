@@ -17,9 +17,9 @@ import pytest
 import scipy.linalg
 from _frames3d import ALL6, RHO, STEEL, E, G, line_beam, rotation, storey_frame
 
-from jaxupdate._frame3d import Frame3DSpec, validate3d
-from jaxupdate._structure import frame_affine_model
-from jaxupdate.elements.frame3d import _shape_functions, bending_mass, bending_stiffness
+from jaxupdate.model._frame3d import Frame3DSpec, validate3d
+from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model.elements.frame3d import _shape_functions, bending_mass, bending_stiffness
 
 LAMBDA_CANTILEVER = (1.87510407, 4.69409113)  # Blevins (1979), Table 8-1
 SEC = {"A": 1.0e-3, "Iy": 2.0e-7, "Iz": 8.0e-7, "J": 1.0e-7, "Iy_rot": 0.0, "Iz_rot": 0.0}

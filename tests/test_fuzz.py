@@ -37,9 +37,9 @@ from hypothesis import strategies as st
 
 from jaxupdate._cli import main
 from jaxupdate.base._errors import InputError, NumericalError
-from jaxupdate._frame import FrameSpec, validate
+from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._modal import modal_analysis
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate._workflow import correlate
 from jaxupdate import MeasuredModes
 from jaxupdate.io import (

@@ -15,8 +15,8 @@ jax.config.update("jax_enable_x64", True)
 import pytest
 
 from jaxupdate._localization import localize
-from jaxupdate._model import LoadedModel
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._loaded import LoadedModel
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.examples.tower import tower_measured, tower_nominal
 
 DEFAULT = ("EA", "EI", "GJ", "rhoA", "mass", "spring")

@@ -22,16 +22,16 @@ from test_sensitivity import blockwise_rel
 
 from jaxupdate._correction import correct
 from jaxupdate.base._errors import InputError
-from jaxupdate._frame3d import Frame3DSpec, validate3d
-from jaxupdate._joints import RIGID_JOINT, compliance_start, frame_joint_candidates
+from jaxupdate.model._frame3d import Frame3DSpec, validate3d
+from jaxupdate.model._joints import RIGID_JOINT, compliance_start, frame_joint_candidates
 from jaxupdate._localization import localize
 from jaxupdate._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
-from jaxupdate._model import LoadedModel
+from jaxupdate.model._loaded import LoadedModel
 from jaxupdate._sensitivity import _scipy_eigh, sensitivity_matrix, sensor_indices
-from jaxupdate._sparse import sparse_eigenpairs, sparse_frame_affine_model
-from jaxupdate._structure import frame_affine_model
-from jaxupdate._updated3d import updated_spec3d
+from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
+from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._updated3d import updated_spec3d
 from jaxupdate.examples.garteur import add_noise
 
 BEAM = {"A": 2.85e-3, "Iy": 1.42e-6, "Iz": 1.94e-5, "J": 7.0e-8}  # v = global z: Iz bends the beam vertically
@@ -125,7 +125,7 @@ def test_rigid_candidates_cost_the_eigensolve_no_digits(nominal, monkeypatch):
     # frequencies is ~ a / k0, exactly linear in 1 / k0. The inverted pencil (the candidates are the
     # model's stiff DOFs) resolves it at k0 = 1e6 and 1e7 alike, the dense JAX solve as the host's; the
     # Cholesky reduction by M does not (eps k0 / m of every eigenvalue: 7e-8 of the fundamental here).
-    import jaxupdate._joints as joints
+    import jaxupdate.model._joints as joints
     from jaxupdate.linalg._host import host_eigh
 
     rigid = elastic_hz(frame_affine_model(nominal, params=[]))

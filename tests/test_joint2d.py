@@ -19,16 +19,16 @@ from test_sensitivity import blockwise_rel
 
 from jaxupdate._correction import correct
 from jaxupdate.base._errors import InputError
-from jaxupdate._frame import FrameSpec, validate
-from jaxupdate._joints import RIGID_JOINT, frame_joint_candidates
+from jaxupdate.model._frame import FrameSpec, validate
+from jaxupdate.model._joints import RIGID_JOINT, frame_joint_candidates
 from jaxupdate._localization import localize
 from jaxupdate._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
-from jaxupdate._model import LoadedModel
+from jaxupdate.model._loaded import LoadedModel
 from jaxupdate._sensitivity import _scipy_eigh, sensitivity_matrix
-from jaxupdate._sparse import sparse_eigenpairs, sparse_frame_affine_model
-from jaxupdate._structure import frame_affine_model, frame_from_spec
-from jaxupdate._updated import updated_spec
+from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
+from jaxupdate.model._structure import frame_affine_model, frame_from_spec
+from jaxupdate.model._updated import updated_spec
 from jaxupdate.examples.garteur import add_noise
 
 E, RHO = 2.1e11, 7850.0
@@ -166,7 +166,7 @@ def test_plane_frame_is_the_planar_space_frame():
     # supported, no rotary inertia, v = global z: in-plane bending is local
     # ry): rigid, pinned, with a releases spring and with a joint candidate
     # at k, both assemblies give the same frequencies.
-    from jaxupdate._frame3d import Frame3DSpec, validate3d
+    from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 
     p = portal()
     sec = lambda s: {"A": s["A"], "Iy": s["I"], "Iz": s["I"], "J": s["I"], "Ip": 0.0, "Iy_rot": 0.0, "Iz_rot": 0.0}

@@ -10,11 +10,11 @@ import scipy.linalg
 from _frames3d import ALL6, E, G, line_beam
 
 from jaxupdate.base._errors import InputError
-from jaxupdate._frame3d import Frame3DSpec, validate3d
+from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 from jaxupdate._sensitivity import _scipy_eigh
-from jaxupdate._sparse import sparse_eigenpairs, sparse_frame_affine_model
-from jaxupdate._structure import frame_affine_model
-from jaxupdate.elements.frame3d import frame3d_element_matrices
+from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
+from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model.elements.frame3d import frame3d_element_matrices
 
 SEC = {"A": 1.0e-3, "Iy": 2.0e-7, "Iz": 8.0e-7, "J": 1.0e-7, "Iy_rot": 0.0, "Iz_rot": 0.0}
 
@@ -179,7 +179,7 @@ def test_sparse_path_of_a_meshed_tower():
     # SparseAffineModel (threshold lowered) without any dense n x n.
     from _frames3d import storey_frame
 
-    from jaxupdate._sparse import SparseAffineModel, select_model
+    from jaxupdate.model._sparse import SparseAffineModel, select_model
 
     spec = storey_frame(n_storeys=10, n_col=6)
     names = ["C11.EI", "X52.EA", "B3.rhoA", "mass.509"]
@@ -198,7 +198,7 @@ def test_sparse_path_of_a_meshed_tower():
 def test_sparse_eigensolve_at_the_top_of_a_small_spectrum():
     # ARPACK cannot give the last modes of a problem (k < ncv <= rank M); a window that reaches them,
     # as a small model's can, falls back to dense LAPACK (the reviewer's case: a one-storey tower)
-    from jaxupdate._sparse import sparse_from_dense
+    from jaxupdate.model._sparse import sparse_from_dense
     from jaxupdate.examples.tower import tower_nominal
 
     dense = frame_affine_model(tower_nominal(n_storeys=1), params=[])

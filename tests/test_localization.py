@@ -21,7 +21,7 @@ import pytest
 import scipy.linalg
 
 from jaxupdate._distance import ModalProblem
-from jaxupdate._frame import FrameSpec, validate
+from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._fuzzy import fuzzy_distance, fuzzy_selection
 from jaxupdate._localization import (
     LocalizationResult,
@@ -30,7 +30,7 @@ from jaxupdate._localization import (
     localize,
 )
 from jaxupdate._modal import modal_analysis
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate import LoadedModel, MeasuredModes
 

@@ -20,8 +20,8 @@ from test_nastran import card_lines
 from jaxupdate.base._errors import InputError
 from jaxupdate._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
-from jaxupdate._structure3d import frame3d_affine_model
-from jaxupdate._updated3d import updated_spec3d
+from jaxupdate.model._structure3d import frame3d_affine_model
+from jaxupdate.model._updated3d import updated_spec3d
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.io._load import load_model
 from jaxupdate.io._nastran import read_deck

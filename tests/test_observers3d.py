@@ -15,14 +15,14 @@ import scipy.sparse
 from test_sensitivity import blockwise_rel, fd_columns
 
 from jaxupdate import sensor_indices
-from jaxupdate._links import reduce_entries
+from jaxupdate.model._links import reduce_entries
 from jaxupdate._localization import localize
 from jaxupdate._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
-from jaxupdate._model import LoadedModel
+from jaxupdate.model._loaded import LoadedModel
 from jaxupdate._sensitivity import sensitivity_matrix
-from jaxupdate._structure import frame_affine_model
-from jaxupdate._structure3d import Frame3DIndex, element_blocks, nominal_coo
+from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._structure3d import Frame3DIndex, element_blocks, nominal_coo
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.examples.tower import AX, AY, EIG_PCT, SHAPE_PCT, tower_nominal
 

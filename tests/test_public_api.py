@@ -15,7 +15,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Instrumentation, not use: the end-to-end benchmark counts calls of the host solvers' classes.
-ALLOWED = {"benchmarks/update.py": {"jaxupdate.linalg._host", "jaxupdate._sparse"}}
+ALLOWED = {"benchmarks/update.py": {"jaxupdate.linalg._host", "jaxupdate.model._sparse"}}
 
 
 def _sources():

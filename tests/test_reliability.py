@@ -18,13 +18,13 @@ import pytest
 import scipy.io
 import scipy.linalg
 
-from jaxupdate._affine import make_affine
+from jaxupdate.model._affine import make_affine
 from jaxupdate.base._checks import looks_like_rad_per_s, rad_per_s_message
 from jaxupdate._cli import main
 from jaxupdate.base._errors import InputError, NumericalError
-from jaxupdate._frame import FrameSpec, validate
+from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._modal import modal_analysis
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate._workflow import correlate
 from jaxupdate import MeasuredModes
 from jaxupdate.io import (

@@ -47,7 +47,7 @@ def test_the_check_sees_a_broken_image_and_an_overflow(tmp_path):
 def test_report_of_a_real_update_in_chromium(tmp_path):
     # the report of an update run, through report_data: every part drawn from real results
     from jaxupdate import frame_affine_model
-    from jaxupdate._model import LoadedModel
+    from jaxupdate.model._loaded import LoadedModel
     from jaxupdate._report import write_report
     from jaxupdate._update import report_data, update
 

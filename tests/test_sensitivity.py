@@ -7,9 +7,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from jaxupdate._affine import coo_from_dense, make_affine  # noqa: E402
+from jaxupdate.model._affine import coo_from_dense, make_affine  # noqa: E402
 from jaxupdate.base._errors import NumericalError  # noqa: E402
-from jaxupdate._frame import FrameSpec, validate  # noqa: E402
+from jaxupdate.model._frame import FrameSpec, validate  # noqa: E402
 from jaxupdate._nelson import cluster_flags, mode_derivatives, mode_subset  # noqa: E402
 from jaxupdate._sensitivity import (  # noqa: E402
     _scipy_eigh,
@@ -19,7 +19,7 @@ from jaxupdate._sensitivity import (  # noqa: E402
     sensitivity_matrix,
     sensor_indices,
 )
-from jaxupdate._structure import frame_affine_model  # noqa: E402
+from jaxupdate.model._structure import frame_affine_model  # noqa: E402
 
 TOL = 1e-7
 STEEL = {"s": {"E": 2.1e11, "rho": 7850.0}}

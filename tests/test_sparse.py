@@ -13,13 +13,13 @@ from jaxupdate._batch import batched_fit, batched_sensitivity  # noqa: E402
 from jaxupdate.linalg._host import DenseProblem, band_plan  # noqa: E402
 from jaxupdate._nelson import mode_subset  # noqa: E402
 from jaxupdate._sensitivity import scipy_modes, sensitivity_array, sensitivity_matrix, sensor_indices  # noqa: E402
-from jaxupdate._sparse import (  # noqa: E402
+from jaxupdate.model._sparse import (  # noqa: E402
     SparseAffineModel,
     select_model,
     sparse_frame_affine_model,
     sparse_from_dense,
 )
-from jaxupdate._structure import frame_affine_model  # noqa: E402
+from jaxupdate.model._structure import frame_affine_model  # noqa: E402
 
 from _frames import beam, portal  # noqa: E402
 
@@ -213,8 +213,8 @@ def test_plane_frame_with_releases_and_joints_is_assembled_sparse(monkeypatch):
     # through `sparse_from_dense` is shut), and the same frequencies
     import dataclasses
 
-    import jaxupdate._sparse as sparse_module
-    from jaxupdate._frame import validate
+    import jaxupdate.model._sparse as sparse_module
+    from jaxupdate.model._frame import validate
     from jaxupdate._modal import modal_analysis
 
     base = portal(4, pinned=True)

@@ -13,9 +13,9 @@ import pytest
 
 from jaxupdate import LoadedModel, MeasuredModes, localize, update
 from jaxupdate._cli import main
-from jaxupdate._frame import FrameSpec, validate
+from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._modal import modal_analysis
-from jaxupdate._sparse import SPARSE_THRESHOLD, SparseAffineModel
+from jaxupdate.model._sparse import SPARSE_THRESHOLD, SparseAffineModel
 from jaxupdate.io import load_model, write_model_file, write_modes_json
 
 N_EL = 800  # elements: 801 nodes x 3 DOFs, minus the supports

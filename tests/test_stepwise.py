@@ -25,12 +25,12 @@ import pytest
 from jaxupdate import LoadedModel, MeasuredModes
 from jaxupdate._correlation import model_clusters
 from jaxupdate._distance import UNIFORM_STD
-from jaxupdate._frame import FrameSpec, validate
+from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._localization import localize
 from jaxupdate._modal import modal_analysis
-from jaxupdate._sparse import sparse_from_dense
+from jaxupdate.model._sparse import sparse_from_dense
 from jaxupdate._stepwise import largest_residual, variance_factors
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate._workflow import correlate
 from jaxupdate.examples.garteur import add_noise
 

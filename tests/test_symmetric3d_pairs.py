@@ -25,8 +25,8 @@ from jaxupdate._correlation import model_clusters
 from jaxupdate._distance import ModalProblem
 from jaxupdate._localization import localize
 from jaxupdate._modal import modal_analysis
-from jaxupdate._model import LoadedModel
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._loaded import LoadedModel
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.io import read_modes
 

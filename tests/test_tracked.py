@@ -12,8 +12,8 @@ import pytest
 from _frames import portal
 
 from jaxupdate._nelson import mode_subset
-from jaxupdate._sparse import sparse_from_dense
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._sparse import sparse_from_dense
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate._tracked import assign_slots, tracked_modes
 
 SENSORS = (1, 4, 7, 10, 13, 16, 20, 25, 30)

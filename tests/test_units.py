@@ -16,7 +16,7 @@ import pytest
 from jaxupdate import MeasuredModes, frame_affine_model, modal_analysis
 from jaxupdate.base._errors import InputError
 from jaxupdate._localization import localize
-from jaxupdate._model import LoadedModel
+from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.base._units import unit_of
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.io import read_model_file, write_model_file

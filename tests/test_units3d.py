@@ -9,8 +9,8 @@ import pytest
 from test_joint import BEAM, elastic_hz, frame, p_of
 
 from jaxupdate.base._errors import InputError
-from jaxupdate._frame3d import validate3d
-from jaxupdate._structure import frame_affine_model
+from jaxupdate.model._frame3d import validate3d
+from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.base._units import unit_of
 from jaxupdate.io import read_model_file, write_model_file
 

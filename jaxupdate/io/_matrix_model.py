@@ -14,9 +14,9 @@ import numpy as np
 import scipy.io
 import scipy.sparse as sp
 
-from .._affine import AffineModel, make_affine
-from .._sparse import SPARSE_THRESHOLD, make_sparse_affine
-from .._dofs import parse_dof_label
+from ..model._affine import AffineModel, make_affine
+from ..model._sparse import SPARSE_THRESHOLD, make_sparse_affine
+from ..model._dofs import parse_dof_label
 from ..base._errors import InputError
 
 SYMMETRY_RTOL = 1e-8

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import tomli_w
 
-from .._dofs import FRAME2D_DOFS
+from ..model._dofs import FRAME2D_DOFS
 from ..base._errors import InputError, excerpt
-from .._frame import FrameSpec, validate
+from ..model._frame import FrameSpec, validate
 from ..base._units import unit_system
 from ._atomic import atomic_write_text
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import re
 import warnings
 
-from .._dofs import FRAME3D_DOFS
+from ..model._dofs import FRAME3D_DOFS
 from ..base._errors import InputError
-from .._frame3d import Frame3DSpec, validate3d
+from ..model._frame3d import Frame3DSpec, validate3d
 from ..base._units import unit_system
 
 KNOWN_3D = {

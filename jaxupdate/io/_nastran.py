@@ -61,7 +61,7 @@ import re
 from collections import Counter
 
 from ..base._errors import InputError
-from .._frame3d import Frame3DSpec, validate3d
+from ..model._frame3d import Frame3DSpec, validate3d
 from ._bulk import Card, Deck, nastran_real, parse_deck
 from ._nastran_coords import CoordSystems
 from ._nastran_sections import READERS, Section
@@ -284,8 +284,8 @@ def load_deck(path, kinds, params=None, ignore_cards=(), groups=None):
     """A deck as a `LoadedModel` (the loader's branch for `.bdf`, `.dat`, `.nas`)."""
     import warnings
 
-    from .._model import LoadedModel
-    from .._sparse import select_model
+    from ..model._loaded import LoadedModel
+    from ..model._sparse import select_model
 
     model = read_deck(path, ignore_cards, groups)
     spec = deck_spec(model)

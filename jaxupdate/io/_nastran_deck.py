@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..base._errors import InputError
-from ..elements.frame3d import frame3d_rotation
+from ..model.elements.frame3d import frame3d_rotation
 from ._atomic import atomic_write_bytes
 from ._nastran_joints import ties
 from ._nastran_write import large_card

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base._errors import InputError
-from .._frame3d import Frame3DSpec
+from ..model._frame3d import Frame3DSpec
 from ._nastran_sections import READERS, Section
 
 _DOF = ("ux", "uy", "uz", "rx", "ry", "rz")

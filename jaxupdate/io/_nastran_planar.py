@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..base._errors import InputError
-from .._frame import FrameSpec, validate
-from ..elements.frame3d import frame3d_rotation
+from ..model._frame import FrameSpec, validate
+from ..model.elements.frame3d import frame3d_rotation
 
 _OUT = {"uz", "rx", "ry"}
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..base._errors import InputError
-from .._updated3d import updated_spec3d
+from ..model._updated3d import updated_spec3d
 from ._atomic import atomic_write_bytes
 from ._nastran import NastranModel, read_deck
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from ..base._errors import InputError
 from .._localization import METHODS
-from .._model import LoadedModel
-from .._structure import DEFAULT_KINDS
+from ..model._loaded import LoadedModel
+from ..model._structure import DEFAULT_KINDS
 from .._study import Draw, Realization, Study, Synthetic
 from ._model_file import _load
 
@@ -256,7 +256,7 @@ def spec_digest(data: dict, files: dict[str, str]) -> str:
 
 
 def _load_model(ref: str, base: Path, kinds, f: _Fields) -> tuple[LoadedModel, str | None]:
-    from .._sparse import select_model
+    from ..model._sparse import select_model
     from ._load import load_model
 
     try:
@@ -277,7 +277,7 @@ def _load_model(ref: str, base: Path, kinds, f: _Fields) -> tuple[LoadedModel, s
 
 def _check_effects(model: LoadedModel, syn: Synthetic, f: _Fields) -> None:
     """Refuse unknown hidden-effect names and sensors now, not in every task."""
-    from .._model import sensor_rows
+    from ..model._loaded import sensor_rows
     from .._study import default_sensors, truth_model
 
     for field, names in (("synthetic.hidden", [n for n, _ in syn.hidden]), ("synthetic.draw.among", syn.draw.among if syn.draw else [])):

@@ -24,7 +24,7 @@ DOF and spring as the candidate had at `k` (`_joints`).
 
 from __future__ import annotations
 
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._frame3d import FRAME3D_KINDS, Frame3DSpec, validate3d
 
 _FACTORS = {"EA": "a", "A": "am", "GJ": "t", "EIy": "y", "EIz": "z", "EI": "yz", "rhoA": "m"}

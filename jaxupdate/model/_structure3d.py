@@ -33,9 +33,9 @@ import numpy as np
 import scipy.sparse
 
 from ._affine import make_affine
-from .base._config import check_x64
+from ..base._config import check_x64
 from ._dofs import FRAME3D_DOFS, dof_label
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._frame3d import FRAME3D_KINDS, Frame3DSpec
 from ._joints import (
     frame_joint_candidates,

@@ -95,7 +95,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base._errors import InputError
+from ..base._errors import InputError
 
 #: The nominal stiffness of a candidate joint, in units of the element's own
 #: end rotational stiffness (`4 EI / L` for a slender beam): rigid to 1e-7 (notes).

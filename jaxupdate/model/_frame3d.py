@@ -17,10 +17,10 @@ from collections.abc import Mapping
 import numpy as np
 
 from ._dofs import FRAME3D_DOFS
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._frame import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, _positive, check_release_rows
 from ._joints import joint_of
-from .base._units import check_modulus, unit_system
+from ..base._units import check_modulus, unit_system
 
 BEAMS = ("euler-bernoulli", "timoshenko")
 #: Subdomain parameter kinds of a `frame3d` model, in the contract's order.

@@ -13,8 +13,8 @@ import numbers
 from collections.abc import Mapping
 
 from ._dofs import FRAME2D_DOFS
-from .base._errors import InputError, excerpt
-from .base._units import MAX_COORDINATE_M, check_coordinate, check_density, check_modulus, unit_system
+from ..base._errors import InputError, excerpt
+from ..base._units import MAX_COORDINATE_M, check_coordinate, check_density, check_modulus, unit_system
 
 
 class SpecTopology:

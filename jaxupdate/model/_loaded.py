@@ -12,7 +12,7 @@ import numpy as np
 
 from ._affine import AffineModel
 from ._dofs import dof_label
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._frame import FrameSpec
 
 

@@ -41,9 +41,9 @@ import scipy.sparse.linalg
 from jaxtyping import Array, Float, Int
 
 from ._affine import AbstractAffineModel, AffineModel, kept_stiff, make_affine, pad_coo
-from .base._config import check_x64
-from .base._errors import NumericalError
-from .linalg._host import host_eigh, rayleigh_scale, sign_normalize
+from ..base._config import check_x64
+from ..base._errors import NumericalError
+from ..linalg._host import host_eigh, rayleigh_scale, sign_normalize
 from ._structure import DEFAULT_KINDS
 
 #: Size (DOF) from which `select_model` builds a `SparseAffineModel`. Measured on
@@ -337,7 +337,7 @@ def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=
     appended, on the host) and its joint springs, as coordinate lists
     (`_sparse_jointed_plane`); any other plane frame the JAX `Frame2D`'s.
     """
-    from .base._errors import InputError
+    from ..base._errors import InputError
     from ._structure import _entries_for, candidate_names, frame_from_spec, idx_dofs, plane_rigid_modes
 
     if getattr(spec, "kind", "frame2d") == "frame3d":

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._frame import FrameSpec, validate
 from ._structure import FRAME2D_KINDS, MASS_KINDS
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .base._errors import InputError
+from ..base._errors import InputError
 
 #: DOFs per node of a `frame2d` model, in their order in the global vector.
 FRAME2D_DOFS: tuple[str, ...] = ("ux", "uy", "rz")

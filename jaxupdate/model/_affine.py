@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from .base._config import check_x64
+from ..base._config import check_x64
 
 
 class NamedLookups:
@@ -136,7 +136,7 @@ class AffineModel(AbstractAffineModel):
         return self.mass(p) @ x
 
     def host_parts(self, p):
-        from .linalg._host import DenseProblem
+        from ..linalg._host import DenseProblem
 
         return self.matrices(p), functools.partial(DenseProblem, massless=self.massless, stiff=self.stiff)
 

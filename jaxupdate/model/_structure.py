@@ -27,9 +27,9 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from ._affine import AffineModel, make_affine
-from .base._config import check_x64
+from ..base._config import check_x64
 from ._dofs import FRAME2D_DOFS, dof_label
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._frame import FrameSpec
 from ._joints import (
     frame_joint_candidates,
