@@ -24,8 +24,8 @@ from importlib.metadata import PackageNotFoundError, version
 # --- workflows ----------------------------------------------------------------------------------
 from ._correction import correct as correct
 from ._correction import CorrectionResult as CorrectionResult
-from ._identify import identify as identify
-from ._identify import IdentifiedModes as IdentifiedModes
+from .data._identify import identify as identify
+from .data._identify import IdentifiedModes as IdentifiedModes
 from ._localization import localize as localize
 from ._localization import LocalizationResult as LocalizationResult
 from ._study import Study as Study
@@ -60,10 +60,10 @@ from .model._structure import frame_affine_model as frame_affine_model
 from .model._structure import frame_from_spec as frame_from_spec
 
 # measured data
-from ._frf_data import MeasuredFRF as MeasuredFRF
-from ._identify import HALF_WIDTH_SIGMAS as HALF_WIDTH_SIGMAS
-from ._identify import INTERVAL_COVERAGE as INTERVAL_COVERAGE
-from ._measured import MeasuredModes as MeasuredModes
+from .data._frf_data import MeasuredFRF as MeasuredFRF
+from .data._identify import HALF_WIDTH_SIGMAS as HALF_WIDTH_SIGMAS
+from .data._identify import INTERVAL_COVERAGE as INTERVAL_COVERAGE
+from .data._measured import MeasuredModes as MeasuredModes
 from .model._loaded import sensor_indices as sensor_indices
 
 # modes, problems and fits

@@ -66,7 +66,7 @@ from .model._joints import compliance_start
 from .model._loaded import LoadedModel
 from .base._output import finite_or_note
 from ._uncertainty import parameter_uncertainty
-from ._measured import MeasuredModes
+from .data._measured import MeasuredModes
 
 
 #: `theta` is clipped to these ranges (a relative change in [-0.993, 147], a

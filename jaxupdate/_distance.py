@@ -56,7 +56,7 @@ from ._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
 from .model._structure import SUBDOMAIN_KINDS
 from ._tracked import tracked_modes
 from .model._loaded import sensor_rows
-from ._measured import MeasuredModes
+from .data._measured import MeasuredModes
 
 WEIGHTINGS = ("unit", "uncertainty")
 #: Standard deviation of a uniform error per unit half-width.

@@ -12,8 +12,8 @@ import dataclasses
 import numpy as np
 
 from ._frac import frac, model_receptance
-from ._frf_data import MeasuredFRF
-from ._identify import INTERVAL_COVERAGE, IdentifiedModes
+from .data._frf_data import MeasuredFRF
+from .data._identify import INTERVAL_COVERAGE, IdentifiedModes
 from .base._tables import table
 
 

@@ -46,7 +46,7 @@ from .base._tables import table
 from .model._loaded import LoadedModel
 from .base._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
 from .base._output import finite_or_note, fmt
-from ._measured import MeasuredModes
+from .data._measured import MeasuredModes
 from ._stepwise import STEP_FIT, Alternative, Step, StepwiseResult, stepwise_selection  # noqa: F401 (re-exported)
 
 METHODS = ("stepwise", "subspace", "fuzzy")

@@ -26,7 +26,7 @@ import traceback
 import numpy as np
 
 from .base._errors import InputError, NumericalError
-from ._measured import MeasuredModes
+from .data._measured import MeasuredModes
 from .model._loaded import LoadedModel, sensor_rows
 
 #: Options of `update` a study may set (the study file's `[update]` table).

@@ -31,7 +31,7 @@ from ._workflow import Correlation, correlate
 from .model._loaded import LoadedModel
 from .base._output import fmt, is_finite_number
 from .base._units import unit_of, units_of_model
-from ._measured import MeasuredModes
+from .data._measured import MeasuredModes
 
 
 @dataclasses.dataclass(frozen=True)

@@ -14,7 +14,7 @@ from ._correlation import FREQ_WINDOW, correlation_table, pair_modes
 from ._mac import comac, mac
 from ._modal import Modes, modal_analysis
 from .model._loaded import LoadedModel, sensor_rows
-from ._measured import MeasuredModes
+from .data._measured import MeasuredModes
 
 DEFAULT_MAC_THRESHOLD = MAC_THRESHOLD
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from jaxupdate import frame_affine_model, modal_analysis
 from jaxupdate._frf import receptance
-from jaxupdate._frf_data import MeasuredFRF
+from jaxupdate.data._frf_data import MeasuredFRF
 
 
 def simulated_frf(spec, names, values, sensors, excitations, f_max, *, n_lines=1601, damping=0.02, noise=1e-3,

@@ -180,7 +180,7 @@ def test_a_joint_is_reported_as_its_stiffness_with_or_without_bounds():
     # unbounded p sits at 1 - 1e-7 where a step of 1e-7 in p is a step of k_0 1e-7 = a whole k.
     from test_joint import BEAM, E, L_SENSORS, make_l_frame, p_of
 
-    from jaxupdate._measured import MeasuredModes
+    from jaxupdate.data._measured import MeasuredModes
     from jaxupdate._modal import modal_analysis
     from jaxupdate.examples.garteur import add_noise
 

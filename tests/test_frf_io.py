@@ -8,7 +8,7 @@ import pytest
 from jaxupdate import MeasuredModes
 from jaxupdate._cli import main
 from jaxupdate.base._errors import InputError
-from jaxupdate._frf_data import MeasuredFRF
+from jaxupdate.data._frf_data import MeasuredFRF
 from jaxupdate.io import read_modes_json, write_modes_json, write_modes_uff
 from jaxupdate.io._frf import is_frf_file, read_frf, write_frf
 

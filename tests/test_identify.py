@@ -1,4 +1,4 @@
-"""Modal identification from FRFs (`jaxupdate._identify`) against known answers.
+"""Modal identification from FRFs (`jaxupdate.data._identify`) against known answers.
 
 FRFs are synthesized by modal superposition from models whose modes are known
 (`scipy`-independent: the model's own eigensolution, or modes written down
@@ -14,8 +14,8 @@ import pytest
 
 from jaxupdate.base._errors import InputError
 from jaxupdate._frac import frac
-from jaxupdate._frf_data import MeasuredFRF
-from jaxupdate._identify import INTERVAL_COVERAGE, identify, real_mode
+from jaxupdate.data._frf_data import MeasuredFRF
+from jaxupdate.data._identify import INTERVAL_COVERAGE, identify, real_mode
 from jaxupdate.examples.three_modes import FREQUENCIES_HZ, three_mode_frf
 
 from _frames import beam, portal

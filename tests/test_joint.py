@@ -25,7 +25,7 @@ from jaxupdate.base._errors import InputError
 from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 from jaxupdate.model._joints import RIGID_JOINT, compliance_start, frame_joint_candidates
 from jaxupdate._localization import localize
-from jaxupdate._measured import MeasuredModes
+from jaxupdate.data._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate._sensitivity import _scipy_eigh, sensitivity_matrix, sensor_indices

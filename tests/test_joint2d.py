@@ -22,7 +22,7 @@ from jaxupdate.base._errors import InputError
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.model._joints import RIGID_JOINT, frame_joint_candidates
 from jaxupdate._localization import localize
-from jaxupdate._measured import MeasuredModes
+from jaxupdate.data._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate._sensitivity import _scipy_eigh, sensitivity_matrix

@@ -500,7 +500,7 @@ def test_convert_both_ways(tmp_path, twins, capsys):
 
 
 def _deck_measured(model, name, value, sensors, seed, n_modes=8):
-    from jaxupdate._measured import MeasuredModes
+    from jaxupdate.data._measured import MeasuredModes
     from jaxupdate.examples.garteur import add_noise
 
     modes = modal_analysis(model.affine, np.array([value if n == name else 0.0 for n in model.affine.param_names]),

@@ -66,7 +66,7 @@ def with_sets(path, out, groups, how):
 
 
 def measured(model, name, value, sensors, seed):
-    from jaxupdate._measured import MeasuredModes
+    from jaxupdate.data._measured import MeasuredModes
     from jaxupdate.examples.garteur import add_noise
 
     p = np.array([value if n == name else 0.0 for n in model.affine.param_names])

@@ -17,7 +17,7 @@ from test_sensitivity import blockwise_rel, fd_columns
 from jaxupdate import sensor_indices
 from jaxupdate.model._links import reduce_entries
 from jaxupdate._localization import localize
-from jaxupdate._measured import MeasuredModes
+from jaxupdate.data._measured import MeasuredModes
 from jaxupdate._modal import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate._sensitivity import sensitivity_matrix

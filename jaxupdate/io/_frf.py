@@ -11,9 +11,9 @@ import dataclasses
 from pathlib import Path
 
 from ..base._errors import InputError
-from .._frf_data import MeasuredFRF
-from .._identify import IdentifiedModes, identify
-from .._measured import MeasuredModes
+from ..data._frf_data import MeasuredFRF
+from ..data._identify import IdentifiedModes, identify
+from ..data._measured import MeasuredModes
 from ._atomic import check_readable
 from ._frf_npz import read_frf_npz, write_frf_npz
 from ._frf_uff import read_frf_uff, uff_dataset_types, write_frf_uff

@@ -14,7 +14,7 @@ import zipfile
 import numpy as np
 
 from ..base._errors import InputError
-from .._frf_data import MeasuredFRF
+from ..data._frf_data import MeasuredFRF
 from ._atomic import atomic_write_bytes, check_readable
 
 FORMAT = "jaxupdate.frf/1"

@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 
 from ..base._errors import InputError
-from .._frf_data import MeasuredFRF
+from ..data._frf_data import MeasuredFRF
 from ._atomic import atomic_path, check_readable
 from ._modes_uff import _check_uff_blocks, _pyuff
 

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..base._errors import InputError
-from .._measured import MeasuredModes
+from ..data._measured import MeasuredModes
 from ._atomic import check_readable
 from ._modes_json import read_modes_json, write_modes_json
 from ._modes_uff import read_modes_uff, write_modes_uff

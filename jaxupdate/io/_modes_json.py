@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..base._errors import InputError, excerpt
-from .._measured import DEFAULT_FREQUENCY_PCT, DEFAULT_SHAPE_PCT, MeasuredModes, _is_number
+from ..data._measured import DEFAULT_FREQUENCY_PCT, DEFAULT_SHAPE_PCT, MeasuredModes, _is_number
 from ._atomic import atomic_write_text, check_readable
 
 FORMAT = "jaxupdate.modes/1"

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base._errors import InputError, excerpt
-from .._measured import MeasuredModes
+from ..data._measured import MeasuredModes
 from ._atomic import atomic_path, check_readable
 from ._modes_json import FORMAT
 

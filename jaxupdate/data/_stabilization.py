@@ -26,7 +26,7 @@ import warnings
 
 import numpy as np
 
-from .base._errors import InputError
+from ..base._errors import InputError
 
 SELECTION_RULE = (
     "LSCF orders 1..{max_order}; a pole is stable when the previous order has one within "

@@ -22,8 +22,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .model._dofs import FRAME2D_DOFS, dof_label
-from .base._errors import InputError, excerpt
+from ..model._dofs import FRAME2D_DOFS, dof_label
+from ..base._errors import InputError, excerpt
 
 __all__ = ["MeasuredModes", "DEFAULT_FREQUENCY_PCT", "DEFAULT_SHAPE_PCT"]
 

@@ -39,10 +39,10 @@ import math
 
 import numpy as np
 
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._frf_data import MeasuredFRF
 from ._measured import MeasuredModes
-from .base._constants import MPC_HOLD_OUT
+from ..base._constants import MPC_HOLD_OUT
 from ._modal_fit import PoleResidueFit, fit_pole_residue, frequency_and_damping
 from ._stabilization import Stabilization, lscf_poles, pick_columns, stabilization
 

@@ -17,7 +17,7 @@ import re
 
 import numpy as np
 
-from .base._errors import InputError
+from ..base._errors import InputError
 
 __all__ = ["MeasuredFRF", "FRF_KINDS"]
 
