@@ -71,26 +71,26 @@ from ._batch import batched_fit as batched_fit
 from ._batch import batched_sensitivity as batched_sensitivity
 from ._correction import fit_parameters as fit_parameters
 from ._distance import ModalProblem as ModalProblem
-from ._modal import eigenpairs as eigenpairs
-from ._modal import modal_analysis as modal_analysis
-from ._modal import Modes as Modes
+from .modal._analysis import eigenpairs as eigenpairs
+from .modal._analysis import modal_analysis as modal_analysis
+from .modal._analysis import Modes as Modes
 from .model._sparse import sparse_eigenpairs as sparse_eigenpairs
-from ._tracked import tracked_modes as tracked_modes
+from .modal._tracked import tracked_modes as tracked_modes
 
 # correlation, FRFs and tables
-from ._correlation import correlation_table as correlation_table
-from ._correlation import pair_modes as pair_modes
-from ._correlation import Pairing as Pairing
+from .modal._pairing import correlation_table as correlation_table
+from .modal._pairing import pair_modes as pair_modes
+from .modal._pairing import Pairing as Pairing
 from ._frac import frac as frac
 from ._frf import frequency_grid as frequency_grid
 from ._frf import receptance as receptance
-from ._mac import auto_mac as auto_mac
-from ._mac import comac as comac
-from ._mac import frequency_error_pct as frequency_error_pct
-from ._mac import mac as mac
-from ._mac import modal_scale_factor as modal_scale_factor
-from ._mac import shape_error_pct as shape_error_pct
-from ._mac import shape_norm_error_pct as shape_norm_error_pct
+from .modal._mac import auto_mac as auto_mac
+from .modal._mac import comac as comac
+from .modal._mac import frequency_error_pct as frequency_error_pct
+from .modal._mac import mac as mac
+from .modal._mac import modal_scale_factor as modal_scale_factor
+from .modal._mac import shape_error_pct as shape_error_pct
+from .modal._mac import shape_norm_error_pct as shape_norm_error_pct
 from .base._tables import table as table
 
 # precision and errors
@@ -104,11 +104,11 @@ from .linalg._eigen import condensed_eigh as condensed_eigh
 from .linalg._eigen import generalized_eigh as generalized_eigh
 from ._fuzzy import fuzzy_selection as fuzzy_selection
 from .linalg._host import sign_normalize as sign_normalize
-from ._nelson import mode_subset as mode_subset
-from ._sensitivity import residual_vector as residual_vector
-from ._sensitivity import sensitivity_array as sensitivity_array
-from ._sensitivity import sensitivity_matrix as sensitivity_matrix
-from ._sensitivity import SensitivityMatrix as SensitivityMatrix
+from .modal._nelson import mode_subset as mode_subset
+from .modal._sensitivity import residual_vector as residual_vector
+from .modal._sensitivity import sensitivity_array as sensitivity_array
+from .modal._sensitivity import sensitivity_matrix as sensitivity_matrix
+from .modal._sensitivity import SensitivityMatrix as SensitivityMatrix
 
 __all__ = [
     # workflows

@@ -67,7 +67,7 @@ def _check_output(path, inputs, option: str = "--json") -> None:
 
 
 def cmd_modes(args) -> int:
-    from ._modal import modal_analysis
+    from .modal._analysis import modal_analysis
     from .io._load import load_model
 
     _check_output(args.json, [args.model])

@@ -38,7 +38,7 @@ import numpy as np
 from .model._affine import AffineModel
 from .base._arguments import count, fraction, open_fraction
 from ._correction import CorrectionResult
-from ._correlation import FREQ_WINDOW
+from .modal._pairing import FREQ_WINDOW
 from ._distance import ModalProblem, param_kind
 from .base._errors import InputError
 from .model._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model

@@ -190,7 +190,7 @@ def realization_data(study: Study, seed: int) -> tuple[MeasuredModes, list[tuple
         meas = garteur_measured(seed, syn.n_modes, perturbation=pert, eig_pct=syn.eigenvalue_pct, shape_pct=syn.shape_pct)
         meas = dataclasses.replace(meas, frequency_pct=stated_f, shape_pct=stated_z)
         return meas, [(n, None) for n in perturbed_parameters(pert)]
-    from ._modal import modal_analysis
+    from .modal._analysis import modal_analysis
 
     truth = hidden_effects(syn, rng)
     names = [n for n, _ in truth]

@@ -24,7 +24,7 @@ import numpy as np
 from .base._arguments import count, fraction, open_fraction
 from .base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
 from ._correction import CorrectionResult, correct
-from ._correlation import FREQ_WINDOW
+from .modal._pairing import FREQ_WINDOW
 from .base._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
 from ._workflow import Correlation, correlate

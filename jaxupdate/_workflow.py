@@ -10,9 +10,9 @@ import numpy as np
 from .base._arguments import count, fraction
 from .base._checks import unit_slip_message
 from .base._constants import EXTRA_MODES, MAC_THRESHOLD
-from ._correlation import FREQ_WINDOW, correlation_table, pair_modes
-from ._mac import comac, mac
-from ._modal import Modes, modal_analysis
+from .modal._pairing import FREQ_WINDOW, correlation_table, pair_modes
+from .modal._mac import comac, mac
+from .modal._analysis import Modes, modal_analysis
 from .model._loaded import LoadedModel, sensor_rows
 from .data._measured import MeasuredModes
 

@@ -14,10 +14,10 @@ import scipy.linalg
 from test_stepwise import _all_sensors, cross, measure
 
 from jaxupdate._distance import ModalProblem, _modes, distance_of_modes, polar_factor, whitened_distance
-from jaxupdate._nelson import _cluster_eigenvalue_derivatives
+from jaxupdate.modal._nelson import _cluster_eigenvalue_derivatives
 from jaxupdate.model._sparse import sparse_from_dense
 from jaxupdate.model._structure import frame_affine_model
-from jaxupdate._tracked import tracked_modes
+from jaxupdate.modal._tracked import tracked_modes
 
 
 def _random_orthogonal(rng, n):
@@ -220,7 +220,7 @@ def partially_measured_cross():
     """The fourfold cross, measured at every translational DOF with one mode for its first repeated pair:
     a combination of the pair (as a test identifies one mode of a pair the structure barely splits)."""
     from jaxupdate import MeasuredModes
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate.modal._analysis import modal_analysis
 
     spec = cross()
     model = frame_affine_model(spec, kinds=("EI", "rhoA"))

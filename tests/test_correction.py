@@ -181,7 +181,7 @@ def test_a_joint_is_reported_as_its_stiffness_with_or_without_bounds():
     from test_joint import BEAM, E, L_SENSORS, make_l_frame, p_of
 
     from jaxupdate.data._measured import MeasuredModes
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate.modal._analysis import modal_analysis
     from jaxupdate.examples.garteur import add_noise
 
     affine, _ = make_l_frame()

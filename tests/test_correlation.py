@@ -9,8 +9,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from jaxupdate._correlation import Pairing, correlation_table, pair_modes  # noqa: E402
-from jaxupdate._mac import (  # noqa: E402
+from jaxupdate.modal._pairing import Pairing, correlation_table, pair_modes  # noqa: E402
+from jaxupdate.modal._mac import (  # noqa: E402
     auto_mac,
     comac,
     frequency_error_pct,

@@ -268,7 +268,7 @@ def test_a_skewed_bar_without_torsional_inertia_has_the_frequencies_of_the_align
     # rotation about its axis carries no mass but is no DOF, so LAPACK refuses M ("not positive
     # definite"); the massless direction is condensed (`_host._eigh_semidefinite`). Reference: the same
     # bar along x, whose massless rx is a DOF, condensed as such.
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate.modal._analysis import modal_analysis
 
     sec = {"A": 1.0e-3, "Iy": 2.0e-7, "Iz": 8.0e-7, "J": 1.0e-7, "Ip": 0.0}
     aligned = frame_affine_model(line_beam(4, 1.2, sec, supports=[(1, ALL6)]), params=[])

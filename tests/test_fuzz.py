@@ -38,7 +38,7 @@ from hypothesis import strategies as st
 from jaxupdate._cli import main
 from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate.model._frame import FrameSpec, validate
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate._workflow import correlate
 from jaxupdate import MeasuredModes

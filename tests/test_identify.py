@@ -23,7 +23,7 @@ from _frf_sim import simulated_frf
 
 
 def mac_np(a, b):
-    """MAC by its definition (independent of `jaxupdate._correlation`)."""
+    """MAC by its definition (independent of `jaxupdate.modal._pairing`)."""
     return np.abs(a @ b) ** 2 / ((a @ a) * (b @ b))
 
 

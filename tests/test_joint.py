@@ -26,9 +26,9 @@ from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 from jaxupdate.model._joints import RIGID_JOINT, compliance_start, frame_joint_candidates
 from jaxupdate._localization import localize
 from jaxupdate.data._measured import MeasuredModes
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
-from jaxupdate._sensitivity import _scipy_eigh, sensitivity_matrix, sensor_indices
+from jaxupdate.modal._sensitivity import _scipy_eigh, sensitivity_matrix, sensor_indices
 from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.model._updated3d import updated_spec3d

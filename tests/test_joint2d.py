@@ -23,9 +23,9 @@ from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.model._joints import RIGID_JOINT, frame_joint_candidates
 from jaxupdate._localization import localize
 from jaxupdate.data._measured import MeasuredModes
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
-from jaxupdate._sensitivity import _scipy_eigh, sensitivity_matrix
+from jaxupdate.modal._sensitivity import _scipy_eigh, sensitivity_matrix
 from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
 from jaxupdate.model._structure import frame_affine_model, frame_from_spec
 from jaxupdate.model._updated import updated_spec

@@ -11,7 +11,7 @@ from _frames3d import ALL6, E, G, line_beam
 
 from jaxupdate.base._errors import InputError
 from jaxupdate.model._frame3d import Frame3DSpec, validate3d
-from jaxupdate._sensitivity import _scipy_eigh
+from jaxupdate.modal._sensitivity import _scipy_eigh
 from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.model.elements.frame3d import frame3d_element_matrices

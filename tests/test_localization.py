@@ -29,7 +29,7 @@ from jaxupdate._localization import (
     collinear_groups,
     localize,
 )
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate import LoadedModel, MeasuredModes

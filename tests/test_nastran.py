@@ -18,7 +18,7 @@ import pytest
 import tomli_w
 
 from jaxupdate.base._errors import InputError
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.io._bulk import nastran_real, parse_deck
 from jaxupdate.io._load import load_model
 from jaxupdate.io._nastran import RIGID_SHEAR, read_deck

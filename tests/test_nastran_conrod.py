@@ -14,7 +14,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np
 import pytest
 
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.io._bulk import parse_deck
 from jaxupdate.io._load import load_model
 from jaxupdate.io._nastran import read_deck

@@ -19,7 +19,7 @@ from test_nastran import card_lines
 
 from jaxupdate.base._errors import InputError
 from jaxupdate.data._measured import MeasuredModes
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._structure3d import frame3d_affine_model
 from jaxupdate.model._updated3d import updated_spec3d
 from jaxupdate.examples.garteur import add_noise

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 from test_nastran import card_lines
 
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.io._load import load_model
 
 E, NU, RHO, A, I1, I2, J, L = 2.1e11, 0.3, 7850.0, 2.0e-3, 3.0e-6, 2.0e-6, 4.0e-6, 1.5

@@ -17,7 +17,7 @@ import tomli_w
 from test_nastran import card_lines
 
 from jaxupdate.base._errors import InputError
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model.elements.frame3d import frame3d_element_matrices
 from jaxupdate.io._load import load_model
 from jaxupdate.io._nastran import read_deck

@@ -18,9 +18,9 @@ from jaxupdate import sensor_indices
 from jaxupdate.model._links import reduce_entries
 from jaxupdate._localization import localize
 from jaxupdate.data._measured import MeasuredModes
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
-from jaxupdate._sensitivity import sensitivity_matrix
+from jaxupdate.modal._sensitivity import sensitivity_matrix
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.model._structure3d import Frame3DIndex, element_blocks, nominal_coo
 from jaxupdate.examples.garteur import add_noise

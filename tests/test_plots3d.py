@@ -6,7 +6,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np
 
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate._plots import frame_drawing
 from jaxupdate._plots3d import mode_shapes3d, node_translations
 from jaxupdate.model._structure import frame_affine_model

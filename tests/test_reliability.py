@@ -23,7 +23,7 @@ from jaxupdate.base._checks import looks_like_rad_per_s, rad_per_s_message
 from jaxupdate._cli import main
 from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate.model._frame import FrameSpec, validate
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate._workflow import correlate
 from jaxupdate import MeasuredModes

@@ -10,8 +10,8 @@ import pytest  # noqa: E402
 from jaxupdate.model._affine import coo_from_dense, make_affine  # noqa: E402
 from jaxupdate.base._errors import NumericalError  # noqa: E402
 from jaxupdate.model._frame import FrameSpec, validate  # noqa: E402
-from jaxupdate._nelson import cluster_flags, mode_derivatives, mode_subset  # noqa: E402
-from jaxupdate._sensitivity import (  # noqa: E402
+from jaxupdate.modal._nelson import cluster_flags, mode_derivatives, mode_subset  # noqa: E402
+from jaxupdate.modal._sensitivity import (  # noqa: E402
     _scipy_eigh,
     residual_vector,
     scipy_modes,

@@ -11,8 +11,8 @@ import scipy.sparse.csgraph  # noqa: E402
 
 from jaxupdate._batch import batched_fit, batched_sensitivity  # noqa: E402
 from jaxupdate.linalg._host import DenseProblem, band_plan  # noqa: E402
-from jaxupdate._nelson import mode_subset  # noqa: E402
-from jaxupdate._sensitivity import scipy_modes, sensitivity_array, sensitivity_matrix, sensor_indices  # noqa: E402
+from jaxupdate.modal._nelson import mode_subset  # noqa: E402
+from jaxupdate.modal._sensitivity import scipy_modes, sensitivity_array, sensitivity_matrix, sensor_indices  # noqa: E402
 from jaxupdate.model._sparse import (  # noqa: E402
     SparseAffineModel,
     select_model,
@@ -198,7 +198,7 @@ def test_sign_convention_ties_agree_across_solvers(portal_pair):
 def test_sparse_and_dense_modal_analysis_count_rigid_modes_by_one_rule(garteur):
     # One rigid-body tolerance (RIGID_RTOL) on both paths; the sparse one against
     # a lower bound of lambda_max that needs no eigensolve.
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate.modal._analysis import modal_analysis
 
     sm = sparse_from_dense(garteur)
     for count in (1, 6):
@@ -215,7 +215,7 @@ def test_plane_frame_with_releases_and_joints_is_assembled_sparse(monkeypatch):
 
     import jaxupdate.model._sparse as sparse_module
     from jaxupdate.model._frame import validate
-    from jaxupdate._modal import modal_analysis
+    from jaxupdate.modal._analysis import modal_analysis
 
     base = portal(4, pinned=True)
     spec = validate(dataclasses.replace(base, releases=((5, "i", ("rz",), None), (8, "j", ("rz",), 3.0e6))))

@@ -14,7 +14,7 @@ import pytest
 from jaxupdate import LoadedModel, MeasuredModes, localize, update
 from jaxupdate._cli import main
 from jaxupdate.model._frame import FrameSpec, validate
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._sparse import SPARSE_THRESHOLD, SparseAffineModel
 from jaxupdate.io import load_model, write_model_file, write_modes_json
 

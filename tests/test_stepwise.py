@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 
 from jaxupdate import LoadedModel, MeasuredModes
-from jaxupdate._correlation import model_clusters
+from jaxupdate.modal._pairing import model_clusters
 from jaxupdate._distance import UNIFORM_STD
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._localization import localize
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._sparse import sparse_from_dense
 from jaxupdate._stepwise import largest_residual, variance_factors
 from jaxupdate.model._structure import frame_affine_model

@@ -30,10 +30,10 @@ from _frf_sim import simulated_frf
 
 from jaxupdate import Frame3DSpec, MeasuredModes, sensor_indices
 from jaxupdate._cli import main
-from jaxupdate._correlation import model_clusters
+from jaxupdate.modal._pairing import model_clusters
 from jaxupdate._distance import ModalProblem
 from jaxupdate._localization import localize
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise

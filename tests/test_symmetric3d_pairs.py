@@ -21,10 +21,10 @@ from test_symmetric3d import SENSORS, identified_from_frfs, square_tower
 
 from jaxupdate import MeasuredModes, sensor_indices
 from jaxupdate._cli import main
-from jaxupdate._correlation import model_clusters
+from jaxupdate.modal._pairing import model_clusters
 from jaxupdate._distance import ModalProblem
 from jaxupdate._localization import localize
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.examples.garteur import add_noise

@@ -9,7 +9,7 @@ jax.config.update("jax_enable_x64", True)
 import pytest
 
 from jaxupdate._cli import main
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate.examples.tower import HIDDEN
 from jaxupdate.io import read_model_file

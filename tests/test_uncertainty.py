@@ -18,7 +18,7 @@ from jaxupdate import MeasuredModes
 from jaxupdate._cli import main
 from jaxupdate._correction import fit_parameters
 from jaxupdate._distance import ModalProblem
-from jaxupdate._modal import modal_analysis
+from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.base._output import NOT_DETERMINED, finite_or_note, fmt, json_safe
 from jaxupdate.model._structure import frame_affine_model
 from jaxupdate._uncertainty import combination, parameter_uncertainty

@@ -95,10 +95,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from .linalg import _host
-from .model._affine import AffineModel
-from .linalg._eigen import condensed_eigh
-from ._modal import RIGID_RTOL  # one rigid-body tolerance for the whole engine
+from ..linalg import _host
+from ..model._affine import AffineModel
+from ..linalg._eigen import condensed_eigh
+from ._analysis import RIGID_RTOL  # one rigid-body tolerance for the whole engine
 
 #: Relative gap below which two eigenvalues are treated as one cluster.
 CLUSTER_RTOL = 1e-6

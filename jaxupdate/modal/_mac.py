@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .base._custom_types import Array, Float
+from ..base._custom_types import Array, Float
 
 __all__ = [
     "mac",

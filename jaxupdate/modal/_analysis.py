@@ -20,11 +20,11 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .model._affine import AffineModel
-from .base._config import check_x64
-from .linalg._eigen import condensation_sets, condensed_eigh
-from .base._errors import NumericalError
-from .linalg._host import host_eigh, massless_directions
+from ..model._affine import AffineModel
+from ..base._config import check_x64
+from ..linalg._eigen import condensation_sets, condensed_eigh
+from ..base._errors import NumericalError
+from ..linalg._host import host_eigh, massless_directions
 
 RIGID_RTOL = 1e-13
 #: An eigenvalue below `-NEGATIVE_RTOL * lambda_max` is not round-off but a
@@ -165,14 +165,14 @@ SPARSE_DEFAULT_COUNT = 20
 
 def _sparse_modal_analysis(model, p, count) -> Modes:
     """`modal_analysis` of a `SparseAffineModel`: the lowest modes by shift-invert `eigsh`."""
-    from .model._sparse import sparse_eigenpairs
+    from ..model._sparse import sparse_eigenpairs
 
     n_exp = model.expected_rigid or 0
     want = n_exp + (SPARSE_DEFAULT_COUNT if count is None else int(count)) + 1
     lam, phi = (np.asarray(a) for a in sparse_eigenpairs(model, p, count=want))
     if not np.all(np.isfinite(lam)):
         raise NumericalError("the eigensolution is not finite (ill-conditioned K or M)")
-    from .linalg._host import rayleigh_scale
+    from ..linalg._host import rayleigh_scale
 
     K, M = model.matrices_sparse(np.zeros(model.n_params) if p is None else np.asarray(p, dtype=np.float64))
     scale = max(rayleigh_scale(K.diagonal(), M.diagonal(), model.stiff), float(np.max(np.abs(lam))),

@@ -74,8 +74,8 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from .linalg import _host
-from ._correlation import FREQ_WINDOW, pair_modes
+from ..linalg import _host
+from ._pairing import FREQ_WINDOW, pair_modes
 from ._nelson import (
     CLUSTER_RTOL,
     _cluster_eigenvalue_derivatives,

@@ -24,7 +24,7 @@ import dataclasses
 import numpy as np
 import scipy.optimize
 
-from .base._custom_types import Shapes
+from ..base._custom_types import Shapes
 from ._mac import auto_mac as auto_mac
 from ._mac import comac as comac
 from ._mac import frequency_error_pct as frequency_error_pct

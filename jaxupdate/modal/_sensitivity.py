@@ -58,13 +58,13 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
 
-from .model._affine import AffineModel
-from .base._config import check_x64
+from ..model._affine import AffineModel
+from ..base._config import check_x64
 from ._mac import modal_scale_factor
-from .model._loaded import sensor_indices
-from .linalg._eigen import condensation_sets, condensed_eigh
-from .base._errors import NumericalError
-from .linalg._host import host_eigh
+from ..model._loaded import sensor_indices
+from ..linalg._eigen import condensation_sets, condensed_eigh
+from ..base._errors import NumericalError
+from ..linalg._host import host_eigh
 from ._nelson import (
     CLUSTER_RTOL,
     RIGID_RTOL,
