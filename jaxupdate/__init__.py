@@ -49,14 +49,14 @@ from .model._frame3d import Frame3DSpec as Frame3DSpec
 from .model._frame3d import validate3d as validate_frame3d
 from .model._loaded import LoadedModel as LoadedModel
 from .model._sparse import make_sparse_affine as make_sparse_affine
-from .model._sparse import select_model as select_model
-from .model._sparse import sparse_frame_affine_model as sparse_frame_affine_model
+from .model._frames import select_model as select_model
+from .model._frames import sparse_frame_affine_model as sparse_frame_affine_model
 from .model._sparse import sparse_from_dense as sparse_from_dense
 from .model._sparse import SparseAffineModel as SparseAffineModel
 from .model._structure import assemble as assemble
-from .model._structure import candidate_names as candidate_names
+from .model._frames import candidate_names as candidate_names
 from .model._structure import Frame2D as Frame2D
-from .model._structure import frame_affine_model as frame_affine_model
+from .model._frames import frame_affine_model as frame_affine_model
 from .model._structure import frame_from_spec as frame_from_spec
 
 # measured data

@@ -21,7 +21,7 @@ from .base._arguments import count, fraction, open_fraction
 from ._cli_output import print_correlation, print_update
 from .base._errors import InputError, NumericalError, excerpt
 from .base._output import json_safe
-from .model._structure import DEFAULT_KINDS as _DEFAULT_KINDS
+from .model._assembly import DEFAULT_KINDS as _DEFAULT_KINDS
 from .base._tables import table
 
 

@@ -53,7 +53,7 @@ from .modal._pairing import FREQ_WINDOW, Pairing, modal_scale_factor, model_clus
 from .base._errors import InputError
 from .modal._analysis import modal_analysis
 from .modal._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
-from .model._structure import SUBDOMAIN_KINDS
+from .model._assembly import SUBDOMAIN_KINDS
 from .modal._tracked import tracked_modes
 from .model._loaded import sensor_rows
 from .data._measured import MeasuredModes

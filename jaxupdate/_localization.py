@@ -41,7 +41,8 @@ from ._correction import CorrectionResult
 from .modal._pairing import FREQ_WINDOW
 from ._distance import ModalProblem, param_kind
 from .base._errors import InputError
-from .model._structure import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS, frame_affine_model
+from .model._assembly import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS
+from .model._frames import frame_affine_model
 from .base._tables import table
 from .model._loaded import LoadedModel
 from .base._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL

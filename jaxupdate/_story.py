@@ -15,7 +15,7 @@ import re
 
 from ._correction import THETA_RANGE
 from ._distance import JOINT, POSITIVE, RELATIVE
-from .model._structure import SUBDOMAIN_KINDS
+from .model._assembly import SUBDOMAIN_KINDS
 
 #: A stiffness found this much above the model is flagged (a model is rarely that soft).
 STIFFNESS_INCREASE_FLAG = 0.5

@@ -144,7 +144,7 @@ def hidden_effects(syn: Synthetic, rng) -> list[tuple[str, float]]:
 def truth_model(model: LoadedModel, names):
     """An `AffineModel` of `model` whose parameters are exactly `names` (the hidden effects)."""
     from ._localization import _subset_model
-    from .model._structure import frame_affine_model
+    from .model._frames import frame_affine_model
 
     if model.spec is not None:
         return frame_affine_model(model.spec, params=list(names), source=model.source)

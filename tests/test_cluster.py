@@ -16,7 +16,7 @@ from test_stepwise import _all_sensors, cross, measure
 from jaxupdate._distance import ModalProblem, _modes, distance_of_modes, polar_factor, whitened_distance
 from jaxupdate.modal._nelson import _cluster_eigenvalue_derivatives
 from jaxupdate.model._sparse import sparse_from_dense
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.modal._tracked import tracked_modes
 
 

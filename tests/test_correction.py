@@ -19,7 +19,7 @@ from jaxupdate._correction import (
     to_theta,
 )
 from jaxupdate._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate import LoadedModel
 
 

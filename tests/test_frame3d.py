@@ -18,7 +18,7 @@ import scipy.linalg
 from _frames3d import ALL6, RHO, STEEL, E, G, line_beam, rotation, storey_frame
 
 from jaxupdate.model._frame3d import Frame3DSpec, validate3d
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.model.elements.frame3d import _shape_functions, bending_mass, bending_stiffness
 
 LAMBDA_CANTILEVER = (1.87510407, 4.69409113)  # Blevins (1979), Table 8-1

@@ -9,7 +9,7 @@ import pytest
 from _frames3d import storey_frame
 
 from jaxupdate.base._errors import InputError
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.model._updated import updated_spec
 from jaxupdate.io._model_file import read_model_file, write_model_file
 

@@ -39,7 +39,7 @@ from jaxupdate._cli import main
 from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.modal._analysis import modal_analysis
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate._workflow import correlate
 from jaxupdate import MeasuredModes
 from jaxupdate.io import (

@@ -16,7 +16,7 @@ import pytest
 
 from jaxupdate._localization import localize
 from jaxupdate.model._loaded import LoadedModel
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.examples.tower import tower_measured, tower_nominal
 
 DEFAULT = ("EA", "EI", "GJ", "rhoA", "mass", "spring")

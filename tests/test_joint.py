@@ -29,8 +29,9 @@ from jaxupdate.data._measured import MeasuredModes
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.modal._sensitivity import _scipy_eigh, sensitivity_matrix, sensor_indices
-from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._sparse import sparse_eigenpairs
+from jaxupdate.model._frames import sparse_frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.model._updated3d import updated_spec3d
 from jaxupdate.examples.garteur import add_noise
 

@@ -12,8 +12,9 @@ from _frames3d import ALL6, E, G, line_beam
 from jaxupdate.base._errors import InputError
 from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 from jaxupdate.modal._sensitivity import _scipy_eigh
-from jaxupdate.model._sparse import sparse_eigenpairs, sparse_frame_affine_model
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._sparse import sparse_eigenpairs
+from jaxupdate.model._frames import sparse_frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.model.elements.frame3d import frame3d_element_matrices
 
 SEC = {"A": 1.0e-3, "Iy": 2.0e-7, "Iz": 8.0e-7, "J": 1.0e-7, "Iy_rot": 0.0, "Iz_rot": 0.0}
@@ -179,7 +180,8 @@ def test_sparse_path_of_a_meshed_tower():
     # SparseAffineModel (threshold lowered) without any dense n x n.
     from _frames3d import storey_frame
 
-    from jaxupdate.model._sparse import SparseAffineModel, select_model
+    from jaxupdate.model._sparse import SparseAffineModel
+    from jaxupdate.model._frames import select_model
 
     spec = storey_frame(n_storeys=10, n_col=6)
     names = ["C11.EI", "X52.EA", "B3.rhoA", "mass.509"]

@@ -30,7 +30,7 @@ from jaxupdate._localization import (
     localize,
 )
 from jaxupdate.modal._analysis import modal_analysis
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate import LoadedModel, MeasuredModes
 

@@ -689,7 +689,7 @@ PORTAL = [
 
 
 def test_planar_deck_is_a_plane_frame(tmp_path):
-    from jaxupdate.model._structure import frame_affine_model
+    from jaxupdate.model._frames import frame_affine_model
     from jaxupdate.io._nastran_write import write_updated_deck
 
     deck = tmp_path / "portal.bdf"

@@ -21,7 +21,7 @@ from jaxupdate.data._measured import MeasuredModes
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.modal._sensitivity import sensitivity_matrix
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.model._structure3d import Frame3DIndex, element_blocks, nominal_coo
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.examples.tower import AX, AY, EIG_PCT, SHAPE_PCT, tower_nominal

@@ -19,7 +19,7 @@ from jaxupdate.modal._sensitivity import (  # noqa: E402
     sensitivity_matrix,
     sensor_indices,
 )
-from jaxupdate.model._structure import frame_affine_model  # noqa: E402
+from jaxupdate.model._frames import frame_affine_model  # noqa: E402
 
 TOL = 1e-7
 STEEL = {"s": {"E": 2.1e11, "rho": 7850.0}}

@@ -18,7 +18,7 @@ from test_sensitivity import blockwise_rel, fd_columns
 
 from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 from jaxupdate.modal._sensitivity import sensitivity_matrix
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 
 NAMES = ["C11.EA", "C11.EIy", "C12.EIz", "C23.EI", "B1.EIz", "X12.A", "B2.rhoA", "C14.rhoA",
          "mass.209", "spring.102.uz"]

@@ -13,13 +13,9 @@ from jaxupdate._batch import batched_fit, batched_sensitivity  # noqa: E402
 from jaxupdate.linalg._host import DenseProblem, band_plan  # noqa: E402
 from jaxupdate.modal._nelson import mode_subset  # noqa: E402
 from jaxupdate.modal._sensitivity import scipy_modes, sensitivity_array, sensitivity_matrix, sensor_indices  # noqa: E402
-from jaxupdate.model._sparse import (  # noqa: E402
-    SparseAffineModel,
-    select_model,
-    sparse_frame_affine_model,
-    sparse_from_dense,
-)
-from jaxupdate.model._structure import frame_affine_model  # noqa: E402
+from jaxupdate.model._sparse import SparseAffineModel, sparse_from_dense
+from jaxupdate.model._frames import select_model, sparse_frame_affine_model
+from jaxupdate.model._frames import frame_affine_model  # noqa: E402
 
 from _frames import beam, portal  # noqa: E402
 

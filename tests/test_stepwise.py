@@ -30,7 +30,7 @@ from jaxupdate._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._sparse import sparse_from_dense
 from jaxupdate._stepwise import largest_residual, variance_factors
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate._workflow import correlate
 from jaxupdate.examples.garteur import add_noise
 

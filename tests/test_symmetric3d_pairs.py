@@ -26,7 +26,7 @@ from jaxupdate._distance import ModalProblem
 from jaxupdate._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.io import read_modes
 

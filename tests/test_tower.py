@@ -10,7 +10,7 @@ import pytest
 
 from jaxupdate._cli import main
 from jaxupdate.modal._analysis import modal_analysis
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.examples.tower import HIDDEN
 from jaxupdate.io import read_model_file
 

@@ -13,7 +13,7 @@ from _frames import portal
 
 from jaxupdate.modal._nelson import mode_subset
 from jaxupdate.model._sparse import sparse_from_dense
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.modal._tracked import assign_slots, tracked_modes
 
 SENSORS = (1, 4, 7, 10, 13, 16, 20, 25, 30)

@@ -20,7 +20,7 @@ from jaxupdate._correction import fit_parameters
 from jaxupdate._distance import ModalProblem
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.base._output import NOT_DETERMINED, finite_or_note, fmt, json_safe
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate._uncertainty import combination, parameter_uncertainty
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.io import write_model_file, write_modes_json

@@ -10,7 +10,7 @@ from test_joint import BEAM, elastic_hz, frame, p_of
 
 from jaxupdate.base._errors import InputError
 from jaxupdate.model._frame3d import validate3d
-from jaxupdate.model._structure import frame_affine_model
+from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.base._units import unit_of
 from jaxupdate.io import read_model_file, write_model_file
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 from ..base._errors import InputError
 from ..model._loaded import LoadedModel
-from ..model._sparse import select_model
-from ..model._structure import DEFAULT_KINDS
+from ..model._frames import select_model
+from ..model._assembly import DEFAULT_KINDS
 from ._matrix_model import read_matrix_model
 from ._model_file import read_model_file
 from ._nastran import DECK_SUFFIXES, load_deck

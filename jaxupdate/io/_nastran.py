@@ -285,7 +285,7 @@ def load_deck(path, kinds, params=None, ignore_cards=(), groups=None):
     import warnings
 
     from ..model._loaded import LoadedModel
-    from ..model._sparse import select_model
+    from ..model._frames import select_model
 
     model = read_deck(path, ignore_cards, groups)
     spec = deck_spec(model)

@@ -18,7 +18,7 @@ from pathlib import Path
 from ..base._errors import InputError
 from .._localization import METHODS
 from ..model._loaded import LoadedModel
-from ..model._structure import DEFAULT_KINDS
+from ..model._assembly import DEFAULT_KINDS
 from .._study import Draw, Realization, Study, Synthetic
 from ._model_file import _load
 
@@ -256,7 +256,7 @@ def spec_digest(data: dict, files: dict[str, str]) -> str:
 
 
 def _load_model(ref: str, base: Path, kinds, f: _Fields) -> tuple[LoadedModel, str | None]:
-    from ..model._sparse import select_model
+    from ..model._frames import select_model
     from ._load import load_model
 
     try:

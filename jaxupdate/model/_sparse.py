@@ -21,7 +21,7 @@ there, called from JAX through `jax.pure_callback` (`_nelson.py`):
 `mode_subset`, `sensitivity_matrix` and `sensitivity_array` take a
 `SparseAffineModel` unchanged (method `"nelson"` only; `"jacfwd"`, `"modal"`
 and `"fd"` need dense matrices); `vmap` over parameters runs the host calls in
-sequence. `select_model` picks the dense or the sparse class by size.
+sequence. `_frames.select_model` picks the dense or the sparse class by size.
 
 References: Ericsson & Ruhe, Math. Comp. 35 (1980) (spectral transformation
 Lanczos); Lehoucq, Sorensen & Yang, *ARPACK Users' Guide* (1998); Nelson, AIAA
@@ -44,7 +44,6 @@ from ._affine import AbstractAffineModel, AffineModel, kept_stiff, make_affine, 
 from ..base._config import check_x64
 from ..base._errors import NumericalError
 from ..linalg._host import host_eigh, rayleigh_scale, sign_normalize
-from ._structure import DEFAULT_KINDS
 
 #: Size (DOF) from which `select_model` builds a `SparseAffineModel`. Measured on
 #: the 2-core dev box, one subset eigensolve plus the pinned solves of 8-9
@@ -324,90 +323,6 @@ def sparse_from_dense(model: AffineModel) -> SparseAffineModel:
     entries = [(rows[j], cols[j], kv[j], mv[j]) for j in range(model.n_params)]
     return make_sparse_affine(K0, M0, entries, model.param_names, model.dof_labels, model.expected_rigid,
                               model.stiff)
-
-
-def sparse_frame_affine_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=None):
-    """The `SparseAffineModel` of a frame: as `frame_affine_model`, never forming a dense `n x n`.
-
-    Element matrices come from the same element routine; `K0`, `M0` are
-    coordinate lists of the element blocks, springs and point masses. A
-    space frame is `frame3d_affine_model(sparse=True)`; a plane frame with
-    `releases` or joint parameters takes the dense path's element blocks
-    (`_structure.released_blocks`: pinned ends condensed, joint DOFs
-    appended, on the host) and its joint springs, as coordinate lists
-    (`_sparse_jointed_plane`); any other plane frame the JAX `Frame2D`'s.
-    """
-    from ..base._errors import InputError
-    from ._structure import _entries_for, candidate_names, frame_from_spec, idx_dofs, plane_rigid_modes
-
-    if getattr(spec, "kind", "frame2d") == "frame3d":
-        from ._structure3d import frame3d_affine_model
-
-        return frame3d_affine_model(spec, params, kinds=kinds, source=source, sparse=True)
-    names = candidate_names(spec, kinds, source) if params is None else list(params)
-    if len(set(names)) != len(names):
-        raise InputError("duplicate parameter names", source=source or "argument", field="params")
-    if spec.releases or any(str(p).startswith("joint.") for p in names):
-        return _sparse_jointed_plane(spec, names, source)
-
-    frame, idx = frame_from_spec(spec)
-    n = frame.n_dof
-    ka, kb, m = (np.asarray(a) for a in frame.element_matrices())
-    dofs = idx_dofs(spec, idx)
-    r = np.broadcast_to(dofs[:, :, None], ka.shape).ravel()
-    c = np.broadcast_to(dofs[:, None, :], ka.shape).ravel()
-    keep = (r < n) & (c < n)
-    sd = np.asarray(frame.spring_dofs, dtype=np.int64)
-    sk = np.asarray(frame.spring_k)
-    md = np.asarray(frame.mass_dofs, dtype=np.int64).reshape(-1, 2)
-    pm = np.asarray(frame.point_mass)
-    sk_keep = sd < n
-    K0 = (
-        np.concatenate([r[keep], sd[sk_keep]]),
-        np.concatenate([c[keep], sd[sk_keep]]),
-        np.concatenate([(ka + kb).ravel()[keep], sk[sk_keep]]),
-    )
-    mr = np.concatenate([md[:, 0], md[:, 1]])
-    mvals = np.concatenate([pm, pm])
-    m_keep = mr < n
-    M0 = (np.concatenate([r[keep], mr[m_keep]]), np.concatenate([c[keep], mr[m_keep]]),
-          np.concatenate([m.ravel()[keep], mvals[m_keep]]))
-    entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source) for nm in names]
-    shape = (n, n)
-    return make_sparse_affine(
-        scipy.sparse.coo_matrix((K0[2], (K0[0], K0[1])), shape=shape),
-        scipy.sparse.coo_matrix((M0[2], (M0[0], M0[1])), shape=shape),
-        entries,
-        names,
-        idx.labels,
-        expected_rigid=plane_rigid_modes(spec),
-    )
-
-
-def _sparse_jointed_plane(spec, names, source) -> SparseAffineModel:
-    """`sparse_frame_affine_model` of a plane frame with releases or joint parameters: the coordinate lists
-    of `_structure.jointed_coo`, which the dense model sums into arrays."""
-    from ._joints import joint_of
-    from ._structure import jointed_coo, plane_rigid_modes
-
-    check_x64("sparse_frame_affine_model")
-    joints = [j for j in (joint_of(spec, nm, source) for nm in names) if j is not None]
-    idx, (kr, kc, kv), (mr, mc, mv), entries, stiff = jointed_coo(spec, names, joints, source)
-    n = len(idx.free)
-    return make_sparse_affine(scipy.sparse.coo_matrix((kv, (kr, kc)), shape=(n, n)),
-                              scipy.sparse.coo_matrix((mv, (mr, mc)), shape=(n, n)), entries, names, idx.labels,
-                              expected_rigid=plane_rigid_modes(spec), stiff=stiff)
-
-
-def select_model(spec, params=None, *, kinds=DEFAULT_KINDS, threshold=SPARSE_THRESHOLD,
-                 source=None):
-    """`frame_affine_model` below `threshold` free DOFs, `sparse_frame_affine_model` from it."""
-    from ._structure import frame_affine_model
-
-    n = len(spec.free_dofs())
-    if n >= threshold:
-        return sparse_frame_affine_model(spec, params, kinds=kinds, source=source)
-    return frame_affine_model(spec, params, kinds=kinds, source=source)
 
 
 def sparse_eigenpairs(model: SparseAffineModel, p=None, count: int = 10):

@@ -2,7 +2,7 @@
 
 `Frame2D` holds the element properties as arrays (differentiable leaves) and
 the topology as integer arrays; `assemble` builds `K`, `M` on the free DOFs by
-a vmapped element routine and a scatter-add. `frame_affine_model` turns a
+a vmapped element routine and a scatter-add. `frame2d_affine_model` turns a
 `FrameSpec` into the `AffineModel` of the contract's parameters
 (`<subdomain>.EA|EI|rhoA|A`, `mass.<node>`, `spring.<node>.<dof>`,
 `joint.<element>.<end>.rz`).
@@ -10,7 +10,7 @@ a vmapped element routine and a scatter-add. `frame_affine_model` turns a
 A frame with `releases` or joint parameters is assembled on the host
 (`_jointed_affine_model`), as a space frame is: a pinned end (`releases`
 without a stiffness) is condensed out of its element statically
-(`elements.frame3d.release_transform`, which the plane element shares: the
+(`elements.release.release_transform`, which the space element shares: the
 end rotation is the same DOF in local and global axes and couples to the
 bending part alone, so the condensed element stays exactly affine in `EA`,
 `EI`, `rhoA`); a joint spring of `releases`, and each joint candidate, is an
@@ -24,13 +24,16 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse
 from jaxtyping import Array, Float, Int
 
 from ._affine import AffineModel, make_affine
 from ..base._config import check_x64
 from ._dofs import FRAME2D_DOFS, dof_label
 from ..base._errors import InputError
+from ._assembly import DEFAULT_KINDS, EXTENSION_KINDS, FRAME2D_KINDS, MASS_KINDS, block_coo, check_kinds, check_stiffness
 from ._frame import FrameSpec
+from ._sparse import SparseAffineModel, make_sparse_affine
 from ._joints import (
     frame_joint_candidates,
     joint_blocks,
@@ -41,15 +44,8 @@ from ._joints import (
     spec_joints,
 )
 from .elements.frame2d import frame2d_element_matrices
+from .elements.release import release_transform
 
-#: Parameter kinds of a plane frame's subdomains, in the contract's order.
-FRAME2D_KINDS = ("EA", "EI", "rhoA", "A")
-#: Parameter kinds of subdomains of any frame (`frame3d` adds `EIy`, `EIz`, `GJ`).
-SUBDOMAIN_KINDS = FRAME2D_KINDS + ("EIy", "EIz", "GJ")
-EXTENSION_KINDS = ("mass", "spring", "joint")  # joint: opt-in (`_joints`)
-#: The subdomain kinds that scale the mass (`A` scales stiffness and mass together).
-MASS_KINDS = ("rhoA", "A")
-DEFAULT_KINDS = ("EA", "EI", "rhoA", "mass", "spring")
 
 
 class Frame2D(eqx.Module):
@@ -154,25 +150,13 @@ def frame_from_spec(spec: FrameSpec) -> tuple[Frame2D, FrameIndex]:
     return frame, idx
 
 
-def check_kinds(kinds, allowed, source: str | None = None, family: str = "") -> None:
-    """The one check of `--params` kinds: each of `kinds` among `allowed`, else a one-line `InputError`."""
-    for k in kinds:
-        if k not in allowed:
-            raise InputError(f"unknown parameter kind {k!r}{family} (expected {', '.join(allowed)})",
-                             source=source or "argument", field="--params")
-
-
-def candidate_names(spec: FrameSpec, kinds=DEFAULT_KINDS, source: str | None = None) -> list[str]:
-    """The correction parameters of a frame for the chosen kinds, in a stable order.
+def candidate_names2d(spec: FrameSpec, kinds=DEFAULT_KINDS, source: str | None = None) -> list[str]:
+    """The correction parameters of a plane frame for the chosen kinds, in a stable order.
 
     Subdomain kinds come subdomain by subdomain; `mass.<node>` stands at every
     node with a free translation, `spring.<node>.<dof>` at every free DOF of a
     supported node, and the model file's `candidates` add others.
     """
-    if getattr(spec, "kind", "frame2d") == "frame3d":
-        from ._structure3d import candidate_names3d
-
-        return candidate_names3d(spec, kinds, source)
     kinds = tuple(kinds)
     check_kinds(kinds, FRAME2D_KINDS + EXTENSION_KINDS, source)
     idx = FrameIndex(spec)
@@ -249,15 +233,11 @@ def idx_dofs(spec: FrameSpec, idx: FrameIndex) -> np.ndarray:
     )
 
 
-def frame_affine_model(
+def frame2d_affine_model(
     spec: FrameSpec, params: list[str] | None = None, *, kinds=DEFAULT_KINDS, source: str | None = None
 ) -> AffineModel:
-    """The `AffineModel` of a frame with the named parameters (default: candidates of `kinds`)."""
-    if getattr(spec, "kind", "frame2d") == "frame3d":
-        from ._structure3d import frame3d_affine_model
-
-        return frame3d_affine_model(spec, params, kinds=kinds, source=source)
-    names = candidate_names(spec, kinds, source) if params is None else list(params)
+    """The `AffineModel` of a plane frame with the named parameters (default: candidates of `kinds`)."""
+    names = candidate_names2d(spec, kinds, source) if params is None else list(params)
     if len(set(names)) != len(names):
         raise InputError("duplicate parameter names", source=source or "argument", field="params")
     joints = [j for j in (joint_of(spec, nm, source) for nm in names) if j is not None]
@@ -277,8 +257,6 @@ def released_blocks(spec: FrameSpec, idx: FrameIndex):
     `ka`, `kb`, `m` are `(elem, D, D)` in global axes, `dofs` `(elem, D)`
     free-DOF indices (`D = 6` plus the most joints of one element).
     """
-    from .elements.frame3d import release_transform
-
     nid = idx.node
     xy = np.array([[x, y] for _, x, y in spec.nodes], dtype=np.float64)
     xi = xy[[nid[e[1]] for e in spec.elements]]
@@ -319,13 +297,11 @@ def jointed_coo(spec: FrameSpec, names, joints, source):
     `K0` and `M0` on the free DOFs (elements, springs, point masses, joint springs), the parameters'
     entries and the candidates' stiff DOFs.
     """
-    from ._structure3d import _block_coo, _check_stiffness
-
     idx = FrameIndex(spec, joints)
     n = len(idx.free)
     ka, kb, m, dofs = released_blocks(spec, idx)
-    kr, kc, kv = _block_coo(ka + kb, dofs, n)
-    mr, mc, mv = _block_coo(m, dofs, n)
+    kr, kc, kv = block_coo(ka + kb, dofs, n)
+    mr, mc, mv = block_coo(m, dofs, n)
     js, k0 = joint_springs(kr, kc, kv, n, idx.joints, idx.dof)
     sk = np.array([(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs] + js, dtype=np.float64).reshape(-1, 2)
     pm = np.array([(idx.dof_of(nd, d), float(mass)) for nd, mass in spec.point_masses for d in ("ux", "uy")],
@@ -334,7 +310,7 @@ def jointed_coo(spec: FrameSpec, names, joints, source):
     sd, pd = sk[:, 0].astype(np.int64), pm[:, 0].astype(np.int64)
     kr, kc, kv = np.concatenate([kr, sd]), np.concatenate([kc, sd]), np.concatenate([kv, sk[:, 1]])
     mr, mc, mv = np.concatenate([mr, pd]), np.concatenate([mc, pd]), np.concatenate([mv, pm[:, 1]])
-    _check_stiffness(kr, kc, kv, n, idx.labels, source)
+    check_stiffness(kr, kc, kv, n, idx.labels, source)
     entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source, k0) for nm in names]
     return idx, (kr, kc, kv), (mr, mc, mv), entries, tuple(k0)
 
@@ -349,3 +325,65 @@ def _jointed_affine_model(spec: FrameSpec, names, joints, source) -> AffineModel
     np.add.at(K0, (kr, kc), kv)
     np.add.at(M0, (mr, mc), mv)
     return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=plane_rigid_modes(spec), stiff=stiff)
+
+
+def frame2d_sparse_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=None):
+    """The `SparseAffineModel` of a plane frame: as `frame2d_affine_model`, never forming a dense `n x n`.
+
+    Element matrices come from the same element routine; `K0`, `M0` are
+    coordinate lists of the element blocks, springs and point masses. A
+    plane frame with `releases` or joint parameters takes the dense path's
+    element blocks (`released_blocks`: pinned ends condensed, joint DOFs
+    appended, on the host) and its joint springs, as coordinate lists
+    (`_sparse_jointed_plane`); any other plane frame the JAX `Frame2D`'s.
+    """
+    names = candidate_names2d(spec, kinds, source) if params is None else list(params)
+    if len(set(names)) != len(names):
+        raise InputError("duplicate parameter names", source=source or "argument", field="params")
+    if spec.releases or any(str(p).startswith("joint.") for p in names):
+        return _sparse_jointed_plane(spec, names, source)
+
+    frame, idx = frame_from_spec(spec)
+    n = frame.n_dof
+    ka, kb, m = (np.asarray(a) for a in frame.element_matrices())
+    dofs = idx_dofs(spec, idx)
+    r = np.broadcast_to(dofs[:, :, None], ka.shape).ravel()
+    c = np.broadcast_to(dofs[:, None, :], ka.shape).ravel()
+    keep = (r < n) & (c < n)
+    sd = np.asarray(frame.spring_dofs, dtype=np.int64)
+    sk = np.asarray(frame.spring_k)
+    md = np.asarray(frame.mass_dofs, dtype=np.int64).reshape(-1, 2)
+    pm = np.asarray(frame.point_mass)
+    sk_keep = sd < n
+    K0 = (
+        np.concatenate([r[keep], sd[sk_keep]]),
+        np.concatenate([c[keep], sd[sk_keep]]),
+        np.concatenate([(ka + kb).ravel()[keep], sk[sk_keep]]),
+    )
+    mr = np.concatenate([md[:, 0], md[:, 1]])
+    mvals = np.concatenate([pm, pm])
+    m_keep = mr < n
+    M0 = (np.concatenate([r[keep], mr[m_keep]]), np.concatenate([c[keep], mr[m_keep]]),
+          np.concatenate([m.ravel()[keep], mvals[m_keep]]))
+    entries = [_entries_for(nm, spec, idx, dofs, ka, kb, m, source) for nm in names]
+    shape = (n, n)
+    return make_sparse_affine(
+        scipy.sparse.coo_matrix((K0[2], (K0[0], K0[1])), shape=shape),
+        scipy.sparse.coo_matrix((M0[2], (M0[0], M0[1])), shape=shape),
+        entries,
+        names,
+        idx.labels,
+        expected_rigid=plane_rigid_modes(spec),
+    )
+
+
+def _sparse_jointed_plane(spec, names, source) -> SparseAffineModel:
+    """`frame2d_sparse_model` of a plane frame with releases or joint parameters: the coordinate lists
+    of `jointed_coo`, which the dense model sums into arrays."""
+    check_x64("sparse_frame_affine_model")
+    joints = [j for j in (joint_of(spec, nm, source) for nm in names) if j is not None]
+    idx, (kr, kc, kv), (mr, mc, mv), entries, stiff = jointed_coo(spec, names, joints, source)
+    n = len(idx.free)
+    return make_sparse_affine(scipy.sparse.coo_matrix((kv, (kr, kc)), shape=(n, n)),
+                              scipy.sparse.coo_matrix((mv, (mr, mc)), shape=(n, n)), entries, names, idx.labels,
+                              expected_rigid=plane_rigid_modes(spec), stiff=stiff)

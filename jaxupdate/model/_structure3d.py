@@ -36,6 +36,7 @@ from ._affine import make_affine
 from ..base._config import check_x64
 from ._dofs import FRAME3D_DOFS, dof_label
 from ..base._errors import InputError
+from ._assembly import DEFAULT_KINDS, EXTENSION_KINDS, MASS_KINDS, block_coo, check_kinds, check_stiffness
 from ._frame3d import FRAME3D_KINDS, Frame3DSpec
 from ._joints import (
     frame_joint_candidates,
@@ -47,7 +48,6 @@ from ._joints import (
     spec_joints,
 )
 from ._links import link_transform, observer_entries, reduce_entries
-from ._structure import MASS_KINDS
 from .elements.frame3d import frame3d_element_matrices
 
 #: Default `--params` of a `frame3d` model (the contract's).
@@ -141,19 +141,8 @@ def element_blocks(spec: Frame3DSpec, idx: Frame3DIndex):
     return joint_blocks(k_parts, m, dofs, n, columns)
 
 
-def _block_coo(blocks, dofs, n):
-    D = dofs.shape[1]
-    r = np.broadcast_to(dofs[:, :, None], (len(dofs), D, D)).ravel()
-    c = np.broadcast_to(dofs[:, None, :], (len(dofs), D, D)).ravel()
-    v = blocks.ravel()
-    keep = (r < n) & (c < n) & (v != 0.0)
-    return r[keep], c[keep], v[keep]
-
-
 def candidate_names3d(spec: Frame3DSpec, kinds=DEFAULT_KINDS_3D, source: str | None = None) -> list[str]:
     """The correction parameters of a space frame for the chosen kinds, in a stable order."""
-    from ._structure import DEFAULT_KINDS, EXTENSION_KINDS, check_kinds
-
     kinds = tuple(kinds)
     if kinds == DEFAULT_KINDS:  # the plane frames' default: the contract's frame3d default adds GJ
         kinds = DEFAULT_KINDS_3D
@@ -233,8 +222,8 @@ def nominal_coo(spec: Frame3DSpec, idx: Frame3DIndex, k_parts, m, dofs):
     """`K0`, `M0` on the free DOFs as `(rows, cols, vals)`: elements, springs (grounded and two-node), joint
     springs, point masses; and the nominal stiffness `k_0` of every candidate joint (`{delta DOF: k_0}`)."""
     n = len(idx.free)
-    kr, kc, kv = _block_coo(k_parts.sum(axis=1), dofs, n)
-    mr, mc, mv = _block_coo(m, dofs, n)
+    kr, kc, kv = block_coo(k_parts.sum(axis=1), dofs, n)
+    mr, mc, mv = block_coo(m, dofs, n)
     js, k0 = joint_springs(kr, kc, kv, n, idx.joints, idx.dof)
     sk = [(idx.dof_of(nd, d), float(k)) for nd, d, k in spec.springs] + js
     sk = [(d, k) for d, k in sk if d < n]
@@ -259,19 +248,6 @@ def nominal_coo(spec: Frame3DSpec, idx: Frame3DIndex, k_parts, m, dofs):
     K0 = (np.concatenate([kr, sd]), np.concatenate([kc, sd]), np.concatenate([kv, [k for _, k in sk]]))
     M0 = (np.concatenate([mr, pd]), np.concatenate([mc, pd]), np.concatenate([mv, [v for _, v in pm]]))
     return K0, M0, k0
-
-
-def _check_stiffness(r, c, k, n, labels, source):
-    # A DOF that no element, spring or link reaches (a master node's DOF
-    # outside its link, a rotation at a node of axial-only members) is a
-    # mechanism whatever its mass: refuse it by name.
-    diag = np.zeros(n)
-    np.add.at(diag, r[r == c], np.abs(k[r == c]))
-    dead = np.nonzero(diag == 0.0)[0]
-    if dead.size:
-        names = ", ".join(labels[i] for i in dead[:6])
-        raise InputError(f"DOF {names} {'has' if dead.size == 1 else 'have'} no stiffness (no element, spring or "
-                         "link acts there): support it", source=source, field="supports")
 
 
 def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_3D, source=None, sparse=False):
@@ -301,7 +277,7 @@ def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_
     if idx.links is not None:
         entries = [reduce_entries(idx.links, *e) for e in entries]
         r0, c0, k0, m0 = reduce_entries(idx.links, r0, c0, k0, m0)
-        _check_stiffness(r0, c0, k0, n, labels, source)
+        check_stiffness(r0, c0, k0, n, labels, source)
         # the dependent nodal DOFs come back as massless observers (`_links.observer_entries`): sensors there
         dep = spec.dependent_dofs()
         observed = [i for i, nd in enumerate(idx.free) if isinstance(nd[0], int) and nd in dep]
@@ -311,7 +287,7 @@ def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_
         labels = labels + tuple(dof_label(*idx.free[i]) for i in observed)
         n += len(observed)
     else:
-        _check_stiffness(r0, c0, k0, n, labels, source)
+        check_stiffness(r0, c0, k0, n, labels, source)
     rigid = 0 if (spec.supports or spec.springs) else 6
     if sparse:
         from ._sparse import make_sparse_affine

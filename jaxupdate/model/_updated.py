@@ -19,7 +19,7 @@ import numpy as np
 
 from ..base._errors import InputError
 from ._frame import FrameSpec, validate
-from ._structure import FRAME2D_KINDS, MASS_KINDS
+from ._assembly import FRAME2D_KINDS, MASS_KINDS
 
 
 def updated_spec(spec: FrameSpec, names, values, *, name_suffix: str = " (updated)") -> FrameSpec:
