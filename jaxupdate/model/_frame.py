@@ -14,32 +14,8 @@ from collections.abc import Mapping
 
 from ._dofs import FRAME2D_DOFS
 from ..base._errors import InputError, excerpt
-from ..base._units import MAX_COORDINATE_M, check_coordinate, check_density, check_modulus, unit_system
-
-
-class SpecTopology:
-    """Lookups every frame spec (2-D or 3-D) derives from its `nodes`, `elements`, `supports` and
-    its class's `dofs` (the DOF names per node)."""
-
-    @property
-    def node_index(self) -> dict[int, int]:
-        return {nid: k for k, (nid, *_rest) in enumerate(self.nodes)}
-
-    @property
-    def element_index(self) -> dict[int, int]:
-        return {eid: k for k, (eid, *_rest) in enumerate(self.elements)}
-
-    @property
-    def fixed(self) -> dict[int, set[str]]:
-        out: dict[int, set[str]] = {}
-        for node, dofs in self.supports:
-            out.setdefault(node, set()).update(dofs)
-        return out
-
-    def free_dofs(self) -> list[tuple[int, str]]:
-        """`(node id, dof)` of every unconstrained DOF, in global order."""
-        fixed = self.fixed
-        return [(nid, d) for nid, *_ in self.nodes for d in self.dofs if d not in fixed.get(nid, ())]
+from ..base._units import check_coordinate, check_density, check_modulus, unit_system
+from ._spec import MIN_RELATIVE_LENGTH, SpecTopology, check_release_rows, positive
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,24 +53,6 @@ class FrameSpec(SpecTopology):
         return dataclasses.replace(self, **changes)
 
 
-#: Largest accepted |coordinate|, m (in SI; scaled to the model's units, see `_units`).
-MAX_COORDINATE = MAX_COORDINATE_M
-#: Shortest accepted element, relative to the frame's size.
-MIN_RELATIVE_LENGTH = 1.0e-8
-
-
-def _positive(value, source, field) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise InputError(f"expected a number, got {excerpt(value)}", source=source, field=field) from None
-    if isinstance(value, bool) or not math.isfinite(x):
-        raise InputError(f"expected a finite number, got {excerpt(value)}", source=source, field=field)
-    if x <= 0.0:
-        raise InputError(f"must be positive, got {x:g}", source=source, field=field)
-    return x
-
-
 def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
     """Check ranges and references; raise `InputError` naming the first bad field."""
     if spec.mass not in ("consistent", "lumped"):
@@ -126,14 +84,14 @@ def _check_properties(spec: FrameSpec, system, source: str | None) -> None:
         for key in ("E", "rho"):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
-            _positive(mat[key], source, f"materials.{name}.{key}")
+            positive(mat[key], source, f"materials.{name}.{key}")
         check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
         check_density(float(mat["rho"]), system, source, f"materials.{name}.rho")
     for name, sec in spec.sections.items():
         for key in ("A", "I"):
             if key not in sec:
                 raise InputError(f"missing {key!r}", source=source, field=f"sections.{name}")
-            _positive(sec[key], source, f"sections.{name}.{key}")
+            positive(sec[key], source, f"sections.{name}.{key}")
 
 
 def _check_nodes(spec: FrameSpec, system, source: str | None) -> dict[int, int]:
@@ -198,12 +156,12 @@ def _check_supports_springs_masses(spec: FrameSpec, seen: dict[int, int], source
             raise InputError(f"unknown DOF {dof!r} (expected ux, uy, rz)", source=source, field=field)
         if dof in fixed.get(node, ()):
             raise InputError(f"spring on DOF {node}:{dof}, which is fixed by a support", source=source, field=field)
-        _positive(stiff, source, field)
+        positive(stiff, source, field)
     for k, (node, m) in enumerate(spec.point_masses):
         field = f"point_masses[{k}]"
         if node not in seen:
             raise InputError(f"unknown node {node}", source=source, field=field)
-        _positive(m, source, field)
+        positive(m, source, field)
 
 
 def _check_subdomains(spec: FrameSpec, elem_ids: set[int], source: str | None) -> None:
@@ -262,26 +220,6 @@ def _check_releases(spec: FrameSpec, elem_ids: set[int], source: str | None) -> 
                              source=source, field=field)
 
     check_release_rows(spec.releases, elem_ids, source, plane)
-
-
-def check_release_rows(releases, elem_ids, source: str | None, check_dofs) -> None:
-    """`releases` rows `(element, end, dofs, stiffness)` of either frame kind: known elements, ends `i`/`j`,
-    `check_dofs(dofs, field)` (the kind's DOF names), each DOF of an end once, a positive stiffness if any."""
-    seen = set()
-    for k, (eid, end, dofs, stiff) in enumerate(releases):
-        field = f"releases[{k}]"
-        if eid not in elem_ids:
-            raise InputError(f"unknown element {eid}", source=source, field=field)
-        if end not in ("i", "j"):
-            raise InputError(f"end must be 'i' or 'j', got {excerpt(end)}", source=source, field=field)
-        check_dofs(dofs, field)
-        for d in dofs:
-            if (eid, end, d) in seen:
-                raise InputError(f"DOF {d} of end {end} of element {eid} is released twice", source=source,
-                                 field=field)
-            seen.add((eid, end, d))
-        if stiff is not None:
-            _positive(stiff, source, field)
 
 
 def _check_lengths(spec: FrameSpec, source: str | None) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ._dofs import FRAME3D_DOFS
 from ..base._errors import InputError
-from ._frame import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, _positive, check_release_rows
+from ._spec import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, check_release_rows, positive
 from ._joints import joint_of
 from ..base._units import check_modulus, unit_system
 
@@ -94,14 +94,14 @@ def _check_properties(spec: Frame3DSpec, source):
         for key in ("E", "rho"):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
-            _positive(mat[key], source, f"materials.{name}.{key}")
+            positive(mat[key], source, f"materials.{name}.{key}")
         # the lower bound only (scaled to the units): stiff penalty members of a space frame may go far above
         # any real material's E, which the plane frames' upper bound would refuse
         bounds = system.e_bounds()
         if bounds is not None and float(mat["E"]) < bounds[0]:
             check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
         if "G" in mat:
-            _positive(mat["G"], source, f"materials.{name}.G")
+            positive(mat["G"], source, f"materials.{name}.G")
         if "nu" in mat and not -1.0 < float(mat["nu"]) < 0.5:
             raise InputError(f"nu must lie in (-1, 0.5), got {float(mat['nu']):g}", source=source, field=f"materials.{name}.nu")
         if "G" in mat and "nu" in mat:
@@ -110,7 +110,7 @@ def _check_properties(spec: Frame3DSpec, source):
         for key in ("A", "Iy", "Iz", "J"):
             if key not in sec:
                 raise InputError(f"missing {key!r}", source=source, field=f"sections.{name}")
-        _positive(sec["A"], source, f"sections.{name}.A")
+        positive(sec["A"], source, f"sections.{name}.A")
         for key in ("Iy", "Iz", "J", "Ip", "Iy_rot", "Iz_rot"):
             if key in sec:
                 _nonnegative(sec[key], source, f"sections.{name}.{key}")
@@ -119,7 +119,7 @@ def _check_properties(spec: Frame3DSpec, source):
                 if key not in sec:
                     raise InputError(f"missing {key!r} (shear area, needed by beam = 'timoshenko')",
                                      source=source, field=f"sections.{name}")
-                _positive(sec[key], source, f"sections.{name}.{key}")
+                positive(sec[key], source, f"sections.{name}.{key}")
 
 
 def _check_geometry(spec: Frame3DSpec, source):
@@ -213,7 +213,7 @@ def validate3d(spec: Frame3DSpec, source: str | None = None) -> Frame3DSpec:
         _check_dof_names((dof,), source, field)
         if dof in fixed.get(node, ()):
             raise InputError(f"spring on DOF {node}:{dof}, which is fixed by a support", source=source, field=field)
-        _positive(stiff, source, field)
+        positive(stiff, source, field)
     for k, (a, b, dof, stiff) in enumerate(spec.spring_pairs):
         field = f"springs[{len(spec.springs) + k}]"
         for node in (a, b):
@@ -225,12 +225,12 @@ def validate3d(spec: Frame3DSpec, source: str | None = None) -> Frame3DSpec:
         if dof in fixed.get(a, ()) and dof in fixed.get(b, ()):
             raise InputError(f"spring between DOFs {a}:{dof} and {b}:{dof}, both fixed by supports", source=source,
                              field=field)
-        _positive(stiff, source, field)
+        positive(stiff, source, field)
     for k, (node, m, inertia) in enumerate(spec.point_masses):
         field = f"point_masses[{k}]"
         if node not in nodes:
             raise InputError(f"unknown node {node}", source=source, field=field)
-        _positive(m, source, field)
+        positive(m, source, field)
         for x in inertia:
             _nonnegative(x, source, field)
     check_release_rows(spec.releases, elems, source, lambda dofs, field: _check_dof_names(dofs, source, field))
