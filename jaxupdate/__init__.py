@@ -35,8 +35,8 @@ from ._study_run import StudyResult as StudyResult
 from ._update import default_hold_out as default_hold_out
 from ._update import update as update
 from ._update import UpdateResult as UpdateResult
-from ._workflow import correlate as correlate
-from ._workflow import Correlation as Correlation
+from .correlation._correlate import correlate as correlate
+from .correlation._correlate import Correlation as Correlation
 
 # --- building blocks ----------------------------------------------------------------------------
 # models and their construction
@@ -70,7 +70,7 @@ from .model._loaded import sensor_indices as sensor_indices
 from ._batch import batched_fit as batched_fit
 from ._batch import batched_sensitivity as batched_sensitivity
 from ._correction import fit_parameters as fit_parameters
-from ._distance import ModalProblem as ModalProblem
+from .correlation._distance import ModalProblem as ModalProblem
 from .modal._analysis import eigenpairs as eigenpairs
 from .modal._analysis import modal_analysis as modal_analysis
 from .modal._analysis import Modes as Modes
@@ -78,12 +78,12 @@ from .model._sparse import sparse_eigenpairs as sparse_eigenpairs
 from .modal._tracked import tracked_modes as tracked_modes
 
 # correlation, FRFs and tables
-from .modal._pairing import correlation_table as correlation_table
+from .correlation._table import correlation_table as correlation_table
 from .modal._pairing import pair_modes as pair_modes
 from .modal._pairing import Pairing as Pairing
-from ._frac import frac as frac
-from ._frf import frequency_grid as frequency_grid
-from ._frf import receptance as receptance
+from .correlation._frac import frac as frac
+from .correlation._frf import frequency_grid as frequency_grid
+from .correlation._frf import receptance as receptance
 from .modal._mac import auto_mac as auto_mac
 from .modal._mac import comac as comac
 from .modal._mac import frequency_error_pct as frequency_error_pct

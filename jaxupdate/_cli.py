@@ -147,7 +147,7 @@ def cmd_identify(args) -> int:
 
 
 def cmd_correlate(args) -> int:
-    from ._workflow import correlate
+    from .correlation._correlate import correlate
     from .io._load import load_model
 
     inputs = [args.model, args.measured]

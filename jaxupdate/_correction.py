@@ -61,7 +61,7 @@ from .base._arguments import count, fraction
 from .base._constants import MAC_THRESHOLD
 from .base._progress import report_fit
 from .modal._pairing import FREQ_WINDOW
-from ._distance import JOINT, PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
+from .correlation._distance import JOINT, PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
 from .model._joints import compliance_start
 from .model._loaded import LoadedModel
 from .base._output import finite_or_note

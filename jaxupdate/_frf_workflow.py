@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 
-from ._frac import frac, model_receptance
+from .correlation._frac import frac, model_receptance
 from .data._frf_data import MeasuredFRF
 from .data._identify import INTERVAL_COVERAGE, IdentifiedModes
 from .base._tables import table

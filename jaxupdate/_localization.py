@@ -39,7 +39,7 @@ from .model._affine import AffineModel
 from .base._arguments import count, fraction, open_fraction
 from ._correction import CorrectionResult
 from .modal._pairing import FREQ_WINDOW
-from ._distance import ModalProblem, param_kind
+from .correlation._distance import ModalProblem, param_kind
 from .base._errors import InputError
 from .model._assembly import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS
 from .model._frames import frame_affine_model

@@ -69,7 +69,7 @@ import numpy as np
 import scipy.stats
 
 from ._correction import SCREEN_STEPS, CorrectionResult, Screening, fit_parameters, screening_fit
-from ._distance import EXTENSIONS, ModalProblem
+from .correlation._distance import EXTENSIONS, ModalProblem
 from .model._joints import compliance_start
 
 #: Tolerances of the fits between steps (the final fit uses

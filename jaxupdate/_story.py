@@ -14,7 +14,7 @@ import math
 import re
 
 from ._correction import THETA_RANGE
-from ._distance import JOINT, POSITIVE, RELATIVE
+from .correlation._distance import JOINT, POSITIVE, RELATIVE
 from .model._assembly import SUBDOMAIN_KINDS
 
 #: A stiffness found this much above the model is flagged (a model is rarely that soft).
@@ -223,7 +223,7 @@ def report_fields(result, measured, max_panels: int = 9) -> dict:
     """
     import numpy as np
 
-    from ._distance import parameter_references
+    from .correlation._distance import parameter_references
     from .base._units import units_of_model
 
     loc = result.localization

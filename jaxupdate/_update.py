@@ -27,7 +27,7 @@ from ._correction import CorrectionResult, correct
 from .modal._pairing import FREQ_WINDOW
 from .base._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
-from ._workflow import Correlation, correlate
+from .correlation._correlate import Correlation, correlate
 from .model._loaded import LoadedModel
 from .base._output import fmt, is_finite_number
 from .base._units import unit_of, units_of_model
@@ -243,7 +243,7 @@ def update(
 
 def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: int = 0, true_names=()):
     """The `ReportData` of an update run (figures and tables of `write_report`)."""
-    from ._frf import frequency_grid, receptance, scaled_test_shapes
+    from .correlation._frf import frequency_grid, receptance, scaled_test_shapes
     from ._report import ReportData
     from ._story import report_fields
 

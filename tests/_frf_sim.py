@@ -3,7 +3,7 @@
 import numpy as np
 
 from jaxupdate import frame_affine_model, modal_analysis
-from jaxupdate._frf import receptance
+from jaxupdate.correlation._frf import receptance
 from jaxupdate.data._frf_data import MeasuredFRF
 
 

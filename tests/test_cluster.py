@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg
 from test_stepwise import _all_sensors, cross, measure
 
-from jaxupdate._distance import ModalProblem, _modes, distance_of_modes, polar_factor, whitened_distance
+from jaxupdate.correlation._distance import ModalProblem, _modes, distance_of_modes, polar_factor, whitened_distance
 from jaxupdate.modal._nelson import _cluster_eigenvalue_derivatives
 from jaxupdate.model._sparse import sparse_from_dense
 from jaxupdate.model._frames import frame_affine_model
@@ -170,7 +170,7 @@ def test_eigenvalue_derivatives_of_a_fivefold_cluster_do_not_turn_with_its_basis
 
 
 def test_tracking_groups_hold_repeated_eigenvalues_not_near_crossings():
-    from jaxupdate._distance import tracking_groups
+    from jaxupdate.correlation._distance import tracking_groups
 
     pairs = np.array([0, 1, 2, 3])
     # a repeated pair (a symmetric structure): its slots share its modes by the test pairing
@@ -292,7 +292,7 @@ def test_the_span_residual_against_central_differences_where_the_pair_barely_spl
 
 
 def test_cluster_slots_take_the_companions_that_fit_and_only_at_nominal_clusters():
-    from jaxupdate._distance import cluster_slots
+    from jaxupdate.correlation._distance import cluster_slots
 
     # three pairs (0.01 % apart) and a single mode; test modes at the first member of each pair and the single
     f = np.array([10.0, 10.001, 20.0, 20.002, 30.0, 30.003, 40.0])

@@ -18,7 +18,7 @@ from jaxupdate._correction import (
     to_parameters,
     to_theta,
 )
-from jaxupdate._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem
+from jaxupdate.correlation._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem
 from jaxupdate.model._frames import frame_affine_model
 from jaxupdate import LoadedModel
 

@@ -9,7 +9,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from jaxupdate.modal._pairing import Pairing, correlation_table, pair_modes  # noqa: E402
+from jaxupdate.modal._pairing import Pairing, pair_modes
+from jaxupdate.correlation._table import correlation_table  # noqa: E402
 from jaxupdate.modal._mac import (  # noqa: E402
     auto_mac,
     comac,

@@ -40,7 +40,7 @@ from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._frames import frame_affine_model
-from jaxupdate._workflow import correlate
+from jaxupdate.correlation._correlate import correlate
 from jaxupdate import MeasuredModes
 from jaxupdate.io import (
     load_model,

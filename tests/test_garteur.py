@@ -68,7 +68,7 @@ def test_oracle_detects_the_strong_perturbations_and_fits_to_the_noise():
     import scipy.stats
 
     from jaxupdate._correction import fit_parameters
-    from jaxupdate._distance import ModalProblem
+    from jaxupdate.correlation._distance import ModalProblem
     from jaxupdate.examples import garteur_oracle, perturbed_parameters
     from jaxupdate.examples.garteur import garteur_model
 

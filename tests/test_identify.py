@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from jaxupdate.base._errors import InputError
-from jaxupdate._frac import frac
+from jaxupdate.correlation._frac import frac
 from jaxupdate.data._frf_data import MeasuredFRF
 from jaxupdate.data._identify import INTERVAL_COVERAGE, identify, real_mode
 from jaxupdate.examples.three_modes import FREQUENCIES_HZ, three_mode_frf

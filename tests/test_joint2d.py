@@ -281,7 +281,7 @@ def test_fit_finds_the_stiffness_and_the_updated_model_reproduces_it(nominal, tm
     assert fit.converged
     np.testing.assert_allclose(fit.values[0], k_true, rtol=1e-6)
     # its std in N m/rad: 1 / |d r / d k| of the whitened residual, here by central differences in k
-    from jaxupdate._distance import ModalProblem
+    from jaxupdate.correlation._distance import ModalProblem
 
     problem = ModalProblem(model.affine, measured)
     pairs = fit.pairs_index

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from jaxupdate._distance import ModalProblem
+from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._fuzzy import fuzzy_distance, fuzzy_selection
 from jaxupdate._localization import (

@@ -64,9 +64,9 @@ def _offences(rel: str, source: str) -> list[str]:
 def test_guard_sees_private_imports():
     # Names as the wings spell them (a private module in a wing) and as a flat package would.
     src = ("import jaxupdate\nfrom jaxupdate.updating._correction import fit_parameters\n"
-           "from jaxupdate.report import _plots\nx = jaxupdate._distance\n")
+           "from jaxupdate.report import _plots\nx = jaxupdate._flat\n")
     assert _offences("benchmarks/x.py", src) == ["jaxupdate.updating._correction", "jaxupdate.report._plots",
-                                                 "jaxupdate._distance"]
+                                                 "jaxupdate._flat"]
     assert _offences("jaxupdate/examples/x.py", "from ..modal._analysis import modal_analysis\n") == [
         "jaxupdate.modal._analysis"]
     assert _offences("benchmarks/x.py", "from jaxupdate import ModalProblem, __version__\nimport jaxupdate.io\n") == []

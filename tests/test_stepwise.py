@@ -24,14 +24,14 @@ import pytest
 
 from jaxupdate import LoadedModel, MeasuredModes
 from jaxupdate.modal._pairing import model_clusters
-from jaxupdate._distance import UNIFORM_STD
+from jaxupdate.correlation._distance import UNIFORM_STD
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._sparse import sparse_from_dense
 from jaxupdate._stepwise import largest_residual, variance_factors
 from jaxupdate.model._frames import frame_affine_model
-from jaxupdate._workflow import correlate
+from jaxupdate.correlation._correlate import correlate
 from jaxupdate.examples.garteur import add_noise
 
 SEEDS = (0, 1, 2)
@@ -275,7 +275,7 @@ def test_e_model_form_error_on_half_a_subdomain():
 
 
 def test_variance_factors_and_largest_residual_by_hand(frame):
-    from jaxupdate._distance import ModalProblem
+    from jaxupdate.correlation._distance import ModalProblem
 
     spec, model, sensors = frame
     meas = measure(spec, {}, 0, sensors, n_modes=4)

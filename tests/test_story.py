@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxupdate._correction import THETA_RANGE
-from jaxupdate._distance import POSITIVE, RELATIVE
+from jaxupdate.correlation._distance import POSITIVE, RELATIVE
 from jaxupdate._story import alternatives_of, describe_parameter, group_warnings, implausible, largest_errors, summary
 
 

@@ -31,7 +31,7 @@ from _frf_sim import simulated_frf
 from jaxupdate import Frame3DSpec, MeasuredModes, sensor_indices
 from jaxupdate._cli import main
 from jaxupdate.modal._pairing import model_clusters
-from jaxupdate._distance import ModalProblem
+from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel

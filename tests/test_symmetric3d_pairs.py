@@ -22,7 +22,7 @@ from test_symmetric3d import SENSORS, identified_from_frfs, square_tower
 from jaxupdate import MeasuredModes, sensor_indices
 from jaxupdate._cli import main
 from jaxupdate.modal._pairing import model_clusters
-from jaxupdate._distance import ModalProblem
+from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel

@@ -17,7 +17,7 @@ from _frames import portal
 from jaxupdate import MeasuredModes
 from jaxupdate._cli import main
 from jaxupdate._correction import fit_parameters
-from jaxupdate._distance import ModalProblem
+from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.base._output import NOT_DETERMINED, finite_or_note, fmt, json_safe
 from jaxupdate.model._frames import frame_affine_model

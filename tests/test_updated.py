@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jaxupdate import frame_affine_model, modal_analysis
-from jaxupdate._frf import receptance, scaled_test_shapes
+from jaxupdate.correlation._frf import receptance, scaled_test_shapes
 from jaxupdate.model._updated import updated_spec
 from jaxupdate.io import read_model_file, write_model_file
 

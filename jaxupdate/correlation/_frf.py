@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Complex, Float
 
-from .modal._mac import modal_scale_factor
+from ..modal._mac import modal_scale_factor
 
 DEFAULT_DAMPING = 0.01
 

@@ -45,18 +45,18 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from .model._affine import AffineModel
-from .base._arguments import count, fraction
-from .base._config import check_x64
-from .base._constants import EXTRA_MODES, MAC_THRESHOLD
-from .modal._pairing import FREQ_WINDOW, Pairing, modal_scale_factor, model_clusters, pair_modes
-from .base._errors import InputError
-from .modal._analysis import modal_analysis
-from .modal._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
-from .model._assembly import SUBDOMAIN_KINDS
-from .modal._tracked import tracked_modes
-from .model._loaded import sensor_rows
-from .data._measured import MeasuredModes
+from ..model._affine import AffineModel
+from ..base._arguments import count, fraction
+from ..base._config import check_x64
+from ..base._constants import EXTRA_MODES, MAC_THRESHOLD
+from ..modal._pairing import FREQ_WINDOW, Pairing, modal_scale_factor, model_clusters, pair_modes
+from ..base._errors import InputError
+from ..modal._analysis import modal_analysis
+from ..modal._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
+from ..model._assembly import SUBDOMAIN_KINDS
+from ..modal._tracked import tracked_modes
+from ..model._loaded import sensor_rows
+from ..data._measured import MeasuredModes
 
 WEIGHTINGS = ("unit", "uncertainty")
 #: Standard deviation of a uniform error per unit half-width.

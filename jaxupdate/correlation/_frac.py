@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._frf import receptance
-from .model._loaded import sensor_rows
+from ..model._loaded import sensor_rows
 
 
 def frac(h_x: np.ndarray, h_a: np.ndarray) -> np.ndarray:

@@ -7,14 +7,15 @@ import warnings
 
 import numpy as np
 
-from .base._arguments import count, fraction
-from .base._checks import unit_slip_message
-from .base._constants import EXTRA_MODES, MAC_THRESHOLD
-from .modal._pairing import FREQ_WINDOW, correlation_table, pair_modes
-from .modal._mac import comac, mac
-from .modal._analysis import Modes, modal_analysis
-from .model._loaded import LoadedModel, sensor_rows
-from .data._measured import MeasuredModes
+from ..base._arguments import count, fraction
+from ..base._checks import unit_slip_message
+from ..base._constants import EXTRA_MODES, MAC_THRESHOLD
+from ..modal._pairing import FREQ_WINDOW, pair_modes
+from ._table import correlation_table
+from ..modal._mac import comac, mac
+from ..modal._analysis import Modes, modal_analysis
+from ..model._loaded import LoadedModel, sensor_rows
+from ..data._measured import MeasuredModes
 
 DEFAULT_MAC_THRESHOLD = MAC_THRESHOLD
 
