@@ -22,19 +22,19 @@ as a function) and `jaxupdate.examples` (the bundled structures).
 from importlib.metadata import PackageNotFoundError, version
 
 # --- workflows ----------------------------------------------------------------------------------
-from ._correction import correct as correct
-from ._correction import CorrectionResult as CorrectionResult
+from .updating._correction import correct as correct
+from .updating._correction import CorrectionResult as CorrectionResult
 from .data._identify import identify as identify
 from .data._identify import IdentifiedModes as IdentifiedModes
-from ._localization import localize as localize
-from ._localization import LocalizationResult as LocalizationResult
+from .updating._localization import localize as localize
+from .updating._localization import LocalizationResult as LocalizationResult
 from ._study import Study as Study
 from ._study_run import local_cluster as local_cluster
 from ._study_run import study as study
 from ._study_run import StudyResult as StudyResult
-from ._update import default_hold_out as default_hold_out
-from ._update import update as update
-from ._update import UpdateResult as UpdateResult
+from .updating._update import default_hold_out as default_hold_out
+from .updating._update import update as update
+from .updating._update import UpdateResult as UpdateResult
 from .correlation._correlate import correlate as correlate
 from .correlation._correlate import Correlation as Correlation
 
@@ -67,9 +67,9 @@ from .data._measured import MeasuredModes as MeasuredModes
 from .model._loaded import sensor_indices as sensor_indices
 
 # modes, problems and fits
-from ._batch import batched_fit as batched_fit
-from ._batch import batched_sensitivity as batched_sensitivity
-from ._correction import fit_parameters as fit_parameters
+from .updating._batch import batched_fit as batched_fit
+from .updating._batch import batched_sensitivity as batched_sensitivity
+from .updating._correction import fit_parameters as fit_parameters
 from .correlation._distance import ModalProblem as ModalProblem
 from .modal._analysis import eigenpairs as eigenpairs
 from .modal._analysis import modal_analysis as modal_analysis
@@ -102,7 +102,7 @@ from .base._errors import NumericalError as NumericalError
 # --- kernels ------------------------------------------------------------------------------------
 from .linalg._eigen import condensed_eigh as condensed_eigh
 from .linalg._eigen import generalized_eigh as generalized_eigh
-from ._fuzzy import fuzzy_selection as fuzzy_selection
+from .updating._fuzzy import fuzzy_selection as fuzzy_selection
 from .linalg._host import sign_normalize as sign_normalize
 from .modal._nelson import mode_subset as mode_subset
 from .modal._sensitivity import residual_vector as residual_vector

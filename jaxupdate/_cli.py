@@ -206,8 +206,8 @@ def _progress(msg: str) -> None:
 
 
 def cmd_localize(args) -> int:
-    from ._localization import localize
-    from ._update import localize_hold_out
+    from .updating._localization import localize
+    from .updating._update import localize_hold_out
     from .io._load import load_model
 
     inputs = [args.model, args.measured]
@@ -275,7 +275,7 @@ def _deck_notes(args) -> list[str] | None:
 
 def cmd_update(args) -> int:
     from ._report import write_report
-    from ._update import report_data, update
+    from .updating._update import report_data, update
     from .io._load import load_model
 
     inputs = [args.model, args.measured]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 
-from ._correction import THETA_RANGE
+from .updating._correction import THETA_RANGE
 from .correlation._distance import JOINT, POSITIVE, RELATIVE
 from .model._assembly import SUBDOMAIN_KINDS
 

@@ -143,7 +143,7 @@ def hidden_effects(syn: Synthetic, rng) -> list[tuple[str, float]]:
 
 def truth_model(model: LoadedModel, names):
     """An `AffineModel` of `model` whose parameters are exactly `names` (the hidden effects)."""
-    from ._localization import _subset_model
+    from .updating._localization import _subset_model
     from .model._frames import frame_affine_model
 
     if model.spec is not None:
@@ -251,7 +251,7 @@ def run_realization(study: Study, realization: Realization) -> dict:
     failure of the realization: the scheduler reruns its task.
     """
     from .base._config import check_x64
-    from ._update import update
+    from .updating._update import update
 
     check_x64("jaxupdate.study")
     t0, c0 = time.perf_counter(), time.process_time()

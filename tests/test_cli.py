@@ -215,8 +215,8 @@ def test_arguments_are_checked_before_any_work(tmp_path, example, capsys):
 
 def test_library_arguments_are_checked():
     from jaxupdate.base._errors import InputError
-    from jaxupdate._localization import localize
-    from jaxupdate._update import update
+    from jaxupdate.updating._localization import localize
+    from jaxupdate.updating._update import update
 
     for kw, field in (({"tol": 1.0}, "tol"), ({"tol": 0.0}, "tol"), ({"mac_threshold": 1.5}, "mac_threshold"),
                       ({"max_params": 0}, "max_params")):

@@ -9,7 +9,7 @@ import pytest
 
 from test_localization import multibay_frame, simulate
 
-from jaxupdate._correction import (
+from jaxupdate.updating._correction import (
     SLOTS,
     _fit_residual,
     correct,

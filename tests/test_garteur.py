@@ -67,7 +67,7 @@ def test_oracle_detects_the_strong_perturbations_and_fits_to_the_noise():
     # refit of ten parameters on the 222-DOF frame costs seconds.
     import scipy.stats
 
-    from jaxupdate._correction import fit_parameters
+    from jaxupdate.updating._correction import fit_parameters
     from jaxupdate.correlation._distance import ModalProblem
     from jaxupdate.examples import garteur_oracle, perturbed_parameters
     from jaxupdate.examples.garteur import garteur_model

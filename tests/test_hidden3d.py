@@ -14,7 +14,7 @@ jax.config.update("jax_enable_x64", True)
 
 import pytest
 
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.examples.tower import tower_measured, tower_nominal

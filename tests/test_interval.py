@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from jaxupdate._interval import (
+from jaxupdate.updating._interval import (
     TriangularFuzzy,
     alpha_cuts,
     alpha_levels,

@@ -20,11 +20,11 @@ import scipy.optimize
 from _frames3d import ALL6, RHO, E, line_beam
 from test_sensitivity import blockwise_rel
 
-from jaxupdate._correction import correct
+from jaxupdate.updating._correction import correct
 from jaxupdate.base._errors import InputError
 from jaxupdate.model._frame3d import Frame3DSpec, validate3d
 from jaxupdate.model._joints import RIGID_JOINT, compliance_start, frame_joint_candidates
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.data._measured import MeasuredModes
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel

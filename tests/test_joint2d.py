@@ -17,11 +17,11 @@ import pytest
 from test_joint import _fd_in_stiffness, p_of, spring_cantilever_roots
 from test_sensitivity import blockwise_rel
 
-from jaxupdate._correction import correct
+from jaxupdate.updating._correction import correct
 from jaxupdate.base._errors import InputError
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.model._joints import RIGID_JOINT, frame_joint_candidates
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.data._measured import MeasuredModes
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
@@ -360,7 +360,7 @@ def test_fuzzy_joint_column_is_the_compliance_in_the_members_units():
     # The fuzzy method scales a joint's column to its compliance in units of
     # the member's end compliance, q = a / k - a / k_0: the eigenvalue rows
     # times fuzzy_units are d lambda / dq, which differences in q confirm.
-    from jaxupdate._fuzzy import fuzzy_units
+    from jaxupdate.updating._fuzzy import fuzzy_units
 
     spec = two_bay()
     model = frame_affine_model(spec, params=["joint.5.i.rz"])
@@ -382,7 +382,7 @@ def test_fuzzy_method_ranks_joints_but_does_not_localize_them(monkeypatch):
     # depend on the discrepancy (`_fuzzy` notes): it names a joint for data
     # with no error, and the same one for a hidden beam-end joint at node 2
     # (a column-top joint at node 3 it names), where the default method names each.
-    import jaxupdate._fuzzy as fz
+    import jaxupdate.updating._fuzzy as fz
 
     spec = two_bay()
     model = LoadedModel(frame_affine_model(spec, kinds=("EI", "joint")), spec, "two bays")

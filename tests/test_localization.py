@@ -22,8 +22,8 @@ import scipy.linalg
 
 from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate.model._frame import FrameSpec, validate
-from jaxupdate._fuzzy import fuzzy_distance, fuzzy_selection
-from jaxupdate._localization import (
+from jaxupdate.updating._fuzzy import fuzzy_distance, fuzzy_selection
+from jaxupdate.updating._localization import (
     LocalizationResult,
     best_subspace,
     collinear_groups,

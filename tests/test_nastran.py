@@ -535,7 +535,7 @@ def test_hidden_effect_in_a_deck_is_named_first(tower_deck, case):
     # +-0.2 % eigenvalue and +-2 % shape noise. (With the tower model file as the truth, whose sections
     # carry rotary inertia that a deck does not, the column-axis case names the neighbouring column C12
     # for C13: a model-form error of that size is not covered here.)
-    from jaxupdate._localization import localize
+    from jaxupdate.updating._localization import localize
 
     path, groups, sensors = tower_deck
     group, kind, value, kinds, seed = HIDDEN[case]

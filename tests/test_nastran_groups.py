@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from jaxupdate.base._errors import InputError
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.io._load import load_model
 from jaxupdate.io._nastran import read_deck

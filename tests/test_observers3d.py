@@ -16,7 +16,7 @@ from test_sensitivity import blockwise_rel, fd_columns
 
 from jaxupdate import sensor_indices
 from jaxupdate.model._links import reduce_entries
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.data._measured import MeasuredModes
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel

@@ -49,7 +49,7 @@ def test_report_of_a_real_update_in_chromium(tmp_path):
     from jaxupdate import frame_affine_model
     from jaxupdate.model._loaded import LoadedModel
     from jaxupdate._report import write_report
-    from jaxupdate._update import report_data, update
+    from jaxupdate.updating._update import report_data, update
 
     from _frames import portal
     from test_update import simulated_test

@@ -9,7 +9,7 @@ import scipy.linalg  # noqa: E402
 import scipy.sparse  # noqa: E402
 import scipy.sparse.csgraph  # noqa: E402
 
-from jaxupdate._batch import batched_fit, batched_sensitivity  # noqa: E402
+from jaxupdate.updating._batch import batched_fit, batched_sensitivity  # noqa: E402
 from jaxupdate.linalg._host import DenseProblem, band_plan  # noqa: E402
 from jaxupdate.modal._nelson import mode_subset  # noqa: E402
 from jaxupdate.modal._sensitivity import scipy_modes, sensitivity_array, sensitivity_matrix, sensor_indices  # noqa: E402

@@ -26,10 +26,10 @@ from jaxupdate import LoadedModel, MeasuredModes
 from jaxupdate.modal._pairing import model_clusters
 from jaxupdate.correlation._distance import UNIFORM_STD
 from jaxupdate.model._frame import FrameSpec, validate
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._sparse import sparse_from_dense
-from jaxupdate._stepwise import largest_residual, variance_factors
+from jaxupdate.updating._stepwise import largest_residual, variance_factors
 from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.correlation._correlate import correlate
 from jaxupdate.examples.garteur import add_noise

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from jaxupdate._correction import THETA_RANGE
+from jaxupdate.updating._correction import THETA_RANGE
 from jaxupdate.correlation._distance import POSITIVE, RELATIVE
 from jaxupdate._story import alternatives_of, describe_parameter, group_warnings, implausible, largest_errors, summary
 

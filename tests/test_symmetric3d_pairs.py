@@ -23,7 +23,7 @@ from jaxupdate import MeasuredModes, sensor_indices
 from jaxupdate._cli import main
 from jaxupdate.modal._pairing import model_clusters
 from jaxupdate.correlation._distance import ModalProblem
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.model._frames import frame_affine_model

@@ -16,12 +16,12 @@ from _frames import portal
 
 from jaxupdate import MeasuredModes
 from jaxupdate._cli import main
-from jaxupdate._correction import fit_parameters
+from jaxupdate.updating._correction import fit_parameters
 from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.base._output import NOT_DETERMINED, finite_or_note, fmt, json_safe
 from jaxupdate.model._frames import frame_affine_model
-from jaxupdate._uncertainty import combination, parameter_uncertainty
+from jaxupdate.updating._uncertainty import combination, parameter_uncertainty
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate.io import write_model_file, write_modes_json
 

@@ -15,7 +15,7 @@ import pytest
 
 from jaxupdate import MeasuredModes, frame_affine_model, modal_analysis
 from jaxupdate.base._errors import InputError
-from jaxupdate._localization import localize
+from jaxupdate.updating._localization import localize
 from jaxupdate.model._loaded import LoadedModel
 from jaxupdate.base._units import unit_of
 from jaxupdate.examples.garteur import add_noise

@@ -102,7 +102,7 @@ def test_localize_command_writes_selected(tmp_path, method, capsys):
 
 def test_hold_out_for_the_ranking_defaults_to_the_modes_identified_far_from_real():
     from jaxupdate.base._errors import InputError
-    from jaxupdate._update import localize_hold_out
+    from jaxupdate.updating._update import localize_hold_out
 
     shapes = np.array([[1.0, 0.2, 0.1], [0.3, 1.0, -0.4]])
     plain = MeasuredModes(sensors=((1, "ux"), (2, "ux")), frequencies_hz=np.array([1.0, 2.0, 3.0]), shapes=shapes)

@@ -16,7 +16,7 @@ import re
 from pathlib import Path
 
 from ..base._errors import InputError
-from .._localization import METHODS
+from ..updating._localization import METHODS
 from ..model._loaded import LoadedModel
 from ..model._assembly import DEFAULT_KINDS
 from .._study import Draw, Realization, Study, Synthetic

@@ -60,9 +60,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .base._constants import FUZZY_DEAD_COLUMN_RTOL
+from ..base._constants import FUZZY_DEAD_COLUMN_RTOL
 from ._interval import alpha_cuts, alpha_levels, fuzzy_area, fuzzy_lstsq
-from .model._joints import RIGID_JOINT
+from ..model._joints import RIGID_JOINT
 
 VARIANTS = ("symmetric", "paper")
 

@@ -39,7 +39,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .base._constants import ILL_CONDITIONED, NULL_COMPONENT_RTOL, RANK_RTOL
+from ..base._constants import ILL_CONDITIONED, NULL_COMPONENT_RTOL, RANK_RTOL
 
 
 @dataclasses.dataclass(frozen=True)

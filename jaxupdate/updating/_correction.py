@@ -56,17 +56,17 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .model._affine import AffineModel
-from .base._arguments import count, fraction
-from .base._constants import MAC_THRESHOLD
-from .base._progress import report_fit
-from .modal._pairing import FREQ_WINDOW
-from .correlation._distance import JOINT, PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
-from .model._joints import compliance_start
-from .model._loaded import LoadedModel
-from .base._output import finite_or_note
+from ..model._affine import AffineModel
+from ..base._arguments import count, fraction
+from ..base._constants import MAC_THRESHOLD
+from ..base._progress import report_fit
+from ..modal._pairing import FREQ_WINDOW
+from ..correlation._distance import JOINT, PLAIN, POSITIVE, RELATIVE, ModalProblem, pair_info, whitened_distance
+from ..model._joints import compliance_start
+from ..model._loaded import LoadedModel
+from ..base._output import finite_or_note
 from ._uncertainty import parameter_uncertainty
-from .data._measured import MeasuredModes
+from ..data._measured import MeasuredModes
 
 
 #: `theta` is clipped to these ranges (a relative change in [-0.993, 147], a

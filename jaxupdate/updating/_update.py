@@ -21,17 +21,17 @@ import warnings
 
 import numpy as np
 
-from .base._arguments import count, fraction, open_fraction
-from .base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
+from ..base._arguments import count, fraction, open_fraction
+from ..base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
 from ._correction import CorrectionResult, correct
-from .modal._pairing import FREQ_WINDOW
-from .base._errors import InputError
+from ..modal._pairing import FREQ_WINDOW
+from ..base._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
-from .correlation._correlate import Correlation, correlate
-from .model._loaded import LoadedModel
-from .base._output import fmt, is_finite_number
-from .base._units import unit_of, units_of_model
-from .data._measured import MeasuredModes
+from ..correlation._correlate import Correlation, correlate
+from ..model._loaded import LoadedModel
+from ..base._output import fmt, is_finite_number
+from ..base._units import unit_of, units_of_model
+from ..data._measured import MeasuredModes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -243,9 +243,9 @@ def update(
 
 def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: int = 0, true_names=()):
     """The `ReportData` of an update run (figures and tables of `write_report`)."""
-    from .correlation._frf import frequency_grid, receptance, scaled_test_shapes
-    from ._report import ReportData
-    from ._story import report_fields
+    from ..correlation._frf import frequency_grid, receptance, scaled_test_shapes
+    from .._report import ReportData
+    from .._story import report_fields
 
     loc = result.localization
     path_names = path_values = None

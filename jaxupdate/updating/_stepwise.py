@@ -69,8 +69,8 @@ import numpy as np
 import scipy.stats
 
 from ._correction import SCREEN_STEPS, CorrectionResult, Screening, fit_parameters, screening_fit
-from .correlation._distance import EXTENSIONS, ModalProblem
-from .model._joints import compliance_start
+from ..correlation._distance import EXTENSIONS, ModalProblem
+from ..model._joints import compliance_start
 
 #: Tolerances of the fits between steps (the final fit uses
 #: `fit_parameters`' own, 1e-7): parameters to 1e-5 relative are far inside

@@ -35,19 +35,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .model._affine import AffineModel
-from .base._arguments import count, fraction, open_fraction
+from ..model._affine import AffineModel
+from ..base._arguments import count, fraction, open_fraction
 from ._correction import CorrectionResult
-from .modal._pairing import FREQ_WINDOW
-from .correlation._distance import ModalProblem, param_kind
-from .base._errors import InputError
-from .model._assembly import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS
-from .model._frames import frame_affine_model
-from .base._tables import table
-from .model._loaded import LoadedModel
-from .base._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
-from .base._output import finite_or_note, fmt
-from .data._measured import MeasuredModes
+from ..modal._pairing import FREQ_WINDOW
+from ..correlation._distance import ModalProblem, param_kind
+from ..base._errors import InputError
+from ..model._assembly import DEFAULT_KINDS, EXTENSION_KINDS, SUBDOMAIN_KINDS
+from ..model._frames import frame_affine_model
+from ..base._tables import table
+from ..model._loaded import LoadedModel
+from ..base._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
+from ..base._output import finite_or_note, fmt
+from ..data._measured import MeasuredModes
 from ._stepwise import STEP_FIT, Alternative, Step, StepwiseResult, stepwise_selection  # noqa: F401 (re-exported)
 
 METHODS = ("stepwise", "subspace", "fuzzy")
@@ -387,7 +387,7 @@ class _Context:
 def _linear_values(problem, names, values) -> np.ndarray:
     """Linear estimates in the contract's units: a joint's (`k / k_0 - 1` in the model) taken in its
     compliance and given as its stiffness (`_joints.compliance_start`); the others as they are."""
-    from .model._joints import compliance_start
+    from ..model._joints import compliance_start
 
     out = np.asarray(values, dtype=np.float64).copy()
     for k, name in enumerate(names):

@@ -17,8 +17,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .modal._nelson import CLUSTER_RTOL, resolve_solver
-from .modal._sensitivity import _nelson_blocks_jit, residual_vector, sensitivity_array, stack_rows
+from ..modal._nelson import CLUSTER_RTOL, resolve_solver
+from ..modal._sensitivity import _nelson_blocks_jit, residual_vector, sensitivity_array, stack_rows
 
 
 def batched_sensitivity(model, P, modes: tuple[int, ...], sensors: tuple[int, ...], *, solver: str = "auto"):
