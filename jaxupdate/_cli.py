@@ -106,7 +106,7 @@ def _frequencies(text: str) -> list[float]:
 
 def _read_measured(args):
     """MEASURED as modes: a modes file, or FRFs identified first (`io._frf.read_measured`)."""
-    from ._frf_workflow import identification_table
+    from .report._frf_report import identification_table
     from .io._frf import read_measured
 
     loaded = read_measured(args.measured, band=getattr(args, "band", None), pick=getattr(args, "pick", None))
@@ -119,7 +119,7 @@ def _read_measured(args):
 
 
 def cmd_identify(args) -> int:
-    from ._frf_workflow import draw_stabilization
+    from .report._frf_report import draw_stabilization
     from .io._atomic import atomic_path
     from .io._modes_json import write_modes_json
 
@@ -274,14 +274,15 @@ def _deck_notes(args) -> list[str] | None:
 
 
 def cmd_update(args) -> int:
-    from ._report import write_report
-    from .updating._update import report_data, update
+    from .report._report import write_report
+    from .updating._update import update
+    from .report._data import report_data
     from .io._load import load_model
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
     if args.report:
-        from ._report import check_report_folder
+        from .report._report import check_report_folder
 
         check_report_folder(args.report)  # before any work: a user's own folder is refused at once
     _check_output(args.json, inputs + [args.out])
@@ -300,7 +301,7 @@ def cmd_update(args) -> int:
             _progress("writing the report")
             data = report_data(result, measured)
             if loaded.frf is not None:
-                from ._frf_workflow import with_frf_report
+                from .report._frf_report import with_frf_report
 
                 data = with_frf_report(data, result, loaded.frf, loaded.identified)
             index = write_report(args.report, data, inputs)

@@ -145,19 +145,19 @@ def summary_lines(summary: dict, top: int = 12) -> list[str]:
 
 
 def _png(fig) -> bytes:
-    from ._plots import _plt
+    from .report._figure import pyplot
 
     buf = io.BytesIO()
     fig.tight_layout()
     fig.savefig(buf, format="png", dpi=80)
-    _plt().close(fig)
+    pyplot().close(fig)
     return buf.getvalue()
 
 
 def _figures(records: list[dict], summary: dict, top: int = 20) -> list[tuple[str, str, str, bytes]]:
-    from ._plots import _plt
+    from .report._figure import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     figs = []
     named = list(summary["named"].items())[:top]
     done = [r for r in records if r["status"] == "done"]

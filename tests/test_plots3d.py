@@ -7,8 +7,8 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np
 
 from jaxupdate.modal._analysis import modal_analysis
-from jaxupdate._plots import frame_drawing
-from jaxupdate._plots3d import mode_shapes3d, node_translations
+from jaxupdate.report._plots import frame_drawing
+from jaxupdate.report._plots3d import mode_shapes3d, node_translations
 from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.examples.tower import tower_nominal
 

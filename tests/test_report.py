@@ -4,7 +4,7 @@ import re
 
 import numpy as np
 
-from jaxupdate._report import ReportData, write_report
+from jaxupdate.report._report import ReportData, write_report
 
 from _frames import portal
 
@@ -59,7 +59,7 @@ def test_report_refuses_a_folder_of_the_users_and_rewrites_its_own(tmp_path):
     import pytest
 
     from jaxupdate.base._errors import InputError
-    from jaxupdate._report import MARKER
+    from jaxupdate.report._report import MARKER
 
     mine = tmp_path / "site"
     mine.mkdir()

@@ -48,8 +48,9 @@ def test_report_of_a_real_update_in_chromium(tmp_path):
     # the report of an update run, through report_data: every part drawn from real results
     from jaxupdate import frame_affine_model
     from jaxupdate.model._loaded import LoadedModel
-    from jaxupdate._report import write_report
-    from jaxupdate.updating._update import report_data, update
+    from jaxupdate.report._report import write_report
+    from jaxupdate.updating._update import update
+    from jaxupdate.report._data import report_data
 
     from _frames import portal
     from test_update import simulated_test

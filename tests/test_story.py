@@ -8,7 +8,7 @@ import pytest
 
 from jaxupdate.updating._correction import THETA_RANGE
 from jaxupdate.correlation._distance import POSITIVE, RELATIVE
-from jaxupdate._story import alternatives_of, describe_parameter, group_warnings, implausible, largest_errors, summary
+from jaxupdate.report._story import alternatives_of, describe_parameter, group_warnings, implausible, largest_errors, summary
 
 
 def test_flags_a_large_stiffness_increase_a_bound_and_an_undetermined_value():

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from . import _plots
-from .base._errors import InputError
-from .base._output import fmt as _fmt
+from ..base._errors import InputError
+from ..base._output import fmt as _fmt
 
 
 @dataclasses.dataclass

@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 import re
 
-from .updating._correction import THETA_RANGE
-from .correlation._distance import JOINT, POSITIVE, RELATIVE
-from .model._assembly import SUBDOMAIN_KINDS
+from ..updating._correction import THETA_RANGE
+from ..correlation._distance import JOINT, POSITIVE, RELATIVE
+from ..model._assembly import SUBDOMAIN_KINDS
 
 #: A stiffness found this much above the model is flagged (a model is rarely that soft).
 STIFFNESS_INCREASE_FLAG = 0.5
@@ -223,8 +223,8 @@ def report_fields(result, measured, max_panels: int = 9) -> dict:
     """
     import numpy as np
 
-    from .correlation._distance import parameter_references
-    from .base._units import units_of_model
+    from ..correlation._distance import parameter_references
+    from ..base._units import units_of_model
 
     loc = result.localization
     selected = result.selected()

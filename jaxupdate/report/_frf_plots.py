@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._plots import _plt, _save
+from ._figure import pyplot, save
 
 
 def _db(h):
@@ -16,7 +16,7 @@ def _db(h):
 
 def stabilization_diagram(path, stab, freq_hz: np.ndarray, rows: np.ndarray, chosen_hz, title: str) -> None:
     """Poles per model order (stable filled, others open), chosen modes as lines, over the summed FRF magnitude."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8.0, 4.6))
     for k, (p, s) in enumerate(zip(stab.poles, stab.stable)):
         f = np.abs(p) / (2 * np.pi)
@@ -31,12 +31,12 @@ def stabilization_diagram(path, stab, freq_hz: np.ndarray, rows: np.ndarray, cho
     tw.plot(freq_hz, _db(np.sqrt(np.mean(np.abs(rows) ** 2, axis=0))), "k-", lw=0.8, alpha=0.6)
     tw.set_ylabel("RMS |H| dB re 1 m/N")
     ax.set_title(title + " (filled: stable, red: chosen)", fontsize=9)
-    _save(fig, path)
+    save(fig, path)
 
 
 def frf_comparison(path, freq_hz: np.ndarray, curves: dict[str, np.ndarray], labels: list[str], frac: dict[str, np.ndarray]) -> None:
     """One panel per FRF (rows of each curve), measured and models, FRAC of each model in the legend."""
-    plt = _plt()
+    plt = pyplot()
     n = len(labels)
     fig, axes = plt.subplots(n, 1, figsize=(7.5, 1.9 * n + 0.6), sharex=True, squeeze=False)
     styles = ["k-", "C3--", "C0-", "C2-."]
@@ -49,4 +49,4 @@ def frf_comparison(path, freq_hz: np.ndarray, curves: dict[str, np.ndarray], lab
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     axes[-1, 0].set_xlabel("frequency Hz")
-    _save(fig, path)
+    save(fig, path)

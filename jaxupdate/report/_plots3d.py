@@ -10,16 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model._dofs import FRAME3D_DOFS
-from .model._links import rigid_body_row
+from ..model._dofs import FRAME3D_DOFS
+from ..model._links import rigid_body_row
 
 VIEW = (22.0, -58.0)
 
 
 def _axes(figsize=(5.5, 6.0), n=1):
-    from ._plots import _plt
+    from ._figure import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(figsize[0] * n, figsize[1]))
     axes = [fig.add_subplot(1, n, k + 1, projection="3d") for k in range(n)]
     return fig, axes
@@ -37,7 +37,7 @@ def _finish(ax, xyz):
 
 def frame_drawing3d(path, spec, highlight: dict[str, str], nodes: dict[int, str], title: str) -> None:
     """The space frame with highlighted subdomains (`name -> label`) and nodes (`id -> label`)."""
-    from ._plots import _save
+    from ._figure import save
 
     pos = {nid: np.array(c, dtype=np.float64) for nid, *c in spec.nodes}
     owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
@@ -65,7 +65,7 @@ def frame_drawing3d(path, spec, highlight: dict[str, str], nodes: dict[int, str]
             ax.scatter(*pos[nid], marker="^", color="k", s=45, depthshade=False)
     _finish(ax, np.array(list(pos.values())))
     ax.set_title(title, fontsize=9)
-    _save(fig, path)
+    save(fig, path)
 
 
 def frame_changes3d(path, spec, changes, extensions, alternatives=frozenset(), title: str = "") -> None:
@@ -73,9 +73,9 @@ def frame_changes3d(path, spec, changes, extensions, alternatives=frozenset(), t
     their subdomain, extensions as symbols at their nodes (hollow: an alternative), alternatives dashed."""
     from matplotlib import colors, lines
 
-    from ._plots import EXTENSION_MARKERS, _plt, _save
+    from ._figure import EXTENSION_MARKERS, pyplot, save
 
-    plt = _plt()
+    plt = pyplot()
     pos = {nid: np.array(c, dtype=np.float64) for nid, *c in spec.nodes}
     owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
     fig, (ax,) = _axes((6.5, 6.5))
@@ -125,7 +125,7 @@ def frame_changes3d(path, spec, changes, extensions, alternatives=frozenset(), t
     handles.append(lines.Line2D([], [], marker="^", color="k", ls="", label="support"))
     ax.legend(handles=handles, loc="upper left", fontsize=7, frameon=False)
     ax.set_title(title, fontsize=9)
-    _save(fig, path)
+    save(fig, path)
 
 
 def node_translations(spec, dof_labels, shape) -> dict[int, np.ndarray]:
@@ -149,7 +149,7 @@ def node_translations(spec, dof_labels, shape) -> dict[int, np.ndarray]:
 
 def mode_shapes3d(path, spec, dof_labels, shapes, frequencies_hz, title: str = "mode shapes") -> None:
     """Up to four mode shapes (`shapes`: `(dof, mode)` on `dof_labels`) drawn over the undeformed frame."""
-    from ._plots import _save
+    from ._figure import save
 
     shapes = np.asarray(shapes)
     n = min(4, shapes.shape[1])
@@ -169,4 +169,4 @@ def mode_shapes3d(path, spec, dof_labels, shapes, frequencies_hz, title: str = "
         _finish(ax, xyz)
         ax.set_title(f"mode {k + 1}: {frequencies_hz[k]:.3g} Hz", fontsize=8)
     fig.suptitle(title, fontsize=9)
-    _save(fig, path)
+    save(fig, path)

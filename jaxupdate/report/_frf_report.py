@@ -11,10 +11,10 @@ import dataclasses
 
 import numpy as np
 
-from .correlation._frac import frac, model_receptance
-from .data._frf_data import MeasuredFRF
-from .data._identify import INTERVAL_COVERAGE, IdentifiedModes
-from .base._tables import table
+from ..correlation._frac import frac, model_receptance
+from ..data._frf_data import MeasuredFRF
+from ..data._identify import INTERVAL_COVERAGE, IdentifiedModes
+from ..base._tables import table
 
 
 def identification_table(ident: IdentifiedModes) -> str:

@@ -1,62 +1,15 @@
-"""Figures of the report, in one style (`STYLE`, at the page's width). Draws result arrays only; imports matplotlib lazily (Agg backend)."""
+"""Figures of the report, in one style (`_figure.STYLE`, at the page's width). Draws result arrays only; imports matplotlib lazily (Agg backend)."""
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
+from ._figure import DPI, EXTENSION_MARKERS, PAGE_WIDTH, pyplot, save, styled
 
-#: Figure width, inches: at `DPI` it fills the report's 960 px column without scaling the text.
-PAGE_WIDTH = 8.6
-DPI = 110
-#: How the change figures draw a model extension: kind -> (marker, colour).
-EXTENSION_MARKERS = {"mass": ("o", "C1"), "spring": ("D", "C2"), "joint": ("*", "C5")}
-#: One style for every figure of the report (readable at the page's width).
-STYLE = {
-    "font.size": 9.5,
-    "axes.titlesize": 10,
-    "axes.labelsize": 9.5,
-    "xtick.labelsize": 8.5,
-    "ytick.labelsize": 8.5,
-    "legend.fontsize": 8.5,
-    "axes.spines.top": False,
-    "axes.spines.right": False,
-    "axes.grid": False,
-    "figure.dpi": DPI,
-}
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _styled(draw):
-    """Run a figure function under `STYLE` (a local rc context: the caller's settings stay as they were)."""
-
-    @functools.wraps(draw)
-    def wrapper(*args, **kwargs):
-        with _plt().rc_context(STYLE):
-            return draw(*args, **kwargs)
-
-    return wrapper
-
-
-def _save(fig, path) -> None:
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    _plt().close(fig)
-
-
-@_styled
+@styled
 def mac_matrices(path, matrices: dict[str, np.ndarray]) -> None:
     """Heat maps of MAC matrices (test rows, model columns), side by side."""
-    plt = _plt()
+    plt = pyplot()
     n = len(matrices)
     rows, cols = next(iter(matrices.values())).shape
     # as wide as the page; tall enough for square cells
@@ -77,10 +30,10 @@ def mac_matrices(path, matrices: dict[str, np.ndarray]) -> None:
     plt.close(fig)
 
 
-@_styled
+@styled
 def frequency_errors(path, labels: list[str], series: dict[str, np.ndarray], held_out: set[str] = frozenset()) -> None:
     """Bar chart of |frequency error| per pair, one bar group per series (before / after)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     x = np.arange(len(labels))
     w = 0.8 / max(len(series), 1)
@@ -92,13 +45,13 @@ def frequency_errors(path, labels: list[str], series: dict[str, np.ndarray], hel
     ax.set_yscale("symlog", linthresh=1.0)
     ax.grid(axis="y", alpha=0.3)
     ax.legend()
-    _save(fig, path)
+    save(fig, path)
 
 
-@_styled
+@styled
 def frf_overlay(path, f_hz: np.ndarray, curves: dict[str, np.ndarray], title: str, unit: str = "m/N") -> None:
     """Receptance magnitude (dB re 1 `unit`, the model's length per force) of several models at one sensor."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     styles = ["k-", "C3--", "C0-", "C2-."]
     for k, (name, h) in enumerate(curves.items()):
@@ -108,13 +61,13 @@ def frf_overlay(path, f_hz: np.ndarray, curves: dict[str, np.ndarray], title: st
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
-    _save(fig, path)
+    save(fig, path)
 
 
-@_styled
+@styled
 def selection_path(path, names: list[str], values: np.ndarray, ylabel: str, marked: set[str] = frozenset()) -> None:
     """Criterion after each selection step; names of truly changed parameters (if known) in red."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     x = np.arange(1, len(values) + 1)
     ax.plot(x, values, "o-", color="C0")
@@ -128,13 +81,13 @@ def selection_path(path, names: list[str], values: np.ndarray, ylabel: str, mark
     ax.set_xlabel("selected parameter (step)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    save(fig, path)
 
 
-@_styled
+@styled
 def membership_triangles(path, cuts: dict[str, np.ndarray], alphas: np.ndarray) -> None:
     """Fuzzy corrections: for each parameter, the alpha-cut intervals `(alpha, 2)` as a membership function."""
-    plt = _plt()
+    plt = pyplot()
     n = len(cuts)
     cols = min(n, 4)
     rows = int(np.ceil(n / cols)) if n else 1
@@ -151,17 +104,17 @@ def membership_triangles(path, cuts: dict[str, np.ndarray], alphas: np.ndarray) 
         ax.set_title(name, fontsize=8)
         ax.set_ylim(0, 1.05)
         ax.tick_params(labelsize=7)
-    _save(fig, path)
+    save(fig, path)
 
 
-@_styled
+@styled
 def frame_drawing(path, spec, highlight: dict[str, str], nodes: dict[int, str], title: str) -> None:
     """The frame with highlighted subdomains (`name -> label`) and nodes (`id -> label`, extensions)."""
     if getattr(spec, "kind", "frame2d") == "frame3d":
         from ._plots3d import frame_drawing3d
 
         return frame_drawing3d(path, spec, highlight, nodes, title)
-    plt = _plt()
+    plt = pyplot()
     xy = {nid: (x, y) for nid, x, y in spec.nodes}
     owner = {e: sd for sd, els in spec.subdomains.items() for e in els}
     fig, ax = plt.subplots(figsize=(5.5, 5.0))
@@ -185,13 +138,13 @@ def frame_drawing(path, spec, highlight: dict[str, str], nodes: dict[int, str], 
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
     ax.axis("off")
-    _save(fig, path)
+    save(fig, path)
 
 
-@_styled
+@styled
 def per_mode_comparison(path, labels: list[str], one_minus_mac, freq_err, shape_err, title: str) -> None:
     """The paper's Figs. 11-12: per mode, 1 - MAC, |frequency error| and shape error."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(PAGE_WIDTH, 3.4))
     x = np.arange(len(labels))
     w = 0.27
@@ -203,10 +156,10 @@ def per_mode_comparison(path, labels: list[str], one_minus_mac, freq_err, shape_
     ax.set_title(title, fontsize=9)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7)
-    _save(fig, path)
+    save(fig, path)
 
 
-@_styled
+@styled
 def frame_changes(
     path,
     spec,
@@ -233,7 +186,7 @@ def frame_changes(
         from ._plots3d import frame_changes3d
 
         return frame_changes3d(path, spec, changes, extensions, alternatives, title)
-    plt = _plt()
+    plt = pyplot()
     from matplotlib import colors, lines
 
     xy = {nid: (x, y) for nid, x, y in spec.nodes}
@@ -290,7 +243,7 @@ def frame_changes(
     plt.close(fig)
 
 
-@_styled
+@styled
 def mode_shapes(path, panels: list[tuple[str, np.ndarray, np.ndarray | None, np.ndarray | None]], sensor_labels: list[str]) -> None:
     """Paired mode shapes at the sensors, test over model before and after updating.
 
@@ -298,7 +251,7 @@ def mode_shapes(path, panels: list[tuple[str, np.ndarray, np.ndarray | None, np.
     `(sensor,)` vector already scaled to the test's (MSF); `None` where a
     mode had no partner.
     """
-    plt = _plt()
+    plt = pyplot()
     n = len(panels)
     cols = min(n, 3)
     rows = int(np.ceil(n / cols)) if n else 1
