@@ -21,7 +21,8 @@ from jaxupdate.base._errors import InputError
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.io._bulk import nastran_real, parse_deck
 from jaxupdate.io._load import load_model
-from jaxupdate.io._nastran import RIGID_SHEAR, read_deck
+from jaxupdate.io._nastran import read_deck
+from jaxupdate.io._nastran_model import RIGID_SHEAR
 from jaxupdate.io._nastran_sections import pbarl_constants
 
 ALL6 = "ux uy uz rx ry rz"
@@ -469,7 +470,7 @@ def test_updated_deck_of_a_deck_with_includes_stands_alone(tmp_path):
 
 
 def test_nastran_large_field_reals():
-    from jaxupdate.io._nastran_write import real16
+    from jaxupdate.io._bulk import real16
 
     rng = np.random.default_rng(0)
     for x in np.concatenate([rng.standard_normal(200) * 10.0 ** rng.integers(-12, 12, 200), [1.0, -2.5e11, 7.85e-9]]):

@@ -14,6 +14,7 @@ from ..model._dofs import FRAME3D_DOFS
 from ..base._errors import InputError
 from ..model._frame3d import Frame3DSpec, validate3d
 from ..base._units import unit_system
+from ._model_fields import common_keys, int_id, number, property_tables, releases_of, fixed_rows, supports_of, text_field
 
 KNOWN_3D = {
     "format", "name", "kind", "mass", "beam", "materials", "sections", "nodes", "elements", "supports",
@@ -31,70 +32,66 @@ def _vector(value, src, field, number):
 
 def _geometry(data, src) -> dict:
     """`nodes` and `elements` (with their orientation vector when given)."""
-    from ._model_file import _int_id, _number, _rows, _str
 
     nodes = []
-    for k, row in enumerate(_rows(data, "nodes", 4, src)):
+    for k, row in enumerate(fixed_rows(data, "nodes", 4, src)):
         f = f"nodes[{k}]"
-        nodes.append((_int_id(row[0], src, f), *(_number(c, src, f) for c in row[1:])))
+        nodes.append((int_id(row[0], src, f), *(number(c, src, f) for c in row[1:])))
     elements = []
-    for k, row in enumerate(_rows(data, "elements", (5, 6), src)):
+    for k, row in enumerate(fixed_rows(data, "elements", (5, 6), src)):
         f = f"elements[{k}]"
-        v = _vector(row[5], src, f, _number) if len(row) == 6 else None
-        elements.append((_int_id(row[0], src, f), _int_id(row[1], src, f), _int_id(row[2], src, f),
-                         _str(row[3], src, f), _str(row[4], src, f), v))
+        v = _vector(row[5], src, f, number) if len(row) == 6 else None
+        elements.append((int_id(row[0], src, f), int_id(row[1], src, f), int_id(row[2], src, f),
+                         text_field(row[3], src, f), text_field(row[4], src, f), v))
     return {"nodes": tuple(nodes), "elements": tuple(elements)}
 
 
 def _springs(data, src) -> tuple[tuple, tuple, list[int]]:
     """Grounded springs `[node, dof, k]`, spring pairs `[node_a, node_b, dof, k]` (our addition), and the file's
     row of each, grounded first, then pairs (to name a spring that `validate3d` refuses by its row)."""
-    from ._model_file import _int_id, _number, _rows, _str
 
     springs, pairs = [], []
-    rows = _rows(data, "springs", (3, 4), src)
+    rows = fixed_rows(data, "springs", (3, 4), src)
     for k, row in enumerate(rows):
         f = f"springs[{k}]"
         if len(row) == 3:
-            springs.append((_int_id(row[0], src, f), _str(row[1], src, f), _number(row[2], src, f)))
+            springs.append((int_id(row[0], src, f), text_field(row[1], src, f), number(row[2], src, f)))
         else:
-            pairs.append((_int_id(row[0], src, f), _int_id(row[1], src, f), _str(row[2], src, f),
-                          _number(row[3], src, f)))
+            pairs.append((int_id(row[0], src, f), int_id(row[1], src, f), text_field(row[2], src, f),
+                          number(row[3], src, f)))
     rows_of = [k for k, row in enumerate(rows) if len(row) == 3] + [k for k, row in enumerate(rows) if len(row) == 4]
     return tuple(springs), tuple(pairs), rows_of
 
 
 def _masses_and_links(data, src) -> dict:
     """`point_masses` (with their rotary inertia when given), then `releases` and `rigid_links`."""
-    from ._model_file import _int_id, _number, _rows, _str, releases_of
 
     point_masses = []
-    for k, row in enumerate(_rows(data, "point_masses", (2, 3), src)):
+    for k, row in enumerate(fixed_rows(data, "point_masses", (2, 3), src)):
         f = f"point_masses[{k}]"
-        inertia = _vector(row[2], src, f, _number) if len(row) == 3 else (0.0, 0.0, 0.0)
-        point_masses.append((_int_id(row[0], src, f), _number(row[1], src, f), inertia))
+        inertia = _vector(row[2], src, f, number) if len(row) == 3 else (0.0, 0.0, 0.0)
+        point_masses.append((int_id(row[0], src, f), number(row[1], src, f), inertia))
     releases = releases_of(data, src)
     links = []
-    for k, row in enumerate(_rows(data, "rigid_links", 3, src)):
+    for k, row in enumerate(fixed_rows(data, "rigid_links", 3, src)):
         f = f"rigid_links[{k}]"
         if not isinstance(row[1], list):
             raise InputError(f"expected a list of dependent node ids, got {row[1]!r}", source=src, field=f)
-        links.append((_int_id(row[0], src, f), tuple(_int_id(s, src, f) for s in row[1]),
-                      tuple(_str(row[2], src, f).split())))
+        links.append((int_id(row[0], src, f), tuple(int_id(s, src, f) for s in row[1]),
+                      tuple(text_field(row[2], src, f).split())))
     return {"point_masses": tuple(point_masses), "releases": releases, "rigid_links": tuple(links)}
 
 
 def spec3d_from_dict(data: dict, source: str | None = None) -> Frame3DSpec:
     """Parse and validate the keys of a `frame3d` model file."""
-    from ._model_file import _property_tables, common_keys, supports_of
 
     src = source
     unknown = sorted(set(data) - KNOWN_3D)
     if unknown:
         warnings.warn(f"{src}: unknown keys ignored: {', '.join(unknown)}", stacklevel=4)
     # the keys are checked in the file format's order (keyword arguments are evaluated in order)
-    materials = _property_tables(data, "materials", MATERIAL_KEYS, src)
-    sections = _property_tables(data, "sections", SECTION_KEYS, src)
+    materials = property_tables(data, "materials", MATERIAL_KEYS, src)
+    sections = property_tables(data, "sections", SECTION_KEYS, src)
     geometry = _geometry(data, src)
     supports = supports_of(data, src)
     springs, pairs, rows_of = _springs(data, src)

@@ -55,19 +55,18 @@ name, id and line unless `ignore_cards` names its type.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
 from collections import Counter
 
 from ..base._errors import InputError
-from ..model._frame3d import Frame3DSpec, validate3d
+from ..model._frame3d import Frame3DSpec
 from ._bulk import Card, Deck, nastran_real, parse_deck
 from ._nastran_coords import CoordSystems
-from ._nastran_sections import READERS, Section
+from ._nastran_model import NastranModel
+from ._nastran_sections import READERS
 
 DECK_SUFFIXES = (".bdf", ".dat", ".nas")
-_DOF = ("ux", "uy", "uz", "rx", "ry", "rz")
 #: Cards without effect on the stiffness and mass of the modes (loads, solver requests): read past.
 HARMLESS = {"EIGRL", "EIGR", "FORCE", "FORCE1", "MOMENT", "MOMENT1", "LOAD", "GRAV", "DAREA", "DLOAD", "RLOAD1",
             "RLOAD2", "TLOAD1", "TLOAD2", "FREQ", "FREQ1", "FREQ2", "TABLED1", "TABDMP1", "SPCD", "SUPORT"}
@@ -83,62 +82,6 @@ _WHY = {
     "RBAR": "rigid bar (use RBE2)", "SPOINT": "scalar points", "MAT2": "anisotropic material", "MAT8": "orthotropic "
     "material", "PBEAML": "beam library section (use PBARL or PBEAM)", "CBEND": "curved beam",
 }
-#: Rigid-shear stand-in for a bar without shear flexibility in a deck that has some (`Ay = A x this`): phi ~ 1e-12 phi_A.
-RIGID_SHEAR = 1.0e12
-
-
-@dataclasses.dataclass
-class NastranModel:
-    """A deck read as a `frame3d` spec, with what the updated-deck writer needs.
-
-    `sections[pid]` and `materials[mid]` (`E`, `G`, `NU`, `RHO` as in the
-    deck, completed) are the deck's; `element_pid[eid]` the property of each
-    bar, beam or rod; `extra_nodes` the nodes added for offset CONM2s;
-    `dropped` counts the card types `ignore_cards` dropped; `notes` say what
-    was done that the deck does not state (AUTOSPC, unused grids).
-    """
-
-    spec: Frame3DSpec
-    deck: Deck
-    sections: dict[int, Section]
-    materials: dict[int, dict]
-    element_pid: dict[int, int]
-    element_cards: dict[int, Card]
-    wtmass: float
-    dropped: Counter
-    notes: list[str]
-    max_ids: dict[str, int]
-    rotated_grids: frozenset = frozenset()
-
-
-def _dof_names(card, text, what, ident):
-    text = text.strip()
-    if not text or not text.isdigit() or any(c not in "123456" for c in text) or len(set(text)) != len(text):
-        raise card.error(f"{what} must be a component string of digits 1-6 such as 123456, got {text!r}", ident)
-    return tuple(_DOF[int(c) - 1] for c in sorted(text))
-
-
-def _ids(card, start, ident, what="grid"):
-    """Integers from field `start` on, with `A THRU B`; stops at a real (a trailing ALPHA)."""
-    out, k = [], start
-    while k < len(card.fields):
-        text = card.field(k).strip().upper()
-        k += 1
-        if not text:
-            continue
-        if text == "THRU":
-            hi = card.integer(k, f"{what} after THRU", ident=ident)
-            k += 1
-            if not out or hi < out[-1]:
-                raise card.error(f"{what} THRU range is empty", ident)
-            out.extend(range(out[-1] + 1, hi + 1))
-            continue
-        if "." in text or "E" in text:
-            break
-        out.append(card.integer(k - 1, what, ident=ident))
-    return out
-
-
 class _Reader:
     def __init__(self, deck: Deck, ignore_cards, groups=None):
         self.deck = deck
@@ -231,34 +174,6 @@ def read_deck(path, ignore_cards=(), groups=None) -> NastranModel:
 def read_nastran(path, ignore_cards=(), groups=None) -> Frame3DSpec:
     """The `Frame3DSpec` of a deck (`read_deck(...).spec`)."""
     return read_deck(path, ignore_cards, groups).spec
-
-
-def where_of(model_or_origin, err: InputError, origin) -> InputError:
-    """`err` from the spec's validation, re-pointed at the card it came from (`origin`: spec field -> card)."""
-    field = err.field or ""
-    m = re.match(r"^(\w+)\[(\d+)\]", field)
-    card = None
-    if m and m.group(1) in origin and int(m.group(2)) < len(origin[m.group(1)]):
-        card = origin[m.group(1)][int(m.group(2))]
-    m2 = re.match(r"^(materials|sections|subdomains)\.([^.]+)", field)
-    if m2 and m2.group(2) in origin.get(m2.group(1), {}):
-        card = origin[m2.group(1)][m2.group(2)]
-    message = err.message
-    if "implausibly" in message:
-        message += " (a deck declares its units in a comment line: $ jaxupdate: units = N-mm-t)"
-    if card is None:
-        return InputError(message, source=model_or_origin, field=field or None)
-    return card.error(message, card.field(0).strip() or None)
-
-
-def check_spec(spec: Frame3DSpec, origin, source) -> Frame3DSpec:
-    from ..base._units import unit_system
-
-    unit_system(spec.units, source, "$ jaxupdate: units")
-    try:
-        return validate3d(spec, source)
-    except InputError as err:
-        raise where_of(source, err, origin) from None
 
 
 def dofs_of_grid(grid_cards, err: InputError) -> InputError:

@@ -22,7 +22,7 @@ from ..base._errors import InputError
 from ..model.elements.frame3d import frame3d_rotation
 from ._atomic import atomic_write_bytes
 from ._nastran_joints import ties
-from ._nastran_write import large_card
+from ._bulk import large_card
 
 _COMPONENT = {"ux": "1", "uy": "2", "uz": "3", "rx": "4", "ry": "5", "rz": "6"}
 _DOF_OF = {c: d for d, c in _COMPONENT.items()}

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..base._errors import InputError
 from ..model._frame3d import Frame3DSpec
+from ._nastran_model import RIGID_SHEAR, NastranModel, check_spec, dof_names, id_list
 from ._nastran_sections import READERS, Section
 
 _DOF = ("ux", "uy", "uz", "rx", "ry", "rz")
@@ -135,9 +136,7 @@ class _Builder:
         v = self.orientation(card, eid, ga, gb)
         for k, end in ((8, "i"), (9, "j")):
             if card.field(k).strip() and card.field(k).strip() != "0":
-                from ._nastran import _dof_names
-
-                self.releases.append((eid, end, _dof_names(card, card.field(k), f"P{'AB'[k - 8]}", eid), None))
+                self.releases.append((eid, end, dof_names(card, card.field(k), f"P{'AB'[k - 8]}", eid), None))
                 self.origin["releases"].append(card)
         if any(card.real(k, "offset W", 0.0, eid) for k in range(10, 16)):
             raise card.error("offsets WA/WB are not supported (model the offset with an RBE2)", eid)
@@ -182,11 +181,10 @@ class _Builder:
 
 def _spc_sets(r, b):
     """The SPC set ids that apply: the case control's selection, or the deck's only set when it has none."""
-    from ._nastran import _ids
 
     adds = {}
     for card in r.cards("SPCADD"):
-        adds[card.integer(0, "SID")] = _ids(card, 1, card.field(0), "SPC set")
+        adds[card.integer(0, "SID")] = id_list(card, 1, card.field(0), "SPC set")
     own = {c.integer(0, "SID") for c in r.cards("SPC", "SPC1")}
     if r.deck.bulk_start > 0:
         chosen = list(dict.fromkeys(r.deck.spc_sets))
@@ -212,8 +210,7 @@ def _spc_sets(r, b):
 
 
 def _constraints(r, b):
-    from ._nastran import _dof_names, _ids
-
+    
     sets = _spc_sets(r, b)
     for card in r.cards("SPC"):
         if card.integer(0, "SID") not in sets:
@@ -221,28 +218,28 @@ def _constraints(r, b):
         for k in (1, 4):
             if card.field(k).strip():
                 g = _grid(card, k, "G", b.grids, card.field(0))
-                dofs = _dof_names(card, card.field(k + 1), "C", card.field(0))
+                dofs = dof_names(card, card.field(k + 1), "C", card.field(0))
                 _whole_triplets(card, b.coords, g, dofs, card.field(0), "SPC")
                 b.fix(g, dofs, card)
     for card in r.cards("SPC1"):
         if card.integer(0, "SID") not in sets:
             continue
-        dofs = _dof_names(card, card.field(1), "C", card.field(0))
-        for g in _ids(card, 2, card.field(0)):
+        dofs = dof_names(card, card.field(1), "C", card.field(0))
+        for g in id_list(card, 2, card.field(0)):
             if g not in b.grids:
                 raise card.error(f"grid {g} is not defined", card.field(0))
             _whole_triplets(card, b.coords, g, dofs, card.field(0), "SPC1")
             b.fix(g, dofs, card)
     for gid, card in b.grids.items():
         if card.field(6).strip():
-            dofs = _dof_names(card, card.field(6), "PS", gid)
+            dofs = dof_names(card, card.field(6), "PS", gid)
             _whole_triplets(card, b.coords, gid, dofs, gid, "PS")
             b.fix(gid, dofs, card)
     for card in r.cards("RBE2"):
         eid = card.integer(0, "EID")
         gn = _grid(card, 1, "GN", b.grids, eid)
-        dofs = _dof_names(card, card.field(2), "CM", eid)
-        slaves = _ids(card, 3, eid)
+        dofs = dof_names(card, card.field(2), "CM", eid)
+        slaves = id_list(card, 3, eid)
         if not slaves:
             raise card.error("no dependent grid (GM1 ...)", eid)
         for s in slaves:
@@ -324,8 +321,6 @@ def _autospc(r, b, used):
 
 
 def build_spec(r, deck, coords, grids, xyz, mats, props, elems, wtmass, coupled):
-    from ._nastran import RIGID_SHEAR, NastranModel, check_spec
-
     b = _Builder(r, coords, grids, xyz, mats, props, wtmass)
     for card in r.cards("CBAR", "CBEAM"):
         b.bar(card)

@@ -41,6 +41,7 @@ import tomllib
 from pathlib import Path
 
 from ..base._errors import InputError
+from ._nastran_model import id_list
 
 DECK_SETS = "deck"
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
@@ -113,15 +114,13 @@ def _case_ids(text: str) -> list[int] | None:
 def deck_sets(r) -> list[tuple[str, list[int] | None, str, object]]:
     """The deck's candidate sets: `(name, ids or None, "file:line", card or None)`, bulk `SET1` and case control
     (an output set, unless a comment names it, is no candidate: a note says so; see the module)."""
-    from ._nastran import _ids
-
     deck = r.deck
     found: dict[int, tuple] = {}
     for card in r.cards("SET1"):
         sid = card.integer(0, "SID")
         if sid in found:
             raise card.error(f"SET1 {sid} is defined twice (first at {found[sid][2]})", sid)
-        found[sid] = (sid, _ids(card, 1, sid, "id"), card.where, card)
+        found[sid] = (sid, id_list(card, 1, sid, "id"), card.where, card)
     for sid, (text, where) in deck.case_sets.items():
         if sid in deck.output_sets and sid not in deck.set_names:
             r.notes.append(f"set SET{sid} at {where.split(' and ')[0]} is not a subdomain (an output set: "

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..base._errors import InputError
 from ..model.elements.frame3d import frame3d_rotation
-from ._nastran_write import large_card
+from ._bulk import large_card
 
 
 def _refuse(eid, end, why):

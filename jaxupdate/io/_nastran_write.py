@@ -35,52 +35,12 @@ from pathlib import Path
 from ..base._errors import InputError
 from ..model._updated3d import updated_spec3d
 from ._atomic import atomic_write_bytes
-from ._nastran import NastranModel, read_deck
+from ._bulk import large_card, real16
+from ._nastran import read_deck
+from ._nastran_model import NastranModel
 
 _COMPONENT = {"ux": 1, "uy": 2, "uz": 3, "rx": 4, "ry": 5, "rz": 6}
 _PROPERTY_OF = {"CBAR": "PBAR", "CBEAM": "PBEAM", "CROD": "PROD"}
-
-
-def real16(x: float) -> str:
-    """`x` as a Nastran real for a 16-character field: at most 15 characters (one blank keeps the fields apart
-    to the eye), with as many digits as fit (10 to 13 significant ones)."""
-    x = float(x)
-    if x == 0.0:
-        return "0."
-    text = repr(x)
-    if "e" in text:
-        mant, exp = text.split("e")
-        text = f"{mant if '.' in mant else mant + '.'}E{int(exp)}"
-    elif "." not in text:
-        text += "."
-    if len(text) <= 15:
-        return text
-    for digits in range(15, 0, -1):
-        mant, exp = f"{x:.{digits}E}".split("E")
-        short = f"{mant}{int(exp):+d}"
-        if len(short) <= 15:
-            return short
-    raise ValueError(f"{x!r} does not fit 15 characters")
-
-
-def _field(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, (int, str)):
-        return str(value)
-    return real16(value)
-
-
-def large_card(name: str, fields: list) -> list[str]:
-    """A card in large field: `NAME*` and four 16-character fields a line, `*` continuations."""
-    texts = [_field(f) for f in fields]
-    while texts and not texts[-1]:
-        texts.pop()
-    lines = []
-    for k in range(0, max(len(texts), 1), 4):
-        head = f"{name}*" if k == 0 else "*"
-        lines.append((f"{head:<8}" + "".join(f"{t:>16}" for t in texts[k : k + 4])).rstrip())
-    return lines
 
 
 def _with_fields(text: str, style: str, values: dict[int, int]) -> str:

@@ -20,7 +20,7 @@ from ..updating._localization import METHODS
 from ..model._loaded import LoadedModel
 from ..model._assembly import DEFAULT_KINDS
 from .._study import Draw, Realization, Study, Synthetic
-from ._model_file import _load
+from ._model_fields import load_document
 
 FORMAT = "jaxupdate.study/1"
 EXAMPLES = ("example:garteur",)
@@ -301,7 +301,7 @@ def read_study(path) -> Study:
     """
     path = Path(path)
     f = _Fields(str(path))
-    data = _load(path)
+    data = load_document(path)
     if data.get("format") != FORMAT:
         f.fail(f"expected format = {FORMAT!r}, got {data.get('format')!r}", "format")
     for k in data:
