@@ -28,10 +28,10 @@ from .data._identify import identify as identify
 from .data._identify import IdentifiedModes as IdentifiedModes
 from .updating._localization import localize as localize
 from .updating._localization import LocalizationResult as LocalizationResult
-from ._study import Study as Study
-from ._study_run import local_cluster as local_cluster
-from ._study_run import study as study
-from ._study_run import StudyResult as StudyResult
+from .study._study import Study as Study
+from .study._run import local_cluster as local_cluster
+from .study._run import study as study
+from .study._run import StudyResult as StudyResult
 from .updating._update import default_hold_out as default_hold_out
 from .updating._update import update as update
 from .updating._update import UpdateResult as UpdateResult

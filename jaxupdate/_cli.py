@@ -500,7 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_modes_identify_correlate(sub)
     _add_localize_update(sub)
     _add_convert_example(sub)
-    from ._study_run import add_parser as add_study_parser
+    from .study._run import add_parser as add_study_parser
 
     add_study_parser(sub)
     return parser

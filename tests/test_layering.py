@@ -12,7 +12,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "jaxupdate"
 #: Modules allowed to import the file layer: the layer itself and the applications that wire it to
 #: the core: the command line and the study runner.
-IO_USERS = ("io/", "_cli.py", "_study_run.py")
+IO_USERS = ("io/", "_cli.py", "study/")
 
 
 def _imports(path: Path) -> set[str]:

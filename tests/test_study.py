@@ -16,10 +16,10 @@ import scipy.linalg
 from _frames import portal
 
 from jaxupdate import InputError
-from jaxupdate._study import localization_score, realization_data
-from jaxupdate._study_report import summarize
+from jaxupdate.study._study import localization_score, realization_data
+from jaxupdate.study._report import summarize
 from jaxupdate.io import write_model_file
-from jaxupdate.io._study_file import read_study
+from jaxupdate.study._file import read_study
 
 N_SEEDS = 20
 
@@ -195,7 +195,7 @@ def serial(spec, tmp_path_factory):
 def client():
     from distributed import Client
 
-    from jaxupdate._study_run import local_cluster
+    from jaxupdate.study._run import local_cluster
 
     cluster = local_cluster(2)
     c = Client(cluster)
@@ -299,7 +299,7 @@ def test_command_runs_a_study_and_refuses_a_bad_one(spec, serial, tmp_path, caps
 
 
 def test_a_realization_the_engine_refuses_is_a_failed_record(tmp_path):
-    from jaxupdate._study import run_realization
+    from jaxupdate.study._study import run_realization
 
     path = _write_study(tmp_path)
     # A column without bending stiffness: a mechanism, refused by the modal analysis.

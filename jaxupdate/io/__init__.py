@@ -20,4 +20,4 @@ from ._modes_json import read_modes_json as read_modes_json
 from ._modes_json import write_modes_json as write_modes_json
 from ._modes_uff import read_modes_uff as read_modes_uff
 from ._modes_uff import write_modes_uff as write_modes_uff
-from ._study_file import read_study as read_study
+from ..study._file import read_study as read_study

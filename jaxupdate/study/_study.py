@@ -6,8 +6,8 @@ synthetic data made from the model with hidden effects and noise. Everything
 here is a pure function of the `Study` and the realization: the data of a
 realization come from `numpy.random.default_rng(seed)` alone, so that a task
 gives the same record wherever it runs (in the calling process, or on any
-worker of a Dask cluster: `_study_run.py`). The study file's reader is
-`jaxupdate/io/_study_file.py`; the summary's figures are `_study_report.py`.
+worker of a Dask cluster: `_run.py`). The study file's reader is
+`_file.py`; the summary's figures are `_report.py`.
 
 Synthetic data follow the reference paper's noise model (its eqs. 11-12, as
 in `jaxupdate.examples.garteur`): each eigenvalue times `1 + r p_lambda / 100`
@@ -25,9 +25,9 @@ import traceback
 
 import numpy as np
 
-from .base._errors import InputError, NumericalError
-from .data._measured import MeasuredModes
-from .model._loaded import LoadedModel, sensor_rows
+from ..base._errors import InputError, NumericalError
+from ..data._measured import MeasuredModes
+from ..model._loaded import LoadedModel, sensor_rows
 
 #: Options of `update` a study may set (the study file's `[update]` table).
 UPDATE_OPTIONS = ("params", "method", "select", "hold_out", "tol", "max_params", "mac_threshold")
@@ -143,8 +143,8 @@ def hidden_effects(syn: Synthetic, rng) -> list[tuple[str, float]]:
 
 def truth_model(model: LoadedModel, names):
     """An `AffineModel` of `model` whose parameters are exactly `names` (the hidden effects)."""
-    from .updating._localization import _subset_model
-    from .model._frames import frame_affine_model
+    from ..updating._localization import _subset_model
+    from ..model._frames import frame_affine_model
 
     if model.spec is not None:
         return frame_affine_model(model.spec, params=list(names), source=model.source)
@@ -157,7 +157,7 @@ def truth_model(model: LoadedModel, names):
 def default_sensors(model: LoadedModel) -> tuple[tuple[int, str], ...]:
     """Every free translational DOF of a frame that carries mass (not a rigid link's observer: it repeats
     its master's motion); every DOF of a matrix model."""
-    from .model._dofs import parse_dof_label
+    from ..model._dofs import parse_dof_label
 
     labels = [parse_dof_label(lab) for lab in model.affine.dof_labels]
     if model.spec is None:
@@ -180,7 +180,7 @@ def realization_data(study: Study, seed: int) -> tuple[MeasuredModes, list[tuple
     stated_f = syn.eigenvalue_pct / 2.0 if syn.frequency_pct is None else syn.frequency_pct
     stated_z = syn.shape_pct if syn.stated_shape_pct is None else syn.stated_shape_pct
     if syn.generator == "garteur":
-        from .examples.garteur import (
+        from ..examples.garteur import (
             garteur_measured,
             garteur_perturbation,
             perturbed_parameters,
@@ -190,7 +190,7 @@ def realization_data(study: Study, seed: int) -> tuple[MeasuredModes, list[tuple
         meas = garteur_measured(seed, syn.n_modes, perturbation=pert, eig_pct=syn.eigenvalue_pct, shape_pct=syn.shape_pct)
         meas = dataclasses.replace(meas, frequency_pct=stated_f, shape_pct=stated_z)
         return meas, [(n, None) for n in perturbed_parameters(pert)]
-    from .modal._analysis import modal_analysis
+    from ..modal._analysis import modal_analysis
 
     truth = hidden_effects(syn, rng)
     names = [n for n, _ in truth]
@@ -250,8 +250,8 @@ def run_realization(study: Study, realization: Realization) -> dict:
     `MemoryError` and `KeyboardInterrupt` propagate. A lost worker is not a
     failure of the realization: the scheduler reruns its task.
     """
-    from .base._config import check_x64
-    from .updating._update import update
+    from ..base._config import check_x64
+    from ..updating._update import update
 
     check_x64("jaxupdate.study")
     t0, c0 = time.perf_counter(), time.process_time()

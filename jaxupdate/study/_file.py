@@ -19,8 +19,8 @@ from ..base._errors import InputError
 from ..updating._localization import METHODS
 from ..model._loaded import LoadedModel
 from ..model._assembly import DEFAULT_KINDS
-from .._study import Draw, Realization, Study, Synthetic
-from ._model_fields import load_document
+from ._study import Draw, Realization, Study, Synthetic
+from ..io._model_fields import load_document
 
 FORMAT = "jaxupdate.study/1"
 EXAMPLES = ("example:garteur",)
@@ -257,7 +257,7 @@ def spec_digest(data: dict, files: dict[str, str]) -> str:
 
 def _load_model(ref: str, base: Path, kinds, f: _Fields) -> tuple[LoadedModel, str | None]:
     from ..model._frames import select_model
-    from ._load import load_model
+    from ..io._load import load_model
 
     try:
         if ref == "example:garteur":
@@ -278,7 +278,7 @@ def _load_model(ref: str, base: Path, kinds, f: _Fields) -> tuple[LoadedModel, s
 def _check_effects(model: LoadedModel, syn: Synthetic, f: _Fields) -> None:
     """Refuse unknown hidden-effect names and sensors now, not in every task."""
     from ..model._loaded import sensor_rows
-    from .._study import default_sensors, truth_model
+    from ._study import default_sensors, truth_model
 
     for field, names in (("synthetic.hidden", [n for n, _ in syn.hidden]), ("synthetic.draw.among", syn.draw.among if syn.draw else [])):
         for k, name in enumerate(names):
@@ -319,7 +319,7 @@ def read_study(path) -> Study:
     files = {"model": _file_digest(Path(model_path)) if model_path else data["model"]}
     measured = None
     if "measured" in data:
-        from ._modes import read_modes
+        from ..io._modes import read_modes
 
         mpath = base / f.string(data["measured"], "measured")
         if not mpath.is_file():

@@ -23,8 +23,8 @@ import math
 from pathlib import Path
 
 from ..base._errors import InputError
-from .._study import Study
-from ._atomic import atomic_write_bytes, atomic_write_text
+from ._study import Study
+from ..io._atomic import atomic_write_bytes, atomic_write_text
 
 OUTPUT_FORMAT = "jaxupdate.study-output/1"
 

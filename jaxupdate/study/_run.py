@@ -35,9 +35,9 @@ import sys
 import time
 import uuid
 
-from .base._errors import InputError
+from ..base._errors import InputError
 from ._study import Realization, Study, run_realization
-from ._study_report import report_files, summarize, summary_lines, table_rows
+from ._report import report_files, summarize, summary_lines, table_rows
 
 #: Settings of the local cluster's workers, set before the worker process starts so that numpy's
 #: BLAS reads them: one BLAS thread per worker, one worker per core. XLA's own thread pool is left
@@ -81,7 +81,7 @@ _CACHE: dict[str, Study] = {}
 
 def _remote(blob: bytes, tag: str, realization: Realization) -> dict:
     """The task as a worker runs it: the study unpickled once per worker process, then `run_realization`."""
-    from .base._config import enable_x64
+    from ..base._config import enable_x64
 
     enable_x64()  # before unpickling: the model's arrays are float64
     study = _CACHE.get(tag)
@@ -142,7 +142,7 @@ def run_dask(study: Study, todo, client, sink) -> list[str]:
 def _load(spec) -> Study:
     if isinstance(spec, Study):
         return spec
-    from .io._study_file import read_study
+    from ._file import read_study
 
     return read_study(spec)
 
@@ -163,7 +163,7 @@ def study(
     **Arguments:**
 
     - `spec`: a `jaxupdate.study/1` file (TOML or JSON) or a `Study`.
-    - `out`: the output folder (see `jaxupdate/io/_study_store.py`); `None`
+    - `out`: the output folder (see `_store.py`); `None`
       writes nothing (the records are returned). Run again with the same
       folder, the study resumes: finished realizations are read back, a
       changed spec is refused.
@@ -182,7 +182,7 @@ def study(
     store = None
     done: dict[str, dict] = {}
     if out is not None:
-        from .io._study_store import StudyStore
+        from ._store import StudyStore
 
         store = StudyStore(out, st, inputs=[st.source])
         done = store.open()
@@ -252,7 +252,7 @@ def _on_dask(st: Study, todo, sink, say, scheduler, workers, client) -> tuple[li
 
 def add_parser(sub) -> None:
     """The `study` subcommand."""
-    from ._cli import _positive_int
+    from .._cli import _positive_int
 
     p = sub.add_parser("study", help="run a study: many realizations of update, one task each on Dask")
     p.add_argument("spec", help="study file (jaxupdate.study/1, .toml or .json)")
@@ -266,14 +266,14 @@ def add_parser(sub) -> None:
 
 
 def cmd_study(args) -> int:
-    from ._cli import _check_output, _progress, _write_json
+    from .._cli import _check_output, _progress, _write_json
 
     if args.workers and (args.serial or args.scheduler):
         raise InputError("--workers sizes the local cluster; leave it out with --serial or --scheduler",
                          source="argument", field="--workers")
     _check_output(args.json, [args.spec])
-    from .io._study_file import read_study
-    from .io._study_store import StudyStore
+    from ._file import read_study
+    from ._store import StudyStore
 
     st = read_study(args.spec)
     StudyStore(args.out, st, [args.spec]).check()

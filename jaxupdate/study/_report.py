@@ -145,7 +145,7 @@ def summary_lines(summary: dict, top: int = 12) -> list[str]:
 
 
 def _png(fig) -> bytes:
-    from .report._figure import pyplot
+    from ..report._figure import pyplot
 
     buf = io.BytesIO()
     fig.tight_layout()
@@ -155,7 +155,7 @@ def _png(fig) -> bytes:
 
 
 def _figures(records: list[dict], summary: dict, top: int = 20) -> list[tuple[str, str, str, bytes]]:
-    from .report._figure import pyplot
+    from ..report._figure import pyplot
 
     plt = pyplot()
     figs = []
