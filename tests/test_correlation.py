@@ -325,7 +325,7 @@ def test_shuffled_and_rotated_bases_inside_a_cluster_pair_correctly(seed):
 
 
 def test_freq_window_option_on_the_command_line(capsys):
-    from jaxupdate._cli import build_parser
+    from jaxupdate.cli._main import build_parser
 
     parser = build_parser()
     for cmd in (["correlate", "m.toml", "d.json"], ["localize", "m.toml", "d.json"],

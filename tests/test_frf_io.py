@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxupdate import MeasuredModes
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.base._errors import InputError
 from jaxupdate.data._frf_data import MeasuredFRF
 from jaxupdate.io import read_modes_json, write_modes_json, write_modes_uff

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.io import write_model_file
 from jaxupdate.io._frf import write_frf
 

@@ -35,7 +35,7 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.modal._analysis import modal_analysis

@@ -374,7 +374,7 @@ def test_hidden_joint_is_named_first(candidates, case, seed):
 def test_cli_update_with_joints_writes_the_joint_as_a_releases_spring(tmp_path, nominal):
     import json
 
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
     from jaxupdate.io import read_model_file, write_model_file, write_modes_json
 
     a = 4 * E * BEAM["Iz"] / 2.0

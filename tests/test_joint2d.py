@@ -406,7 +406,7 @@ def test_fuzzy_method_ranks_joints_but_does_not_localize_them(monkeypatch):
 def test_cli_update_writes_a_plane_frames_joint_as_a_releases_spring(tmp_path):
     import json
 
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
     from jaxupdate.io import read_model_file, write_model_file, write_modes_json
 
     k = 0.5 * A_BEAM

@@ -362,7 +362,7 @@ def test_bad_decks_are_refused_with_card_id_and_line(tmp_path, case):
 
 def test_a_mechanism_exits_3_naming_a_dof(tmp_path, capsys):
     # a hinge (PA = 56) at the root of the second half of a cantilever
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
 
     cards = with_card(("CBAR", [12, 1, 2, 3, 0.0, 1.0, 0.0, None, "56"]))
     deck = tmp_path / "hinge.bdf"
@@ -482,7 +482,7 @@ def test_nastran_large_field_reals():
 
 
 def test_convert_both_ways(tmp_path, twins, capsys):
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
 
     deck = tmp_path / "frame.bdf"
     deck.write_text(deck_text(frame_cards(), "free"))
@@ -557,7 +557,7 @@ def test_hidden_effect_in_a_deck_is_named_first(tower_deck, case):
 
 @pytest.mark.slow
 def test_update_on_a_deck_writes_the_updated_deck(tower_deck, tmp_path, capsys):
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
     from jaxupdate.io import write_modes_json
 
     path, groups, sensors = tower_deck

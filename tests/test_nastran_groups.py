@@ -225,7 +225,7 @@ def test_updated_deck_of_a_set_spanning_several_pids(tower):
 
 
 def test_groups_on_the_command_line(tower, capsys):
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
     from jaxupdate.io._model_file import write_model_file
 
     d, path, spec, *_ = tower
@@ -250,7 +250,7 @@ def test_update_with_groups_writes_the_groups_changes_into_the_deck(tower, capsy
 
     import tomli_w
 
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
     from jaxupdate.io import write_modes_json
 
     d, path, spec, _, sensors = tower

@@ -186,7 +186,7 @@ def test_with_coupled_mass_the_deck_is_the_releases_spring_and_the_written_joint
 def test_update_of_a_deck_with_a_hidden_joint_writes_it_back(deck, tmp_path, capsys):
     import json
 
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
     from jaxupdate.io import write_modes_json
 
     spec = read_deck(deck).spec
@@ -211,7 +211,7 @@ def test_update_of_a_deck_with_a_hidden_joint_writes_it_back(deck, tmp_path, cap
 
 
 def test_convert_writes_a_models_joint_springs(tmp_path):
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
     from jaxupdate.io._model_file import write_model_file
 
     spec = frame(releases=[(5, "i", ("rz",), 0.5 * A_END), (1, "j", ("rz",), 2.0 * A_END),

@@ -20,7 +20,7 @@ import scipy.linalg
 
 from jaxupdate.model._affine import make_affine
 from jaxupdate.base._checks import looks_like_rad_per_s, rad_per_s_message
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.base._errors import InputError, NumericalError
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.modal._analysis import modal_analysis

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxupdate import LoadedModel, MeasuredModes, localize, update
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._sparse import SPARSE_THRESHOLD, SparseAffineModel

@@ -283,7 +283,7 @@ def test_interrupted_study_keeps_its_records_and_resumes(spec, serial, client, t
 
 @pytest.mark.slow
 def test_command_runs_a_study_and_refuses_a_bad_one(spec, serial, tmp_path, capsys):
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
 
     small = _write_study(spec.parent, n=2, name="small.toml")
     assert main(["study", str(small), "--out", str(tmp_path / "o"), "--serial", "--json", str(tmp_path / "s.json")]) == 0

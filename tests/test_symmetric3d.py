@@ -29,7 +29,7 @@ import pytest
 from _frf_sim import simulated_frf
 
 from jaxupdate import Frame3DSpec, MeasuredModes, sensor_indices
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.modal._pairing import model_clusters
 from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate.updating._localization import localize

@@ -20,7 +20,7 @@ import pytest
 from test_symmetric3d import SENSORS, identified_from_frfs, square_tower
 
 from jaxupdate import MeasuredModes, sensor_indices
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.modal._pairing import model_clusters
 from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate.updating._localization import localize

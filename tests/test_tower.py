@@ -8,7 +8,7 @@ jax.config.update("jax_enable_x64", True)
 
 import pytest
 
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.model._frames import frame_affine_model
 from jaxupdate.examples.tower import HIDDEN

@@ -15,7 +15,7 @@ import pytest
 from _frames import portal
 
 from jaxupdate import MeasuredModes
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.updating._correction import fit_parameters
 from jaxupdate.correlation._distance import ModalProblem
 from jaxupdate.modal._analysis import modal_analysis

@@ -208,7 +208,7 @@ def test_consistent_units_take_any_magnitude(tmp_path):
 
 
 def test_cli_reads_each_system_and_refuses_an_undeclared_one(models, tmp_path, capsys):
-    from jaxupdate._cli import main
+    from jaxupdate.cli._main import main
 
     out = {}
     for units in SCALES:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxupdate import frame_affine_model, modal_analysis
-from jaxupdate._cli import main
+from jaxupdate.cli._main import main
 from jaxupdate.examples.garteur import add_noise
 from jaxupdate import MeasuredModes
 from jaxupdate.io import read_matrix_model, read_model_file, write_matrix_model, write_model_file, write_modes_json

@@ -31,13 +31,11 @@ import dataclasses
 import hashlib
 import os
 import pickle
-import sys
 import time
 import uuid
 
-from ..base._errors import InputError
 from ._study import Realization, Study, run_realization
-from ._report import report_files, summarize, summary_lines, table_rows
+from ._report import report_files, summarize, table_rows
 
 #: Settings of the local cluster's workers, set before the worker process starts so that numpy's
 #: BLAS reads them: one BLAS thread per worker, one worker per core. XLA's own thread pool is left
@@ -246,47 +244,3 @@ def _on_dask(st: Study, todo, sink, say, scheduler, workers, client) -> tuple[li
             own.close()
             if cluster is not None:
                 cluster.close()
-
-# ---- the `jaxupdate study` command (hooked into `_cli.build_parser`) ----
-
-
-def add_parser(sub) -> None:
-    """The `study` subcommand."""
-    from .._cli import _positive_int
-
-    p = sub.add_parser("study", help="run a study: many realizations of update, one task each on Dask")
-    p.add_argument("spec", help="study file (jaxupdate.study/1, .toml or .json)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (run again with it to resume)")
-    how = p.add_mutually_exclusive_group()
-    how.add_argument("--serial", action="store_true", help="run in this process, one realization after the other")
-    how.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler (tcp://host:8786)")
-    p.add_argument("--workers", type=_positive_int, default=None, help="local cluster size (default: one per core)")
-    p.add_argument("--json", metavar="FILE", help="write the summary here too")
-    p.set_defaults(func=cmd_study)
-
-
-def cmd_study(args) -> int:
-    from .._cli import _check_output, _progress, _write_json
-
-    if args.workers and (args.serial or args.scheduler):
-        raise InputError("--workers sizes the local cluster; leave it out with --serial or --scheduler",
-                         source="argument", field="--workers")
-    _check_output(args.json, [args.spec])
-    from ._file import read_study
-    from ._store import StudyStore
-
-    st = read_study(args.spec)
-    StudyStore(args.out, st, [args.spec]).check()
-    res = study(st, args.out, serial=args.serial, scheduler=args.scheduler, workers=args.workers, progress=_progress)
-    for line in summary_lines(res.summary):
-        print(line)
-    print(f"{len(res.ran)} run now, {len(res.resumed)} resumed; {res.engine}; wall {res.wall_s:.1f} s")
-    for key in ("json", "csv", "report"):
-        print(f"{key}: {res.paths[key]}")
-    if args.json:
-        _write_json(args.json, res.summary, [args.spec])
-    if res.lost:
-        print(f"jaxupdate: error: {len(res.lost)} realizations lost their workers repeatedly ({', '.join(res.lost[:5])}); "
-              "run the same command again to retry them", file=sys.stderr)
-        return 1
-    return 0

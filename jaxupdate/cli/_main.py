@@ -9,68 +9,25 @@ after the whole command has succeeded.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .base._constants import EXTRA_MODES, MAC_THRESHOLD
-from .base._arguments import count, fraction, open_fraction
-from ._cli_output import print_correlation, print_update
-from .base._errors import InputError, NumericalError, excerpt
-from .base._output import json_safe
-from .model._assembly import DEFAULT_KINDS as _DEFAULT_KINDS
-from .base._tables import table
-
-
-def _option(parse, check, what: str):
-    """An argparse type: `parse` the text, then the library's own check (`_arguments`), one message."""
-
-    def convert(text: str):
-        try:
-            return check(parse(text), "option")
-        except ValueError:  # a parse error, or the check's InputError (a ValueError)
-            raise argparse.ArgumentTypeError(f"expected {what}, got {excerpt(text)}") from None
-
-    return convert
-
-
-_positive_int = _option(int, count, "a positive integer")
-_fraction = _option(float, fraction, "a number in [0, 1]")
-_open_fraction = _option(float, open_fraction, "a number strictly between 0 and 1")
-_seed = _option(int, lambda value, name: count(value, name, minimum=0), "an integer >= 0")
-
-
-def _write_json(path, data, inputs) -> None:
-    from .io._atomic import atomic_write_text
-
-    # A non-finite number that reached this far is written as null with the
-    # reason beside it (`_output.json_safe`), never the end of the run.
-    atomic_write_text(path, json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n", inputs)
-
-
-def _check_output(path, inputs, option: str = "--json") -> None:
-    """Refuse a bad output path before any work is done (the refusal names `option`)."""
-    if path is None:
-        return
-    from .io._atomic import check_not_input
-
-    try:
-        check_not_input(path, inputs)
-    except InputError as exc:
-        raise InputError(exc.message, source=exc.source, field=option) from None
-    folder = Path(path).parent
-    if str(folder) and not folder.is_dir():
-        raise InputError(f"folder {folder} does not exist", source=str(path), field=option)
+from ..base._constants import EXTRA_MODES, MAC_THRESHOLD
+from ._common import QUIET, check_output, fraction_arg, open_fraction_arg, positive_int, progress, seed_arg, write_json
+from ._print import print_correlation, print_update
+from ..base._errors import InputError, NumericalError
+from ..model._assembly import DEFAULT_KINDS as _DEFAULT_KINDS
+from ..base._tables import table
 
 
 def cmd_modes(args) -> int:
-    from .modal._analysis import modal_analysis
-    from .io._load import load_model
+    from ..modal._analysis import modal_analysis
+    from ..io._load import load_model
 
-    _check_output(args.json, [args.model])
+    check_output(args.json, [args.model])
     model = load_model(args.model, params=[], ignore_cards=args.ignore_cards, groups=args.groups)
     modes = modal_analysis(model.affine, count=args.count)
     f = modes.elastic_frequencies_hz
@@ -82,7 +39,7 @@ def cmd_modes(args) -> int:
         print(f"(the model has only {len(f)} elastic modes)")
     if args.json:
         shapes = modes.elastic_shapes
-        _write_json(
+        write_json(
             args.json,
             {
                 "modes": [{"frequency_hz": float(x), "shape": shapes[:, k].tolist()} for k, x in enumerate(f)],
@@ -106,8 +63,8 @@ def _frequencies(text: str) -> list[float]:
 
 def _read_measured(args):
     """MEASURED as modes: a modes file, or FRFs identified first (`io._frf.read_measured`)."""
-    from .report._frf_report import identification_table
-    from .io._frf import read_measured
+    from ..report._frf_report import identification_table
+    from ..io._frf import read_measured
 
     loaded = read_measured(args.measured, band=getattr(args, "band", None), pick=getattr(args, "pick", None))
     if loaded.identified is not None:
@@ -119,16 +76,16 @@ def _read_measured(args):
 
 
 def cmd_identify(args) -> int:
-    from .report._frf_report import draw_stabilization
-    from .io._atomic import atomic_path
-    from .io._modes_json import write_modes_json
+    from ..report._frf_report import draw_stabilization
+    from ..io._atomic import atomic_path
+    from ..io._modes_json import write_modes_json
 
     inputs = [args.frf]
     if Path(args.out).suffix.lower() != ".json":
         raise InputError("the modes file must end in .json", source=str(args.out), field="--out")
-    _check_output(args.out, inputs)
+    check_output(args.out, inputs)
     png = Path(args.out).with_suffix(".stabilization.png")
-    _check_output(png, inputs)
+    check_output(png, inputs)
     args.measured = args.frf
     loaded = _read_measured(args)
     if loaded.identified is None:
@@ -147,18 +104,18 @@ def cmd_identify(args) -> int:
 
 
 def cmd_correlate(args) -> int:
-    from .correlation._correlate import correlate
-    from .io._load import load_model
+    from ..correlation._correlate import correlate
+    from ..io._load import load_model
 
     inputs = [args.model, args.measured]
-    _check_output(args.json, inputs)
+    check_output(args.json, inputs)
     model = load_model(args.model, params=[], ignore_cards=args.ignore_cards, groups=args.groups)
     measured = _read_measured(args).modes
     corr = correlate(model, measured, mac_threshold=args.mac_threshold, n_model_modes=args.model_modes,
                      freq_window=args.freq_window)
     print_correlation(corr, measured)
     if args.json:
-        _write_json(args.json, corr.to_json(measured.sensors), inputs)
+        write_json(args.json, corr.to_json(measured.sensors), inputs)
     return 0
 
 
@@ -197,41 +154,33 @@ def _hold_out(text):
         raise argparse.ArgumentTypeError(f"expected a comma list of test mode numbers or 'none', got {text!r}") from None
 
 
-_QUIET = {"on": False}
-
-
-def _progress(msg: str) -> None:
-    if not _QUIET["on"]:
-        print(f"jaxupdate: {msg} ...", file=sys.stderr, flush=True)
-
-
 def cmd_localize(args) -> int:
-    from .updating._localization import localize
-    from .updating._update import localize_hold_out
-    from .io._load import load_model
+    from ..updating._localization import localize
+    from ..updating._update import localize_hold_out
+    from ..io._load import load_model
 
     inputs = [args.model, args.measured]
-    _check_output(args.json, inputs)
+    check_output(args.json, inputs)
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards,
                        groups=args.groups)
     measured = _read_measured(args).modes
     held = localize_hold_out(args.hold_out, measured)
     data = measured.select([k for k in range(measured.n_modes) if k + 1 not in held]) if held else measured
-    _progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
+    progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
     result = localize(model, data, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold,
                       freq_window=args.freq_window)
     print(result.format_table())
     if held:
         print(f"held out test modes: {', '.join(str(k) for k in held)}")
     if args.json:
-        _write_json(args.json, {**result.to_json(), "held_out_test_modes": held}, inputs)
+        write_json(args.json, {**result.to_json(), "held_out_test_modes": held}, inputs)
     return 0
 
 
 def _check_updated_path(path, model_path, inputs) -> None:
-    from .io._nastran import DECK_SUFFIXES
+    from ..io._nastran import DECK_SUFFIXES
 
-    _check_output(path, inputs, "--out")
+    check_output(path, inputs, "--out")
     deck = Path(model_path).suffix.lower() in DECK_SUFFIXES
     frame = deck or Path(model_path).suffix.lower() in (".toml", ".json")
     ok = (".toml", ".json") + (DECK_SUFFIXES if deck else ()) if frame else (".npz", ".mat")
@@ -244,14 +193,14 @@ def _check_updated_path(path, model_path, inputs) -> None:
 
 
 def _write_updated(result, path, inputs, ignore_cards=(), groups=None) -> None:
-    from .model._updated import updated_matrices, updated_spec
-    from .io._matrix_model import write_matrix_model
-    from .io._model_file import write_model_file
-    from .io._nastran import DECK_SUFFIXES
+    from ..model._updated import updated_matrices, updated_spec
+    from ..io._matrix_model import write_matrix_model
+    from ..io._model_file import write_model_file
+    from ..io._nastran import DECK_SUFFIXES
 
     c = result.correction
     if Path(path).suffix.lower() in DECK_SUFFIXES:
-        from .io._nastran_write import write_updated_deck
+        from ..io._nastran_write import write_updated_deck
 
         write_updated_deck(result.model.source, c.names, c.values, path, inputs, ignore_cards, groups)
         return
@@ -266,7 +215,7 @@ def _write_updated(result, path, inputs, ignore_cards=(), groups=None) -> None:
 
 
 def _deck_notes(args) -> list[str] | None:
-    from .io._nastran import DECK_SUFFIXES, deck_summary, read_deck
+    from ..io._nastran import DECK_SUFFIXES, deck_summary, read_deck
 
     if Path(args.model).suffix.lower() not in DECK_SUFFIXES:
         return None
@@ -274,34 +223,34 @@ def _deck_notes(args) -> list[str] | None:
 
 
 def cmd_update(args) -> int:
-    from .report._report import write_report
-    from .updating._update import update
-    from .report._data import report_data
-    from .io._load import load_model
+    from ..report._report import write_report
+    from ..updating._update import update
+    from ..report._data import report_data
+    from ..io._load import load_model
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
     if args.report:
-        from .report._report import check_report_folder
+        from ..report._report import check_report_folder
 
         check_report_folder(args.report)  # before any work: a user's own folder is refused at once
-    _check_output(args.json, inputs + [args.out])
+    check_output(args.json, inputs + [args.out])
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards,
                        groups=args.groups)
     loaded = _read_measured(args)
     measured = loaded.modes
     result = update(
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
-        max_params=args.max_params, mac_threshold=args.mac_threshold, progress=_progress, freq_window=args.freq_window,
+        max_params=args.max_params, mac_threshold=args.mac_threshold, progress=progress, freq_window=args.freq_window,
     )
     print_update(result, measured)
     written = []
     try:
         if args.report:
-            _progress("writing the report")
+            progress("writing the report")
             data = report_data(result, measured)
             if loaded.frf is not None:
-                from .report._frf_report import with_frf_report
+                from ..report._frf_report import with_frf_report
 
                 data = with_frf_report(data, result, loaded.frf, loaded.identified)
             index = write_report(args.report, data, inputs)
@@ -313,7 +262,7 @@ def cmd_update(args) -> int:
             notes = _deck_notes(args)
             if notes is not None:
                 out["model_notes"] = notes  # what reading the deck dropped (--ignore-cards) or did on its own
-            _write_json(args.json, out, inputs)
+            write_json(args.json, out, inputs)
     except BaseException:
         for w in written:
             Path(w).unlink(missing_ok=True)
@@ -325,12 +274,12 @@ def cmd_update(args) -> int:
 
 
 def cmd_convert(args) -> int:
-    from .io._load import load_model
-    from .io._model_file import read_model_file, write_model_file
-    from .io._nastran import DECK_SUFFIXES
+    from ..io._load import load_model
+    from ..io._model_file import read_model_file, write_model_file
+    from ..io._nastran import DECK_SUFFIXES
 
     inputs = [args.model]
-    _check_output(args.out, inputs, "OUT")
+    check_output(args.out, inputs, "OUT")
     src, dst = Path(args.model).suffix.lower(), Path(args.out).suffix.lower()
     if src in DECK_SUFFIXES:
         # checks and notes in full
@@ -343,7 +292,7 @@ def cmd_convert(args) -> int:
     if dst in (".toml", ".json"):
         write_model_file(spec, args.out, inputs)
     elif dst in DECK_SUFFIXES:
-        from .io._nastran_deck import write_spec_deck
+        from ..io._nastran_deck import write_spec_deck
 
         write_spec_deck(spec, args.out, inputs)
     else:
@@ -362,19 +311,19 @@ def _ignore_cards(text: str) -> tuple[str, ...]:
 
 
 def cmd_example(args) -> int:
-    from .io import write_modes_json, write_modes_uff
-    from .io._model_file import write_model_file
+    from ..io import write_modes_json, write_modes_uff
+    from ..io._model_file import write_model_file
 
     out = Path(args.dir)
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a folder", source=str(out), field="DIR")
     if args.name == "tower":
-        from .examples.tower import tower_measured, tower_nominal, tower_note
+        from ..examples.tower import tower_measured, tower_nominal, tower_note
 
         measured, spec = tower_measured(seed=args.seed), tower_nominal()
         note = tower_note(measured)
     else:
-        from .examples.garteur import garteur_measured, garteur_nominal
+        from ..examples.garteur import garteur_measured, garteur_nominal
 
         measured, spec = garteur_measured(seed=args.seed), garteur_nominal()
         note = "reconstruction of the reference paper's test frame (see shared/reference/garteur-frame.md)"
@@ -417,10 +366,10 @@ def _fit_options(p) -> None:
                         "fuzzy (the paper's)")
     p.add_argument("--params", metavar="KINDS",
                    help="candidate kinds: comma list of EA, EI, rhoA, A, mass, spring (default EA,EI,rhoA,mass,spring)")
-    p.add_argument("--tol", type=_open_fraction, default=None,
+    p.add_argument("--tol", type=open_fraction_arg, default=None,
                    help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
-    p.add_argument("--max-params", type=_positive_int, default=None)
-    p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD)
+    p.add_argument("--max-params", type=positive_int, default=None)
+    p.add_argument("--mac-threshold", type=fraction_arg, default=MAC_THRESHOLD)
     p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT", help=_FREQ_WINDOW_HELP)
     p.add_argument("--json", metavar="FILE")
     _frf_options(p)
@@ -431,7 +380,7 @@ def _add_modes_identify_correlate(sub) -> None:
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of a model")
     p.add_argument("model", help="model file (.toml/.json), matrix model (.npz/.mat) or Nastran deck (.bdf/.dat/.nas)")
     _deck_options(p)
-    p.add_argument("--count", type=_positive_int, default=10, help="number of elastic modes (default 10)")
+    p.add_argument("--count", type=positive_int, default=10, help="number of elastic modes (default 10)")
     p.add_argument("--json", metavar="FILE", help="write machine output here")
     p.set_defaults(func=cmd_modes)
 
@@ -447,9 +396,9 @@ def _add_modes_identify_correlate(sub) -> None:
     p.add_argument("measured",
                    help="modes file (.json), Universal File (.uff/.unv, dataset 55 modes or 58 FRFs) or FRFs (.npz)")
     _frf_options(p)
-    p.add_argument("--mac-threshold", type=_fraction, default=MAC_THRESHOLD,
+    p.add_argument("--mac-threshold", type=fraction_arg, default=MAC_THRESHOLD,
                    help=f"smallest MAC of a pair (default {MAC_THRESHOLD:g})")
-    p.add_argument("--model-modes", type=_positive_int, default=None,
+    p.add_argument("--model-modes", type=positive_int, default=None,
                    help=f"model modes to pair from (default: test modes + {EXTRA_MODES})")
     p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT", help=_FREQ_WINDOW_HELP)
     p.add_argument("--json", metavar="FILE")
@@ -487,7 +436,7 @@ def _add_convert_example(sub) -> None:
     p = sub.add_parser("example", help="write a bundled example's model and measured files")
     p.add_argument("name", choices=["garteur", "tower"])
     p.add_argument("dir")
-    p.add_argument("--seed", type=_seed, default=0, help="noise seed (default 0)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="noise seed (default 0)")
     p.set_defaults(func=cmd_example)
 
 
@@ -500,7 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_modes_identify_correlate(sub)
     _add_localize_update(sub)
     _add_convert_example(sub)
-    from .study._run import add_parser as add_study_parser
+    from ._study import add_parser as add_study_parser
 
     add_study_parser(sub)
     return parser
@@ -509,11 +458,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from .base._config import enable_x64
-    from .base._progress import show_progress
+    from ..base._config import enable_x64
+    from ..base._progress import show_progress
 
     enable_x64()
-    _QUIET["on"] = args.quiet
+    QUIET["on"] = args.quiet
     with warnings.catch_warnings(record=True) as caught, show_progress(not args.quiet):
         warnings.simplefilter("always")
         try:

@@ -6,8 +6,8 @@ result's `to_json`, written by `_cli`.
 
 from __future__ import annotations
 
-from .base._output import fmt
-from .base._tables import table
+from ..base._output import fmt
+from ..base._tables import table
 
 
 def print_correlation(corr, measured) -> None:
