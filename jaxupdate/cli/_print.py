@@ -1,7 +1,7 @@
 """What the `correlate` and `update` commands print: the pairs, the corrected parameters, the gain.
 
 Plain-text tables (`_tables.table`) on stdout; the machine output is each
-result's `to_json`, written by `_cli`.
+result's `to_json`, written by `_main`.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 `.npz` is a `jaxupdate.frf/1` file; `.uff`/`.unv` holds modes (dataset 55)
 or FRFs (dataset 58); `.json` is a modes file. FRFs are identified
-(`jaxupdate._identify.identify`) before they are used as measured modes.
+(`data._identify.identify`) before they are used as measured modes.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Mode shapes are `(sensor, mode)` arrays, columns are modes, as in sdypy's
 `MAC(phi_X, phi_A)`. The maths runs in `jax.numpy` inside a trace, so that
 each measure can sit inside a jitted residual, and in numpy outside one (eager
 tables compile nothing). The pairing that decides which modes are compared is
-`_correlation.py`, in numpy outside `jit`.
+`_pairing.py`, in numpy outside `jit`.
 
 Conventions: in functions taking two shape sets, columns are compared pairwise
 (`comac`, `modal_scale_factor`, the shape errors: column `r` of one with column

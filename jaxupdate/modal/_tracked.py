@@ -111,7 +111,7 @@ def assign_slots(overlap: np.ndarray, use: np.ndarray, guide: np.ndarray | None 
     that span a cluster of repeated eigenvalues, whose basis is arbitrary:
     their overlaps say which modes the group takes, not which slot takes
     which) then share the group's modes as the test modes pair with them
-    (`_correlation.pair_modes`: MAC within the frequency window, clusters
+    (`_pairing.pair_modes`: MAC within the frequency window, clusters
     turned to the test shapes).
 
     **Returns:** `(slot,)` window positions, all distinct.

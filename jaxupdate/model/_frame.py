@@ -26,7 +26,7 @@ class FrameSpec(SpecTopology):
     named. `supports` maps a node id to the fixed DOF names, `springs` are
     `(node, dof, stiffness)`, `point_masses` are `(node, kg)` (translational,
     both directions) and `subdomains` map a name to element ids. `units` is
-    the model file's system of units (`jaxupdate._units.UNIT_SYSTEMS`).
+    the model file's system of units (`base._units.UNIT_SYSTEMS`).
     `releases` are `(element, end, dofs, stiffness)` with `end` `"i"` or
     `"j"` and `dofs` `("rz",)`: a pinned end (`stiffness` `None`, condensed
     statically) or a rotational spring in series there (`_joints`).

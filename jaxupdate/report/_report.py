@@ -46,7 +46,7 @@ class ReportData:
     spec: object | None = None
     highlight: dict[str, str] = dataclasses.field(default_factory=dict)
     highlight_nodes: dict[int, str] = dataclasses.field(default_factory=dict)
-    #: Figures only some runs have (FRF input: `_frf_workflow`): `(file, heading, caption, draw(path))`.
+    #: Figures only some runs have (FRF input: `_frf_report`): `(file, heading, caption, draw(path))`.
     extra_figures: list = dataclasses.field(default_factory=list)
     #: The opening block: `(heading, sentence)`; `None` shows `summary` there instead.
     story: list[tuple[str, str]] | None = None

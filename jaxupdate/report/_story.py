@@ -213,7 +213,7 @@ def group_warnings(warnings: list[str]) -> list[tuple[str, list[str]]]:
 
 
 def report_fields(result, measured, max_panels: int = 9) -> dict:
-    """The story parts of an update run's `ReportData` (`_update.report_data` adds them).
+    """The story parts of an update run's `ReportData` (`_data.report_data` adds them).
 
     **Arguments:** `result`: an `UpdateResult`; `measured`: its `MeasuredModes`.
 
