@@ -176,8 +176,8 @@ def test_a_joint_is_reported_as_its_stiffness_with_or_without_bounds():
     # The L frame of tests/test_joint.py with a flexible joint (k = 4 EI / L / 2) and a beam EI change,
     # noisy data: the bounded fit (theta on log k) and the unbounded one (p = theta, k = k_0 (1 + p)) reach
     # the same minimum, and both report the joint as k in N m/rad with the same standard deviation (the
-    # Gauss-Newton covariance is invariant under the reparameterization). The tolerances are tight because
-    # unbounded p sits at 1 - 1e-7 where a step of 1e-7 in p is a step of k_0 1e-7 = a whole k.
+    # Gauss-Newton covariance is invariant under the reparameterization). Unbounded p sits at 1 - 1e-7, where
+    # a step of 1e-7 in p is a step of k_0 1e-7 = a whole k.
     from test_joint import BEAM, E, L_SENSORS, make_l_frame, p_of
 
     from jaxupdate.data._measured import MeasuredModes
@@ -201,7 +201,14 @@ def test_a_joint_is_reported_as_its_stiffness_with_or_without_bounds():
     bounded, plain = (fit_parameters(prob, names, start=start, bounds=b, rtol=1e-12, atol=1e-12) for b in (True, False))
     assert bounded.converged and plain.converged
     k0 = float(np.max(np.abs(np.asarray(affine.k_vals[affine.param_names.index("joint.5.i.rz")]))))
-    np.testing.assert_allclose(plain.values, bounded.values, rtol=1e-7)
+    # Compared in the metric the data determine: the joint's valley is flat (its stiffness barely moves the
+    # modes), so two converged fits of the same minimum agree only as far as the stopping rule fixes the
+    # position along it. At rtol = atol = 1e-12 on the step that is ~1e-5 of a standard deviation (9107162.94
+    # against 9107140.92 N m/rad on one CPU, 2.4e-6 relative, with a standard deviation of ~1e6); 1e-3 of a
+    # standard deviation is far inside what the data can tell and far outside the solver's stopping slack.
+    assert np.all(np.abs(plain.values - bounded.values) < 1e-3 * bounded.std), (plain.values, bounded.values)
+    # the covariance is invariant under the reparameterization: the same standard deviations to the
+    # curvature's precision at the two (numerically) equal minima
     np.testing.assert_allclose(plain.std, bounded.std, rtol=1e-5)
     np.testing.assert_allclose(plain.values[0], k0 * (1.0 + plain.p[affine.param_names.index("joint.5.i.rz")]),
                                rtol=1e-12)

@@ -52,9 +52,17 @@ def test_torsion_and_a_link_on_a_grillage():
     S_jac = np.asarray(sensitivity_matrix(model, None, modes, sensors, "jacfwd").S)
     assert blockwise_rel(S_nel, S_jac, len(modes), len(sensors)) < 1e-7
     for j, name in enumerate(GRILLAGE):
-        fd = fd_columns(model, modes, sensors, [j], h=1.0 if name.startswith("mass") else 1e-2)
+        # The differences' own error is measured, not assumed: sixth-order Richardson from steps h and h / 2
+        # (truncation ~ h^6 f^(7), 64 times smaller at h / 2; round-off ~ eps lambda_max / h, twice as large),
+        # so their spread bounds the step-h value's error whichever dominates, and Nelson must agree with
+        # that value to within three times the spread. Round-off depends
+        # on the BLAS kernel (1.1e-7 on one CPU, under 1e-7 on another for b.GJ): the bound follows it. The
+        # spread itself must stay small, so that a loose reference cannot pass a wrong derivative.
+        h = 1.0 if name.startswith("mass") else 1e-2
+        fd, fd2 = (fd_columns(model, modes, sensors, [j], h=step) for step in (h, h / 2))
+        spread = blockwise_rel(fd, fd2, len(modes), len(sensors))
         err = blockwise_rel(S_nel[:, [j]], fd, len(modes), len(sensors))
-        assert err < 1e-7, (name, err)
+        assert spread < 1e-6 and err < max(1e-7, 3 * spread), (name, err, spread)
 
 
 @pytest.fixture(scope="module")
