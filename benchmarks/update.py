@@ -18,7 +18,13 @@ report. The baseline is one subset eigensolve of the same model (the lowest
 eigensolve. The check: the hidden member is the first one named, so that
 speed is never bought with a wrong answer.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/update.py --cases demo,1e3 --json out.json
+Each case runs twice (`--settings plain,tuned`): `plain` as users run the
+command, with no thread variable in the environment (the command then
+chooses its own BLAS threads, `cli/_threads.py`), and `tuned` with
+`OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1`, the setting this benchmark was
+once documented to need; the ratio plain / tuned is printed per case.
+
+    python benchmarks/update.py --cases demo,1e3 --json out.json
 
 Reports the peak resident memory of the child (`ru_maxrss`).
 """
@@ -198,13 +204,18 @@ STAGES = (("correlating the initial", "correlation"), ("localizing", "localizati
           ("correlating the updated", "correlation"), ("writing the report", "report"))
 
 
-def run_case(name: str) -> dict:
-    folder = Path(tempfile.mkdtemp(prefix=f"jaxupdate-bench-{name}-"))
+#: The thread variables a user may set; `plain` removes them all, `tuned` sets BLAS and OpenMP to one thread.
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS", "XLA_FLAGS")
+SETTINGS = {"plain": {}, "tuned": {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}}
+
+
+def run_case(name: str, setting: str = "plain") -> dict:
+    folder = Path(tempfile.mkdtemp(prefix=f"jaxupdate-bench-{name}-{setting}-"))
     model, measured, extra, hidden = write_case(name, folder)
     stats = folder / "stats.json"
     argv = ["update", str(model), str(measured), *extra, "--out", str(folder / "updated.toml"),
             "--json", str(folder / "update.json"), "--report", str(folder / "report")]
-    env = dict(os.environ)
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES} | SETTINGS[setting]
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, __file__, "--child", str(stats), *argv], stderr=subprocess.PIPE,
                             stdout=subprocess.DEVNULL, text=True, env=env)
@@ -227,7 +238,7 @@ def run_case(name: str) -> dict:
     n_test = len(json.loads(measured.read_text())["modes"])
     t_eig, n_dof, n_par = eigensolve_time(model, n_test + 6, extra)
     out = {
-        "case": name, "dof": n_dof, "candidates": n_par, "wall_s": wall, "compile_s": s["compile_s"],
+        "case": name, "setting": setting, "dof": n_dof, "candidates": n_par, "wall_s": wall, "compile_s": s["compile_s"],
         "stages_s": split, "eigensolves": s["eigensolves"], "pinned_factorizations": s["pinned_factorizations"],
         "one_eigensolve_s": t_eig, "ratio_to_one_eigensolve": wall / t_eig, "peak_memory_mb": s["maxrss_mb"],
         "first_named": first, "hidden": hidden, "selected": [r["name"] for r in doc["selected"]],
@@ -237,9 +248,22 @@ def run_case(name: str) -> dict:
     return out
 
 
+def _line(r: dict) -> str:
+    st = r["stages_s"]
+    return (f"{r['case']} [{r['setting']}]: {r['dof']} DOF, {r['candidates']} candidates: {r['wall_s']:.1f} s "
+            f"(start-up {st['startup_imports'] or 0:.1f}, compile {r['compile_s']:.1f}, correlation "
+            f"{st['correlation']:.1f}, localization {st['localization']:.1f}, correction {st['correction']:.1f}, "
+            f"report {st['report']:.1f}); {r['eigensolves']} eigensolves, {r['pinned_factorizations']} "
+            f"factorizations; one eigensolve {1e3 * r['one_eigensolve_s']:.1f} ms: ratio "
+            f"{r['ratio_to_one_eigensolve']:.0f} x; peak {r['peak_memory_mb']:.0f} MB; first named "
+            f"{r['first_named']}" + ("" if r["hidden"] is None else f" (hidden {r['hidden']}: "
+                                       f"{'ok' if r['named_first'] else 'WRONG'})"))
+
+
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default="demo,1e3,1e4")
+    ap.add_argument("--settings", default="plain,tuned", help="plain (no thread variable set), tuned (one BLAS thread)")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     from jaxupdate import enable_x64
@@ -247,17 +271,14 @@ def main(argv=None) -> list[dict]:
     enable_x64()
     results = []
     for name in args.cases.split(","):
-        r = run_case(name)
-        results.append(r)
-        st = r["stages_s"]
-        print(f"{name}: {r['dof']} DOF, {r['candidates']} candidates: {r['wall_s']:.1f} s "
-              f"(start-up {st['startup_imports'] or 0:.1f}, compile {r['compile_s']:.1f}, correlation "
-              f"{st['correlation']:.1f}, localization {st['localization']:.1f}, correction {st['correction']:.1f}, "
-              f"report {st['report']:.1f}); {r['eigensolves']} eigensolves, {r['pinned_factorizations']} "
-              f"factorizations; one eigensolve {1e3 * r['one_eigensolve_s']:.1f} ms: ratio "
-              f"{r['ratio_to_one_eigensolve']:.0f} x; peak {r['peak_memory_mb']:.0f} MB; first named "
-              f"{r['first_named']}" + ("" if r["hidden"] is None else f" (hidden {r['hidden']}: "
-                                         f"{'ok' if r['named_first'] else 'WRONG'})"), flush=True)
+        walls = {}
+        for setting in args.settings.split(","):
+            r = run_case(name, setting)
+            results.append(r)
+            walls[setting] = r["wall_s"]
+            print(_line(r), flush=True)
+        if {"plain", "tuned"} <= set(walls):
+            print(f"{name}: plain / tuned = {walls['plain'] / walls['tuned']:.2f}", flush=True)
     print(f"load average {os.getloadavg()[0]:.1f}; {os.cpu_count()} CPUs")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))

@@ -18,6 +18,7 @@ import numpy as np
 from ..base._constants import EXTRA_MODES, MAC_THRESHOLD
 from ._common import QUIET, check_output, fraction_arg, open_fraction_arg, positive_int, progress, seed_arg, write_json
 from ._print import print_correlation, print_update
+from ._threads import choose_threads
 from ..base._errors import InputError, NumericalError
 from ..model._assembly import DEFAULT_KINDS as _DEFAULT_KINDS
 from ..base._tables import table
@@ -462,6 +463,7 @@ def main(argv=None) -> int:
     from ..base._progress import show_progress
 
     enable_x64()
+    choose_threads()
     QUIET["on"] = args.quiet
     with warnings.catch_warnings(record=True) as caught, show_progress(not args.quiet):
         warnings.simplefilter("always")
