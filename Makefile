@@ -25,9 +25,9 @@ demo: $(STAMP)
 	@echo "report: $(DEMO)/report/index.html (updated model: $(DEMO)/garteur_updated.toml)"
 
 # One pytest worker per core (pytest-xdist), each test file on one worker: its
-# module fixtures (and their JAX compiles) are built once.
+# module fixtures (and their JAX compiles) are built once. The 25 slowest tests are listed at the end.
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -n auto --dist loadfile
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -n auto --dist loadfile --durations=25
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sensitivity.py
