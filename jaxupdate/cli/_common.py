@@ -35,6 +35,7 @@ seed_arg = option(int, lambda value, name: count(value, name, minimum=0), "an in
 
 
 def write_json(path, data, inputs) -> None:
+    """`data` as JSON at `path`, atomically, never over one of `inputs`."""
     # A non-finite number that reached this far is written as null with the
     # reason beside it (`_output.json_safe`), never the end of the run.
     atomic_write_text(path, json.dumps(json_safe(data), indent=1, allow_nan=False) + "\n", inputs)
@@ -53,9 +54,11 @@ def check_output(path, inputs, option: str = "--json") -> None:
         raise InputError(f"folder {folder} does not exist", source=str(path), field=option)
 
 
+#: `--quiet`: no progress lines (set by `_main.main`).
 QUIET = {"on": False}
 
 
 def progress(msg: str) -> None:
+    """One progress line on stderr (`jaxupdate: msg ...`) unless `--quiet`."""
     if not QUIET["on"]:
         print(f"jaxupdate: {msg} ...", file=sys.stderr, flush=True)

@@ -163,7 +163,6 @@ class AffineModel(AbstractAffineModel):
         return Kj, Mj
 
 
-
 def coo_from_dense(
     Kj: list[np.ndarray], Mj: list[np.ndarray], atol: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -47,7 +47,6 @@ from .elements.frame2d import frame2d_element_matrices
 from .elements.release import release_transform
 
 
-
 class Frame2D(eqx.Module):
     """A plane Euler-Bernoulli frame ready for assembly.
 

@@ -217,7 +217,6 @@ def study(
                        time.perf_counter() - t0, engine)
 
 
-
 def _on_dask(st: Study, todo, sink, say, scheduler, workers, client) -> tuple[list[str], str]:
     """Run `todo` on Dask: `client` (left open), else a client of `scheduler` or of a local cluster of
     `workers` processes (both closed at the end). **Returns:** `(lost realization ids, engine in words)`."""
