@@ -63,16 +63,11 @@ def import_graph(package: Path = PACKAGE) -> dict[str, set[str]]:
             if module != "jaxupdate" and not module.startswith("jaxupdate."):
                 continue
             subs = [f"{module}.{n}" for n in names if f"{module}.{n}" in modules]
+            edges.update(subs)
             if module in reexports and name not in FACADES:
                 edges.update(reexports[module].get(n, module) for n in names if f"{module}.{n}" not in modules)
-                edges.update(subs)
-            elif subs and module not in reexports:
-                edges.update(subs)
-                if len(subs) < len(names):
-                    edges.add(module)
-            else:
+            elif len(subs) < len(names) or not names:
                 edges.add(module)
-                edges.update(subs)
         graph[name] = {e for e in edges if e in modules and e != name}
     return graph
 
