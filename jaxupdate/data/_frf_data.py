@@ -28,6 +28,13 @@ _DOF_NAME = re.compile(r"[A-Za-z0-9_]+\Z")
 _UNIFORM_RTOL = 1e-4
 
 
+def least_squares_grid(f) -> tuple[float, float, np.ndarray]:
+    """`(start, step, deviation)`: the uniform grid `start + k step` nearest `f` in least squares, and `f` minus it."""
+    k = np.arange(f.size, dtype=np.float64)
+    step, start = np.polyfit(k, f, 1)
+    return float(start), float(step), f - (start + step * k)
+
+
 def _frozen(a, dtype) -> np.ndarray:
     a = np.array(a, dtype=dtype, copy=True)
     a.flags.writeable = False
@@ -113,7 +120,10 @@ class MeasuredFRF:
             k = int(np.flatnonzero(step <= 0.0)[0])
             fail(f"not increasing at line {k + 1} ({f[k]} then {f[k + 1]})", "frequencies_hz")
         if np.max(np.abs(step - step.mean())) > _UNIFORM_RTOL * step.mean():
-            fail("lines are not evenly spaced (the identification needs a uniform grid)", "frequencies_hz")
+            _, lsq_step, dev = least_squares_grid(f)
+            k = int(np.argmax(np.abs(dev)))
+            fail(f"lines are not evenly spaced: line {k} ({f[k]:g} Hz) is {abs(dev[k]):.3g} Hz off the least-squares "
+                 f"uniform grid (step {lsq_step:.6g} Hz; the identification needs a uniform grid)", "frequencies_hz")
         object.__setattr__(self, "frequencies_hz", _frozen(f, np.float64))
 
         h = np.asarray(self.frf)

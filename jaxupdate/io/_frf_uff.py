@@ -8,6 +8,12 @@ gives the kind: 8 displacement (receptance), 11 velocity (mobility), 12
 acceleration (accelerance). Datasets of function type 6 (ordinary coherence)
 for the same pair are read as the coherence. All FRFs must share one frequency
 axis, one kind, and form a full sensors x excitations set.
+
+An abscissa flagged uneven (record 7, field 3 = 0: each line printed beside
+its value, 6 or 5 significant digits) that is uniform to its printed precision
+is re-snapped to that uniform grid, with a warning that says so
+(`_frf_grid.uniform_grid`); one that is not uniform is refused, naming the
+largest deviation in Hz, and not resampled.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import numpy as np
 from ..base._errors import InputError
 from ..data._frf_data import MeasuredFRF
 from ._atomic import atomic_path, check_readable
+from ._frf_grid import uniform_grid
 from ._modes_uff import _check_uff_blocks, _pyuff
 
 _DIRS = {1: "ux", 2: "uy", 3: "uz", 4: "rx", 5: "ry", 6: "rz"}
@@ -84,6 +91,7 @@ def read_frf_uff(path) -> MeasuredFRF:
     if isinstance(dsets, dict):
         dsets = [dsets]
     frfs, coh, x0, kinds = {}, {}, None, set()
+    printed, grid, snapped = None, None, 0
     for i, d in zip(where, dsets):
         here = f"dataset[{i}]"
         try:
@@ -92,10 +100,16 @@ def read_frf_uff(path) -> MeasuredFRF:
             ref, s2 = _point(d["ref_node"], d["ref_dir"], here, fail)
             x = np.asarray(d["x"], dtype=float)
             y = np.asarray(d["data"])
+            uneven = int(d.get("abscissa_spacing", 1)) == 0
         except KeyError as exc:
             fail(f"incomplete dataset 58 (no {exc})", here)
         if func not in (FRF_FUNC, COHERENCE_FUNC):
             continue
+        if uneven:
+            if printed is None or x.shape != printed.shape or not np.array_equal(x, printed):
+                printed, grid = x, uniform_grid(x, fail, f"{here}.x")
+            if grid is not None:
+                x, snapped = grid.lines, snapped + 1
         if x0 is None:
             x0 = x
         elif x.shape != x0.shape or not np.allclose(x, x0, rtol=1e-9, atol=0):
@@ -124,6 +138,9 @@ def read_frf_uff(path) -> MeasuredFRF:
     if missing:
         (s, r) = missing[0]
         fail(f"no FRF for response {s[0]}:{s[1]} and reference {r[0]}:{r[1]} (sensors x references must be complete)")
+    if snapped:
+        warnings.warn(f"{src}: {snapped} dataset(s) 58 with the abscissa flagged uneven: {grid.describe()}",
+                      UserWarning, stacklevel=2)
     H = np.array([[frfs[(s, r)] for r in refs] for s in sensors])
     C = None
     if coh:
