@@ -10,8 +10,8 @@ import pytest
 from test_localization import multibay_frame, simulate
 
 from jaxupdate.updating._correction import (
-    SLOTS,
     _fit_residual,
+    _Slots,
     correct,
     fit_parameters,
     screening_fit,
@@ -21,6 +21,7 @@ from jaxupdate.updating._correction import (
 from jaxupdate.correlation._distance import PLAIN, POSITIVE, RELATIVE, ModalProblem
 from jaxupdate.model._frames import frame_affine_model
 from jaxupdate import LoadedModel
+from jaxupdate.model._limits import Limits
 
 
 @pytest.fixture(scope="module")
@@ -72,22 +73,21 @@ def test_large_change_and_spring_on_log_scale(spec, model, truth):
     assert res.converged
 
 
-def test_jacobian_matches_finite_differences(spec, model):
+#: User bounds on each kind of fitted variable (`Box`): two-sided on a relative change, a mass from zero, a
+#: spring between two stiffnesses (the start values below sit inside, away from the ends).
+BOUNDED = Limits(bounds=(("C10.EI", -0.3, 0.2), ("mass", 0.0, 40.0), ("spring.2.rz", 1.0e4, 1.0e7)))
+
+
+@pytest.mark.parametrize("limits", [None, BOUNDED], ids=["domain", "user-bounds"])
+def test_jacobian_matches_finite_differences(spec, model, limits):
     measured = simulate(spec, {"C10.EI": -0.2}, 1)
-    prob = ModalProblem(model.affine, measured)
+    prob = ModalProblem(model.affine, measured, limits=limits)
     names = ["C10.EI", "mass.20", "spring.2.rz"]
-    idx = np.array([prob.names.index(n) for n in names])
-    codes, refs = prob.transform_codes()[idx], prob.refs[idx]
-    pad = SLOTS - len(names)
-    args = (
-        jnp.asarray(np.concatenate([idx, np.full(pad, len(prob.names))])),
-        jnp.asarray(np.concatenate([codes, np.zeros(pad, dtype=codes.dtype)])),
-        jnp.asarray(np.concatenate([refs, np.ones(pad)])),
-        jnp.zeros(len(prob.names)),
-        prob.jax_args(prob.nominal_pairs, np.zeros(len(prob.names))),
-    )
-    th = np.concatenate([to_theta(np.array([-0.1, 5.0, 1e5]), codes, refs), np.zeros(pad)])
-    # The fits' Jacobian: jacfwd through the residual (the active-parameter rule).
+    slots = _Slots(prob, names, True, np.zeros(len(prob.names)))
+    args = slots.args(prob.jax_args(prob.nominal_pairs, np.zeros(len(prob.names))))
+    th = np.asarray(slots.theta(np.array([-0.1, 5.0, 1e5])))
+    pad = th.size - len(names)
+    # The fits' Jacobian: jacfwd through the residual (the active-parameter rule), through the box too.
     J = np.asarray(jax.jit(jax.jacfwd(_fit_residual))(jnp.asarray(th), args))
     residual = jax.jit(_fit_residual)
 
@@ -103,15 +103,13 @@ def test_jacobian_matches_finite_differences(spec, model):
         e[k] = 1e-3
         fd = (8.0 * (res(th + e) - res(th - e)) - (res(th + 2 * e) - res(th - 2 * e))) / 12e-3
         np.testing.assert_allclose(J[:, k], fd, atol=2e-5 * np.abs(fd).max())
-    assert np.all(J[:, len(names):] == 0.0)
+    assert pad > 0 and np.all(J[:, len(names):] == 0.0)
     # The covariance's Jacobian (fit_parameters): -S[:, idx] dp/dtheta from the full sensitivity matrix.
-    p = to_parameters(th[: len(names)], codes, refs, np)
-    full = np.zeros(len(prob.names))
-    full[idx] = p
+    full = slots.p(th)
+    np.testing.assert_allclose(full[slots.idx], [-0.1, 5.0, 1e5], rtol=1e-12)
     b, S = prob.distance_and_sensitivity(full, prob.nominal_pairs)
     np.testing.assert_allclose(b, res(th), atol=1e-10 * np.abs(b).max())
-    D = np.where(codes == RELATIVE, np.exp(th[: len(names)]), refs * np.exp(th[: len(names)]))
-    np.testing.assert_allclose(-S[:, idx] * D, J[:, : len(names)], atol=1e-8 * np.abs(J).max())
+    np.testing.assert_allclose(-S[:, slots.idx] * slots.dp_dtheta(th), J[:, : len(names)], atol=1e-8 * np.abs(J).max())
 
 
 # The covariance against the scatter over noise seeds: see

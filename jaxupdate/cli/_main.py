@@ -144,6 +144,42 @@ def _kinds(text):
     return kinds
 
 
+def _bounds(text):
+    """`--bounds KEY=LO:HI,...` as bound rules (`model/_limits.py`); an empty end is open."""
+    import math
+
+    from ..model._limits import check_bound
+
+    def fail(message):
+        raise argparse.ArgumentTypeError(message)
+
+    rules = []
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        key, eq, rng = item.partition("=")
+        lo_text, colon, hi_text = rng.partition(":")
+        if not (eq and colon):
+            fail(f"expected KEY=LO:HI, got {item!r}")
+        try:
+            lo = float(lo_text) if lo_text.strip() else -math.inf
+            hi = float(hi_text) if hi_text.strip() else math.inf
+        except ValueError:
+            fail(f"expected numbers in KEY=LO:HI, got {item!r}")
+        rules.append(check_bound(key.strip(), lo, hi, fail))
+    if not rules:
+        fail(f"expected KEY=LO:HI,..., got {text!r}")
+    return tuple(rules)
+
+
+def _warn_unmatched_bounds(model) -> None:
+    from ..correlation._distance import param_kind
+
+    names = model.affine.param_names
+    for key in model.limits.unmatched(names, [param_kind(n) for n in names]):
+        warnings.warn(f"bounds: {key!r} matches no candidate parameter (its bound is not used)", stacklevel=2)
+
+
 def _hold_out(text):
     if text is None:
         return None
@@ -163,7 +199,8 @@ def cmd_localize(args) -> int:
     inputs = [args.model, args.measured]
     check_output(args.json, inputs)
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards,
-                       groups=args.groups)
+                       groups=args.groups, bounds=args.bounds)
+    _warn_unmatched_bounds(model)
     measured = _read_measured(args).modes
     held = localize_hold_out(args.hold_out, measured)
     data = measured.select([k for k in range(measured.n_modes) if k + 1 not in held]) if held else measured
@@ -209,10 +246,8 @@ def _write_updated(result, path, inputs, ignore_cards=(), groups=None) -> None:
         write_model_file(updated_spec(result.model.spec, c.names, c.values), path, inputs)
         return
     affine = result.model.affine
-    K, M = updated_matrices(affine, result.p)
-    Kj, Mj = zip(*(affine.influence_dense(j) for j in range(affine.n_params))) if affine.n_params else ((), ())
-    stack = lambda mats: np.stack(mats, axis=2) if mats else np.zeros((affine.n_dof, affine.n_dof, 0))
-    write_matrix_model(path, K, M, stack(Kj), stack(Mj), affine.param_names, affine.dof_labels, inputs)
+    K, M, Kj, Mj = updated_matrices(affine, result.p, parts=result.model.limits.parts)
+    write_matrix_model(path, K, M, Kj, Mj, affine.param_names, affine.dof_labels, inputs)
 
 
 def _deck_notes(args) -> list[str] | None:
@@ -224,10 +259,9 @@ def _deck_notes(args) -> list[str] | None:
 
 
 def cmd_update(args) -> int:
-    from ..report._report import write_report
     from ..updating._update import update
-    from ..report._data import report_data
     from ..io._load import load_model
+    from ..io._matrix_model import check_matrix_output
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
@@ -237,7 +271,10 @@ def cmd_update(args) -> int:
         check_report_folder(args.report)  # before any work: a user's own folder is refused at once
     check_output(args.json, inputs + [args.out])
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards,
-                       groups=args.groups)
+                       groups=args.groups, bounds=args.bounds)
+    _warn_unmatched_bounds(model)
+    if model.spec is None and Path(args.out).suffix.lower() == ".npz":
+        check_matrix_output(args.out, model.affine.n_dof, model.affine.n_params)
     loaded = _read_measured(args)
     measured = loaded.modes
     result = update(
@@ -245,32 +282,60 @@ def cmd_update(args) -> int:
         max_params=args.max_params, mac_threshold=args.mac_threshold, progress=progress, freq_window=args.freq_window,
     )
     print_update(result, measured)
-    written = []
-    try:
-        if args.report:
-            progress("writing the report")
-            data = report_data(result, measured)
-            if loaded.frf is not None:
-                from ..report._frf_report import with_frf_report
+    return _write_update_outputs(args, result, measured, loaded, inputs)
 
-                data = with_frf_report(data, result, loaded.frf, loaded.identified)
-            index = write_report(args.report, data, inputs)
-            written.append(index)
+
+#: Exit code of `update` when the fit ended but an output could not be written
+#: (the others were, the JSON first: what was computed is kept).
+OUTPUT_FAILED = 4
+
+
+def _write_update_outputs(args, result, measured, loaded, inputs) -> int:
+    """The JSON first, then the updated model, then the report; a failure of one keeps the others and is said."""
+    from ..report._data import report_data
+    from ..report._report import write_report
+
+    if args.json:
+        out = result.to_json(measured.sensors)
+        notes = _deck_notes(args)
+        if notes is not None:
+            out["model_notes"] = notes  # what reading the deck dropped (--ignore-cards) or did on its own
+        write_json(args.json, out, inputs)
+
+    def updated_model():
         _write_updated(result, args.out, inputs, args.ignore_cards, args.groups)
-        written.append(Path(args.out))
-        if args.json:
-            out = result.to_json(measured.sensors)
-            notes = _deck_notes(args)
-            if notes is not None:
-                out["model_notes"] = notes  # what reading the deck dropped (--ignore-cards) or did on its own
-            write_json(args.json, out, inputs)
-    except BaseException:
-        for w in written:
-            Path(w).unlink(missing_ok=True)
-        raise
-    print(f"updated model: {args.out}")
-    if args.report:
-        print(f"report: {index}")
+        return Path(args.out)
+
+    def report():
+        progress("writing the report")
+        data = report_data(result, measured)
+        if loaded.frf is not None:
+            from ..report._frf_report import with_frf_report
+
+            data = with_frf_report(data, result, loaded.frf, loaded.identified)
+        return write_report(args.report, data, inputs)
+
+    failed = []
+    for what, write in (("updated model", updated_model), ("report", report if args.report else None)):
+        if write is None:
+            continue
+        try:
+            written = write()
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as exc:  # noqa: BLE001 - one output failing must not lose the others
+            if getattr(args, "debug", False):
+                raise
+            failed.append(what)
+            kind = "" if isinstance(exc, (InputError, NumericalError)) else f"{type(exc).__name__}: "
+            print(f"jaxupdate: error: the {what} was not written ({kind}{' '.join(str(exc).split())})", file=sys.stderr)
+            continue
+        print(f"{what}: {written}" if what == "report" else f"updated model: {written}")
+    if failed:
+        kept = "the JSON result" if args.json else "the printed tables"
+        print(f"jaxupdate: error: the fit finished; {' and '.join(failed)} failed, {kept} kept "
+              f"(exit {OUTPUT_FAILED})", file=sys.stderr)
+        return OUTPUT_FAILED
     return 0
 
 
@@ -370,6 +435,9 @@ def _fit_options(p) -> None:
     p.add_argument("--tol", type=open_fraction_arg, default=None,
                    help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
     p.add_argument("--max-params", type=positive_int, default=None)
+    p.add_argument("--bounds", type=_bounds, default=(), metavar="KEY=LO:HI,...",
+                   help="bounds of the fitted values: KEY a kind (EI, mass, ...), a parameter name or a name pattern "
+                        "(slab*); an empty end is open (EI=-0.5:, mass=:20); over the model file's [bounds]")
     p.add_argument("--mac-threshold", type=fraction_arg, default=MAC_THRESHOLD)
     p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT", help=_FREQ_WINDOW_HELP)
     p.add_argument("--json", metavar="FILE")

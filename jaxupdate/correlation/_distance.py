@@ -55,6 +55,7 @@ from ..modal._analysis import modal_analysis
 from ..modal._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
 from ..model._assembly import SUBDOMAIN_KINDS
 from ..modal._tracked import tracked_modes
+from ..model._limits import Limits
 from ..model._loaded import sensor_rows
 from ..data._measured import MeasuredModes
 
@@ -453,6 +454,9 @@ class ModalProblem:
       (`pair_modes`; `None`: MAC alone), at `p0` and at every re-pairing.
     - `n_extra`: model modes beyond the number of test modes in the pairing window.
     - `p0`: the parameters at which the used test modes are chosen (nominal).
+    - `limits`: the model's `Limits` (user bounds, the factors of parts of a
+      matrix model): resolved per parameter into `lower`, `upper` (contract
+      units, `-inf`/`inf` where open) and the transform codes.
 
     **Attributes:** `test` (used test modes, 0-based), `window` (model mode
     indices, rigid modes counted), `rows` (sensor DOFs), `n_rows`, `names`,
@@ -470,6 +474,7 @@ class ModalProblem:
         p0=None,
         model_source: str | None = None,
         freq_window: float | None = FREQ_WINDOW,
+        limits: Limits | None = None,
     ):
         check_x64("ModalProblem")
         mac_threshold = fraction(mac_threshold, "mac_threshold")
@@ -517,6 +522,11 @@ class ModalProblem:
         self.names = tuple(model.param_names)
         self.kinds = tuple(param_kind(n) for n in self.names)
         self.refs = parameter_references(model)
+        limits = limits if limits is not None else Limits()
+        self.parts = frozenset(limits.parts) & frozenset(self.names)
+        box = [limits.bound_of(n, k) or (-np.inf, np.inf) for n, k in zip(self.names, self.kinds)]
+        self.lower = np.array([b[0] for b in box], dtype=np.float64)
+        self.upper = np.array([b[1] for b in box], dtype=np.float64)
         self.n_pairs = int(self.test.size)
         self.n_slots = n_t
         self.n_sensors = int(self.rows.size)
@@ -750,12 +760,13 @@ class ModalProblem:
         return self.n_rows - self.n_pairs - self.n_turns - int(k)
 
     def transform_codes(self, bounds: bool = True) -> np.ndarray:
-        """Per parameter: `PLAIN`, `RELATIVE` (p > -1), `POSITIVE` (log scale) or `JOINT` (log scale of
-        `1 + p`); all `PLAIN` without bounds."""
+        """Per parameter: `PLAIN`, `RELATIVE` (p > -1: a subdomain, or a matrix model's factor of a part),
+        `POSITIVE` (log scale) or `JOINT` (log scale of `1 + p`); all `PLAIN` without bounds."""
         if not bounds:
             return np.zeros(len(self.names), dtype=np.int64)
         code = {"mass": POSITIVE, "spring": POSITIVE, "joint": JOINT}
-        return np.array([code.get(k, RELATIVE if k in SUBDOMAIN_KINDS else PLAIN) for k in self.kinds], dtype=np.int64)
+        return np.array([code.get(k, RELATIVE if k in SUBDOMAIN_KINDS or n in self.parts else PLAIN)
+                         for n, k in zip(self.names, self.kinds)], dtype=np.int64)
 
 
 @dataclasses.dataclass(frozen=True)

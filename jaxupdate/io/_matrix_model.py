@@ -3,6 +3,12 @@
 For models exported from another FE code. `.mat` files may hold sparse
 matrices and cell arrays (scipy.io.loadmat). Constrained DOFs are already
 removed; `M0` may be singular (massless DOFs are condensed).
+
+Contract v1.2 adds `bounds` (p x 2, in `param_names` order; `NaN` or
+`+-inf` for an open end) and `prior_std` (p); this reader adds `parts` (p
+booleans: the parameter's `K_j`, `M_j` is a part of `K0`, `M0`, so its factor
+`1 + p` must stay positive). Without `parts` the reader finds them
+(`matrix_parts`).
 """
 
 from __future__ import annotations
@@ -18,9 +24,12 @@ from ..model._affine import AffineModel, make_affine
 from ..model._sparse import SPARSE_THRESHOLD, make_sparse_affine
 from ..model._dofs import parse_dof_label
 from ..base._errors import InputError
+from ..model._limits import Limits, check_bound
 
 SYMMETRY_RTOL = 1e-8
-_KEYS = ("K0", "M0", "Kj", "Mj", "param_names", "dof_labels")
+_KEYS = ("K0", "M0", "Kj", "Mj", "param_names", "dof_labels", "bounds", "prior_std", "parts")
+#: Largest support (DOFs) on which `matrix_parts` checks definiteness densely; a larger one is not checked.
+PARTS_MAX_DOF = 2000
 
 
 def _as_str_list(value, src, field) -> list[str]:
@@ -149,6 +158,11 @@ def _load_raw(path: Path) -> dict:
 
 def read_matrix_model(path) -> AffineModel:
     """Read and validate a matrix model; returns its `AffineModel` with all its parameters."""
+    return read_matrix_file(path)[0]
+
+
+def read_matrix_file(path) -> tuple[AffineModel, Limits]:
+    """Read and validate a matrix model: its `AffineModel` and its `Limits` (bounds, parts)."""
     path = Path(path)
     src = str(path)
     raw = _load_raw(path)
@@ -183,6 +197,7 @@ def read_matrix_model(path) -> AffineModel:
     if len(set(names)) != len(names) or any(not s for s in names):
         raise InputError("parameter names must be non-empty and unique", source=src, field="param_names")
     entries = [_entries(Kj[j], Mj[j], n) for j in range(len(names))]
+    limits = Limits(bounds=_bounds(raw, names, src), parts=_parts(raw, K0, M0, Kj, Mj, names, src), source=src)
     if n >= SPARSE_THRESHOLD:
         # Large models stay sparse (shift-invert eigsh, sparse Nelson); the dense
         # definiteness checks are left to the eigensolver, which refuses a
@@ -192,7 +207,7 @@ def read_matrix_model(path) -> AffineModel:
             raise InputError("negative diagonal entries (not a mass matrix)", source=src, field="M0")
         if Ms.nnz == 0 or not np.any(Ms.data):
             raise InputError("zero at every entry (no DOF carries mass)", source=src, field="M0")
-        return make_sparse_affine(Ks, Ms, entries, names, labels, expected_rigid=None)
+        return make_sparse_affine(Ks, Ms, entries, names, labels, expected_rigid=None), limits
     dense = lambda m: m.toarray() if sp.issparse(m) else m
     K0d, M0d = dense(K0), dense(M0)
     if np.any(np.diag(M0d) < 0):
@@ -201,7 +216,80 @@ def read_matrix_model(path) -> AffineModel:
         raise InputError("zero at every entry (no DOF carries mass)", source=src, field="M0")
     _check_semidefinite(K0d, src, "K0", "stiffness", labels)
     _check_semidefinite(M0d, src, "M0", "mass", labels)
-    return make_affine(K0d, M0d, entries, names, labels, expected_rigid=None)
+    return make_affine(K0d, M0d, entries, names, labels, expected_rigid=None), limits
+
+
+def _bounds(raw, names, src) -> tuple[tuple[str, float, float], ...]:
+    """The `bounds` key (p x 2) as bound rules by parameter name; `NaN` is an open end."""
+    if "bounds" not in raw:
+        return ()
+    try:
+        b = np.asarray(raw["bounds"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("expected a p x 2 numeric array", source=src, field="bounds") from None
+    if b.shape != (len(names), 2):
+        raise InputError(f"expected {len(names)} x 2 (one [LO, HI] per parameter), got shape {b.shape}",
+                         source=src, field="bounds")
+    lo = np.where(np.isnan(b[:, 0]), -np.inf, b[:, 0])
+    hi = np.where(np.isnan(b[:, 1]), np.inf, b[:, 1])
+
+    def fail(message, j):
+        raise InputError(message, source=src, field=f"bounds[{j}]")
+
+    # a row open at both ends is no rule (a pattern or a kind of the command line still applies to it)
+    return tuple(check_bound(names[j], lo[j], hi[j], lambda m, j=j: fail(m, j)) for j in range(len(names))
+                 if np.isfinite(lo[j]) or np.isfinite(hi[j]))
+
+
+def _parts(raw, K0, M0, Kj, Mj, names, src) -> frozenset[str]:
+    """The names of the parameters that are factors of parts: the file's `parts`, else `matrix_parts`."""
+    if "parts" not in raw:
+        return matrix_parts(K0, M0, Kj, Mj, names)
+    flags = np.asarray(raw["parts"]).ravel()
+    if flags.shape != (len(names),) or flags.dtype.kind not in "biu" or not np.all(np.isin(flags, (0, 1))):
+        raise InputError(f"expected {len(names)} booleans (one per parameter)", source=src, field="parts")
+    return frozenset(n for n, f in zip(names, flags) if f)
+
+
+def _semidefinite(A, scale: float) -> bool | None:
+    """Whether sparse or dense symmetric `A` is positive semidefinite to `SEMIDEFINITE_RTOL * scale`, checked
+    on its support (the rows with entries); `None` when the support exceeds `PARTS_MAX_DOF`."""
+    A = sp.csr_matrix(A)
+    keep = np.flatnonzero(np.asarray(abs(A).sum(axis=1)).ravel() > 0.0)
+    if keep.size == 0:
+        return True
+    if keep.size > PARTS_MAX_DOF:
+        return None
+    w = np.linalg.eigvalsh(A[keep][:, keep].toarray())
+    return bool(w[0] >= -SEMIDEFINITE_RTOL * scale)
+
+
+def matrix_parts(K0, M0, Kj, Mj, names) -> frozenset[str]:
+    """The parameters whose influence matrices are parts of the nominal ones.
+
+    `K(p) = R + sum_j (1 + p_j) K_j` with `R = K0 - sum_j K_j` (and so for
+    `M`): when `R` and every `K_j`, `M_j` are positive semidefinite, each
+    factor `1 + p_j >= 0` keeps `K(p)`, `M(p)` so, and `p_j = -1` removes the
+    part (a slab, a spring of the export). Checked on the set of parameters
+    whose own matrices are semidefinite; when its remainder is not, each such
+    parameter is a part alone when `K0 - K_j` and `M0 - M_j` are. Definiteness
+    is checked densely on each matrix's support, up to `PARTS_MAX_DOF` DOFs
+    (a larger one is not taken for a part: the file's `parts` says so).
+    """
+    Mj = [m if m is not None else sp.csr_matrix(K0.shape) for m in Mj]
+    k_scale = float(abs(sp.csr_matrix(K0)).max()) or 1.0
+    m_scale = float(abs(sp.csr_matrix(M0)).max()) or 1.0
+    own = [j for j in range(len(names))
+           if _semidefinite(Kj[j], k_scale) and _semidefinite(Mj[j], m_scale) and (abs(sp.csr_matrix(Kj[j])).max() > 0
+                                                                                     or abs(sp.csr_matrix(Mj[j])).max() > 0)]
+    if not own:
+        return frozenset()
+    R_k = sp.csr_matrix(K0) - sum(sp.csr_matrix(Kj[j]) for j in own)
+    R_m = sp.csr_matrix(M0) - sum(sp.csr_matrix(Mj[j]) for j in own)
+    if _semidefinite(R_k, k_scale) and _semidefinite(R_m, m_scale):
+        return frozenset(names[j] for j in own)
+    return frozenset(names[j] for j in own if _semidefinite(sp.csr_matrix(K0) - sp.csr_matrix(Kj[j]), k_scale)
+                     and _semidefinite(sp.csr_matrix(M0) - sp.csr_matrix(Mj[j]), m_scale))
 
 
 def _entries(Kj, Mj, n):
@@ -213,27 +301,70 @@ def _entries(Kj, Mj, n):
     return r, c, np.asarray(k[r, c]).ravel(), np.asarray(m[r, c]).ravel()
 
 
+#: Largest `.npz` matrix model written (its matrices are dense, n x n x p):
+#: above it the command asks for `.mat`, whose matrices stay sparse.
+MAX_DENSE_NPZ_BYTES = 2 ** 31
+
+
+def dense_npz_bytes(n_dof: int, n_params: int) -> int:
+    """Bytes of the dense arrays of an `.npz` matrix model: `K0`, `M0` and the n x n x p `Kj`, `Mj`."""
+    return 8 * n_dof * n_dof * (2 * n_params + 2)
+
+
+def check_matrix_output(path, n_dof: int, n_params: int) -> None:
+    """Refuse, before any work, an `.npz` output whose dense matrices would exceed `MAX_DENSE_NPZ_BYTES`."""
+    size = dense_npz_bytes(n_dof, n_params)
+    if Path(path).suffix.lower() == ".npz" and size > MAX_DENSE_NPZ_BYTES:
+        raise InputError(f"an .npz matrix model of {n_dof} DOFs and {n_params} parameters holds {size / 2**30:.1f} "
+                         "GiB of dense matrices: write .mat (sparse matrices) instead", source=str(path), field="--out")
+
+
+def _stacked(mats, n) -> np.ndarray:
+    """An n x n x p dense array from a list of matrices (dense or sparse) or an array already stacked."""
+    if isinstance(mats, np.ndarray):
+        return np.asarray(mats, float)
+    if not mats:
+        return np.zeros((n, n, 0))
+    return np.stack([m.toarray() if sp.issparse(m) else np.asarray(m, float) for m in mats], axis=2)
+
+
+def _cells(mats) -> np.ndarray:
+    """A `.mat` cell array (object array) of sparse matrices from a list or an n x n x p array."""
+    if isinstance(mats, np.ndarray):
+        mats = [mats[:, :, j] for j in range(mats.shape[2])]
+    cells = np.empty((len(mats),), dtype=object)
+    for j, m in enumerate(mats):
+        cells[j] = sp.csc_matrix(m, dtype=np.float64)
+    return cells
+
+
 def write_matrix_model(path, K0, M0, Kj, Mj, param_names, dof_labels, inputs=()) -> None:
-    """Write a `.npz` or `.mat` matrix model (dense `Kj`, `Mj` as n x n x p), atomically."""
+    """Write a `.npz` or `.mat` matrix model, atomically.
+
+    `K0`, `M0`: dense or `scipy.sparse`; `Kj`, `Mj`: an n x n x p array or a
+    list of p matrices (dense or sparse). `.npz` holds dense arrays
+    (compressed: the zeros of sparse matrices cost little on disk);
+    `.mat` keeps `K0`, `M0` sparse and writes `Kj`, `Mj` as cell arrays of
+    sparse matrices (the contract's two forms).
+    """
     from ._atomic import atomic_path
 
     path = Path(path)
-    data = {
-        "K0": np.asarray(K0, float),
-        "M0": np.asarray(M0, float),
-        "Kj": np.asarray(Kj, float),
-        "Mj": np.asarray(Mj, float),
-        "param_names": np.array(list(param_names), dtype=str),
-        "dof_labels": np.array(list(dof_labels), dtype=str),
-    }
     suffix = path.suffix.lower()
     if suffix not in (".npz", ".mat"):
         raise InputError(f"unknown matrix model type {suffix!r}", source=str(path), field="output")
+    n = K0.shape[0]
     with atomic_path(path, inputs) as tmp:
         if suffix == ".npz":
+            dense = lambda m: m.toarray() if sp.issparse(m) else np.asarray(m, float)
+            data = {"K0": dense(K0), "M0": dense(M0), "Kj": _stacked(Kj, n), "Mj": _stacked(Mj, n),
+                    "param_names": np.array(list(param_names), dtype=str),
+                    "dof_labels": np.array(list(dof_labels), dtype=str)}
             with open(tmp, "wb") as fh:
-                np.savez(fh, **data)
+                np.savez_compressed(fh, **data)
         else:
-            data["param_names"] = np.array(list(param_names), dtype=object)
-            data["dof_labels"] = np.array(list(dof_labels), dtype=object)
+            sparse = lambda m: sp.csc_matrix(m, dtype=np.float64)
+            data = {"K0": sparse(K0), "M0": sparse(M0), "Kj": _cells(Kj), "Mj": _cells(Mj),
+                    "param_names": np.array(list(param_names), dtype=object),
+                    "dof_labels": np.array(list(dof_labels), dtype=object)}
             scipy.io.savemat(tmp, data)

@@ -148,3 +148,33 @@ def common_keys(data, src) -> dict:
         "candidates": tuple(text_field(c, src, f"candidates[{k}]") for k, c in enumerate(candidates)),
         "units": unit_system(data.get("units", "SI"), src).name,
     }
+
+
+def bound_rules(data: dict, src) -> tuple[tuple[str, float, float], ...]:
+    """The `[bounds]` table of a model file (contract v1.2): `KEY = [LO, HI]`, a kind or a parameter name per key."""
+    from ..model._limits import check_bound
+
+    table = data.get("bounds", {})
+    if not isinstance(table, dict):
+        raise InputError("expected a table of KEY = [LO, HI]", source=src, field="bounds")
+    rules = []
+    for key, value in table.items():
+        field = f"bounds.{key}"
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise InputError(f"expected [LO, HI], got {excerpt(value)}", source=src, field=field)
+        lo, hi = (_bound_number(v, open_end, src, field) for v, open_end in zip(value, (-math.inf, math.inf)))
+
+        def fail(message, field=field):
+            raise InputError(message, source=src, field=field)
+
+        rules.append(check_bound(str(key), lo, hi, fail))
+    return tuple(rules)
+
+
+def _bound_number(value, open_end: float, src, field) -> float:
+    # a bound may be open: TOML's -inf / inf, or null in JSON (which has no infinity)
+    if value is None:
+        return open_end
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+        raise InputError(f"expected a number, got {excerpt(value)}", source=src, field=field)
+    return float(value)

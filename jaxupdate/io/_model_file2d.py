@@ -11,7 +11,7 @@ from ._model_fields import FORMAT, common_keys, int_id, number, property_tables,
 
 _KNOWN = {
     "format", "name", "kind", "mass", "materials", "sections", "nodes", "elements", "supports",
-    "springs", "point_masses", "subdomains", "candidates", "description", "units", "releases",
+    "springs", "point_masses", "subdomains", "candidates", "description", "units", "releases", "bounds", "priors",
 }
 
 

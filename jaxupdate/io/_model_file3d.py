@@ -18,7 +18,7 @@ from ._model_fields import common_keys, int_id, number, property_tables, release
 
 KNOWN_3D = {
     "format", "name", "kind", "mass", "beam", "materials", "sections", "nodes", "elements", "supports",
-    "springs", "point_masses", "subdomains", "candidates", "description", "releases", "rigid_links", "units",
+    "springs", "point_masses", "subdomains", "candidates", "description", "releases", "rigid_links", "units", "bounds", "priors",
 }
 MATERIAL_KEYS = ("E", "G", "nu", "rho")
 SECTION_KEYS = ("A", "Iy", "Iz", "J", "Ip", "Ay", "Az", "Iy_rot", "Iz_rot")

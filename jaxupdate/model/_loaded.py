@@ -14,16 +14,19 @@ from ._affine import AffineModel
 from ._dofs import dof_label
 from ..base._errors import InputError
 from ._frame import FrameSpec
+from ._limits import Limits
 
 
 @dataclasses.dataclass(frozen=True)
 class LoadedModel:
     """A model ready for the engine: its affine model (dense, sparse or from matrices),
-    its `FrameSpec` when it is a frame, and the file it came from."""
+    its `FrameSpec` when it is a frame, the file it came from, and what the file says of
+    its parameters' ranges (`Limits`: bounds, the factors of parts)."""
 
     affine: AffineModel
     spec: FrameSpec | None
     source: str | None
+    limits: Limits = Limits()
 
 
 def sensor_rows(model: AffineModel, sensors, source: str | None = None, model_source: str | None = None) -> np.ndarray:

@@ -75,15 +75,108 @@ from ..data._measured import MeasuredModes
 THETA_RANGE = {RELATIVE: (-5.0, 5.0), POSITIVE: (-25.0, 12.0), JOINT: (-40.0, 1.0)}
 
 
-def to_parameters(theta, codes, refs, xp=jnp):
-    """`p(theta)` of the module notes, elementwise (`xp=np` on the host: no dispatch, no compilation per size)."""
+#: Box modes of a fitted variable under user bounds (`Box`): none, a lower bound, an upper bound, both.
+FREE, LOWER, UPPER, BOTH = 0, 1, 2, 3
+#: A start (or an estimate) is kept this far inside a box, as a fraction of its width (or, one-sided, in its units).
+BOX_FLOOR = 1e-3
+#: An estimate within this fraction of a box's width (one-sided: `AT_BOUND_RTOL * max(1, |bound|)`) of a user
+#: bound, or within `AT_BOUND_THETA` of the domain's clip range (`THETA_RANGE`), is reported at that bound.
+AT_BOUND_RTOL = 0.01
+AT_BOUND_THETA = 0.05
+#: A relative change whose factor `1 + p` is below this is at the physical domain's lower edge (the part all
+#: but removed: a fit that wants to go further wants a negative stiffness or mass).
+DOMAIN_FACTOR_FLOOR = 0.05
+
+
+def _natural(v, codes, refs, xp=np):
+    """The natural coordinate `u` of contract values `v` (the clip range's variable): `p` for `PLAIN`,
+    `log(1 + p)` for `RELATIVE`, `log(v / ref)` for `POSITIVE` and `JOINT` (whose value is `k`)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = xp.log1p(xp.maximum(v, -1.0))
+        pos = xp.log(xp.maximum(v, 0.0) / refs)
+    return xp.where(codes == PLAIN, v, xp.where(codes == RELATIVE, rel, pos))
+
+
+class Box:
+    """User bounds of the fitted parameters in their natural coordinate `u` (`_natural`), per slot.
+
+    `u = theta` (`FREE`), `lo + softplus(theta)` (`LOWER`), `hi - softplus(-theta)`
+    (`UPPER`) or `lo + (hi - lo) sigmoid(theta)` (`BOTH`), then `p(u)` as without
+    bounds (module notes). A relative change or a log-scale parameter has both
+    ends once the domain's clip range (`THETA_RANGE`) closes the open one; a
+    matrix parameter fitted plain may stay open on one side (softplus: slope 1
+    far from the bound, like the plain fit). `lo`, `hi` hold 0 where a mode does
+    not use them (finite arrays: no `inf * 0` in an unused branch or its derivative).
+    """
+
+    def __init__(self, lower, upper, codes, refs):
+        codes = np.asarray(codes)
+        lo = _natural(np.asarray(lower, dtype=np.float64), codes, refs)
+        hi = _natural(np.asarray(upper, dtype=np.float64), codes, refs)
+        user = np.isfinite(lo) | np.isfinite(hi)
+        clip_lo = np.array([THETA_RANGE.get(int(c), (-np.inf, np.inf))[0] for c in codes])
+        clip_hi = np.array([THETA_RANGE.get(int(c), (-np.inf, np.inf))[1] for c in codes])
+        lo = np.where(user, np.maximum(lo, clip_lo), -np.inf)
+        hi = np.where(user, np.minimum(hi, clip_hi), np.inf)
+        lo_ok, hi_ok = np.isfinite(lo), np.isfinite(hi)
+        self.mode = np.where(lo_ok & hi_ok, BOTH, np.where(lo_ok, LOWER, np.where(hi_ok, UPPER, FREE))).astype(np.int64)
+        self.lo = np.where(lo_ok, lo, 0.0)
+        self.hi = np.where(hi_ok, hi, 0.0)
+        self.user_lower = np.isfinite(np.asarray(lower, dtype=np.float64))
+        self.user_upper = np.isfinite(np.asarray(upper, dtype=np.float64))
+
+    def padded(self, pad: int) -> tuple:
+        return tuple(jnp.asarray(np.concatenate([a, np.zeros(pad, dtype=a.dtype)])) for a in (self.mode, self.lo, self.hi))
+
+
+def _softplus(x, xp):
+    return xp.logaddexp(x, 0.0)
+
+
+def _sigmoid(x, xp):
+    return 0.5 * (1.0 + xp.tanh(0.5 * x))
+
+
+def boxed(theta, mode, lo, hi, xp=jnp):
+    """`u(theta)` of `Box` (elementwise)."""
+    # both ends: from the nearer end (exact at saturation: the far one is never passed by round-off)
+    both = xp.where(theta < 0.0, lo + (hi - lo) * _sigmoid(theta, xp), hi - (hi - lo) * _sigmoid(-theta, xp))
+    return xp.where(mode == FREE, theta, xp.where(mode == LOWER, lo + _softplus(theta, xp), xp.where(
+        mode == UPPER, hi - _softplus(-theta, xp), both)))
+
+
+def unboxed(u, mode, lo, hi) -> np.ndarray:
+    """Inverse of `boxed` on the host, with `u` moved `BOX_FLOOR` inside the box."""
+    u = np.asarray(u, dtype=np.float64)
+    width = np.where(mode == BOTH, hi - lo, 1.0)
+    frac = np.clip((u - lo) / np.where(width > 0, width, 1.0), BOX_FLOOR, 1.0 - BOX_FLOOR)
+    below = np.maximum(u - lo, BOX_FLOOR)
+    above = np.maximum(hi - u, BOX_FLOOR)
+    inv_softplus = lambda y: y + np.log(-np.expm1(-y))  # noqa: E731
+    return np.where(mode == FREE, u, np.where(mode == LOWER, inv_softplus(below), np.where(
+        mode == UPPER, -inv_softplus(above), np.log(frac) - np.log1p(-frac))))
+
+
+def du_dtheta(theta, mode, lo, hi) -> np.ndarray:
+    """`du/dtheta` of `boxed` on the host."""
+    theta = np.asarray(theta, dtype=np.float64)
+    s = _sigmoid(theta, np)
+    return np.where(mode == FREE, 1.0, np.where(mode == LOWER, s, np.where(mode == UPPER, 1.0 - s,
+                                                                             (hi - lo) * s * (1.0 - s))))
+
+
+def to_parameters(theta, codes, refs, xp=jnp, box=None):
+    """`p(theta)` of the module notes, elementwise (`xp=np` on the host: no dispatch, no compilation per size);
+    `box`: `(mode, lo, hi)` of `Box` (user bounds), else none."""
+    if box is not None:
+        theta = boxed(theta, *box, xp=xp)
     rel = xp.expm1(xp.clip(theta, *THETA_RANGE[RELATIVE]))
     pos = refs * xp.exp(xp.clip(theta, *THETA_RANGE[POSITIVE]))
     jnt = xp.expm1(xp.clip(theta, *THETA_RANGE[JOINT]))
     return xp.where(codes == PLAIN, theta, xp.where(codes == RELATIVE, rel, xp.where(codes == JOINT, jnt, pos)))
 
 
-def to_theta(p, codes, refs, floor: float = 1e-3) -> np.ndarray:
+def to_theta(p, codes, refs, floor: float = 1e-3, box=None) -> np.ndarray:
     """Inverse of `to_parameters`, with values outside the bounds moved inside (`floor` relative)."""
     p = np.asarray(p, dtype=np.float64)
     codes = np.asarray(codes)
@@ -91,7 +184,8 @@ def to_theta(p, codes, refs, floor: float = 1e-3) -> np.ndarray:
     rel = np.log1p(np.maximum(p, -1.0 + floor))
     pos = np.log(np.maximum(p, floor * refs) / refs)
     jnt = np.log(np.maximum(1.0 + p, np.exp(THETA_RANGE[JOINT][0])))
-    return np.where(codes == PLAIN, p, np.where(codes == RELATIVE, rel, np.where(codes == JOINT, jnt, pos)))
+    u = np.where(codes == PLAIN, p, np.where(codes == RELATIVE, rel, np.where(codes == JOINT, jnt, pos)))
+    return u if box is None else unboxed(u, *box)
 
 
 #: A pass that ends above the best chi-square seen by more than this (relative)
@@ -121,7 +215,7 @@ SCREEN_RTOL = 1e-6
 
 
 class _Slots:
-    """The fitted parameters of one fit, padded to `SLOTS`: indices, transforms, references."""
+    """The fitted parameters of one fit, padded to `SLOTS`: indices, transforms, references, user bounds."""
 
     def __init__(self, problem: ModalProblem, names: Sequence[str], bounds: bool, p_base):
         index = {n: k for k, n in enumerate(problem.names)}
@@ -134,11 +228,17 @@ class _Slots:
         self.refs = problem.refs[self.idx]
         self.pad = SLOTS * max(1, -(-k // SLOTS)) - k
         self.p_base = np.asarray(p_base, dtype=np.float64).copy()
+        # user bounds apply with the reparameterization only (`bounds=False` fits p = theta, unbounded)
+        inf = np.full(k, np.inf)
+        lower, upper = (problem.lower[self.idx], problem.upper[self.idx]) if bounds else (-inf, inf)
+        self.box = Box(lower, upper, self.codes, self.refs)
+        self.host_box = (self.box.mode, self.box.lo, self.box.hi)
         self.arrays = (
             jnp.asarray(np.concatenate([self.idx, np.full(self.pad, len(problem.names))])),
             jnp.asarray(np.concatenate([self.codes, np.zeros(self.pad, dtype=self.codes.dtype)])),
             jnp.asarray(np.concatenate([self.refs, np.ones(self.pad)])),
             jnp.asarray(self.p_base),
+            self.box.padded(self.pad),
         )
 
     def args(self, dist_args):
@@ -146,13 +246,46 @@ class _Slots:
 
     def theta(self, values) -> jax.Array:
         """The padded `theta` of parameter values (contract units), moved inside the bounds."""
-        return jnp.asarray(np.concatenate([to_theta(values, self.codes, self.refs), np.zeros(self.pad)]))
+        return jnp.asarray(np.concatenate([to_theta(values, self.codes, self.refs, box=self.host_box), np.zeros(self.pad)]))
 
     def p(self, theta) -> np.ndarray:
         """The full parameter vector at `theta`."""
         p = self.p_base.copy()
-        p[self.idx] = to_parameters(np.asarray(theta)[: self.k], self.codes, self.refs, np)
+        p[self.idx] = to_parameters(np.asarray(theta)[: self.k], self.codes, self.refs, np, box=self.host_box)
         return p
+
+    def dp_dtheta(self, theta) -> np.ndarray:
+        """`dp/dtheta` of the model's `p` at the fitted slots' `theta` (`(k,)`)."""
+        th = np.asarray(theta, dtype=np.float64)[: self.k]
+        u = boxed(th, *self.host_box, xp=np)
+        c = self.codes
+        dp_du = np.where(c == PLAIN, 1.0, np.where((c == RELATIVE) | (c == JOINT), np.exp(u), self.refs * np.exp(u)))
+        return dp_du * du_dtheta(th, *self.host_box)
+
+    def at_bound(self, theta) -> list[str | None]:
+        """Per fitted parameter: `"lower"`, `"upper"` (at a user bound, or at the domain's clip range) or `None`."""
+        th = np.asarray(theta, dtype=np.float64)[: self.k]
+        u = boxed(th, *self.host_box, xp=np)
+        b = self.box
+        width = np.where(b.mode == BOTH, b.hi - b.lo, np.nan)
+        out = []
+        for j in range(self.k):
+            clip = THETA_RANGE.get(int(self.codes[j]))
+            tol_lo = AT_BOUND_RTOL * (width[j] if b.mode[j] == BOTH else max(1.0, abs(b.lo[j])))
+            tol_hi = AT_BOUND_RTOL * (width[j] if b.mode[j] == BOTH else max(1.0, abs(b.hi[j])))
+            if b.mode[j] in (LOWER, BOTH) and u[j] <= b.lo[j] + tol_lo:
+                out.append("lower")
+            elif b.mode[j] in (UPPER, BOTH) and u[j] >= b.hi[j] - tol_hi:
+                out.append("upper")
+            elif self.codes[j] == RELATIVE and u[j] <= np.log(DOMAIN_FACTOR_FLOOR):
+                out.append("lower")
+            elif clip is not None and u[j] <= clip[0] + AT_BOUND_THETA:
+                out.append("lower")
+            elif clip is not None and u[j] >= clip[1] - AT_BOUND_THETA:
+                out.append("upper")
+            else:
+                out.append(None)
+        return out
 
 
 class _Pass(eqx.Module):
@@ -234,8 +367,8 @@ def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS, 
 
 
 def _fit_residual(theta, args):
-    idx, codes, refs, p_base, dist_args = args
-    p = p_base.at[idx].set(to_parameters(theta, codes, refs), mode="drop")
+    idx, codes, refs, p_base, box, dist_args = args
+    p = p_base.at[idx].set(to_parameters(theta, codes, refs, box=box), mode="drop")
     return whitened_distance(p, dist_args, active=idx)
 
 
@@ -260,6 +393,9 @@ class CorrectionResult:
       pairing was stable; `result`: optimistix's message.
     - `pairs`: the final pairing (1-based test and model modes, MAC).
     - `time_s`: wall time.
+    - `at_bound`: per parameter `"lower"`, `"upper"` or `None`: the estimate
+      sits at a user bound or at the edge of the physical domain (the data
+      want more than the bound allows; `_Slots.at_bound`).
     """
 
     names: tuple[str, ...]
@@ -282,13 +418,15 @@ class CorrectionResult:
     unidentifiable: tuple[str, ...] = ()
     std_reasons: tuple[str | None, ...] = ()
     warnings: tuple[str, ...] = ()
+    at_bound: tuple[str | None, ...] = ()
 
     def selected(self) -> list[dict]:
         """Per parameter: name, value, std; a std that is not determined is `None` with `std_note` saying why."""
         reasons = self.std_reasons or (None,) * len(self.names)
+        bound = self.at_bound or (None,) * len(self.names)
         return [
-            {"name": n, **finite_or_note("value", v), **finite_or_note("std", s, why)}
-            for n, v, s, why in zip(self.names, self.values, self.std, reasons)
+            {"name": n, **finite_or_note("value", v), **finite_or_note("std", s, why), "at_bound": b}
+            for n, v, s, why, b in zip(self.names, self.values, self.std, reasons, bound)
         ]
 
     def identifiability(self) -> dict:
@@ -438,10 +576,9 @@ def fit_parameters(
     # The residual's Jacobian in theta from the full sensitivity matrix (the
     # program the localization compiles anyway): dr/dtheta = -S[:, idx] dp/dtheta.
     r, S = problem.distance_and_sensitivity(p_now, pairs)
-    th = np.asarray(theta)[:k]
     # dp/dtheta of the model's p (S is d r / dp), and D of the contract's values: they differ for a
     # joint, whose value is k = k_0 (1 + p) whether p = exp(theta) - 1 (bounds) or p = theta (none)
-    dp = np.where(codes == PLAIN, 1.0, np.where((codes == RELATIVE) | (codes == JOINT), np.exp(th), refs * np.exp(th)))
+    dp = slots.dp_dtheta(theta)
     joint = problem.transform_codes(True)[idx] == JOINT
     D = np.where(joint, refs * dp, dp)
     J = -S[:, idx] * dp[None, :]
@@ -469,8 +606,19 @@ def fit_parameters(
         condition=unc.condition,
         unidentifiable=unc.unidentifiable,
         std_reasons=unc.reasons,
-        warnings=unc.warnings,
+        warnings=unc.warnings + _bound_warnings(names, slots.at_bound(theta)),
+        at_bound=tuple(slots.at_bound(theta)),
     )
+
+
+def _bound_warnings(names, at_bound) -> tuple[str, ...]:
+    """One line per parameter fitted to a bound: the data want more than it allows."""
+    hit = [(n, b) for n, b in zip(names, at_bound) if b is not None]
+    if not hit:
+        return ()
+    return (", ".join(f"{n} at its {b} bound" for n, b in hit)
+            + ": the data want more than the bounds (or the physical domain) allow: these candidates cannot "
+            "explain the data within them",)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -564,7 +712,8 @@ def correct(
     affine = model.affine if isinstance(model, LoadedModel) else model
     source = model.source if isinstance(model, LoadedModel) else None
     problem = ModalProblem(
-        affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source, freq_window=freq_window
+        affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source, freq_window=freq_window,
+        limits=model.limits if isinstance(model, LoadedModel) else None,
     )
     names = problem.names if isinstance(params, str) and params == "all" else tuple(params)
     return fit_parameters(problem, names, start=start, bounds=bounds, max_steps=max_steps, max_outer=max_outer)

@@ -471,7 +471,7 @@ def _context(model, measured, method, kinds, tol, max_params, stop, weighting, m
     if method == "stepwise" and weighting != "uncertainty":
         raise ValueError("the stepwise method needs weighting='uncertainty' (its tests are chi-square tests)")
     problem = ModalProblem(affine, measured, weighting=weighting, mac_threshold=mac_threshold, model_source=source,
-                           freq_window=freq_window)
+                           freq_window=freq_window, limits=model.limits if isinstance(model, LoadedModel) else None)
     p0, pairs0 = np.zeros(len(problem.names)), problem.nominal_pairs
     S_pap, b_pap, _, _ = problem.paper_system(p0, pairs0)
     half_widths = problem.row_half_widths()

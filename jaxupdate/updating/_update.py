@@ -210,7 +210,7 @@ def update(
     if select not in ("auto", "all"):
         raise InputError(f"expected 'auto' or 'all', got {select!r}", source="argument", field="--select")
     affine, _ = candidate_model(model, kinds)
-    cand = LoadedModel(affine, model.spec, model.source)
+    cand = LoadedModel(affine, model.spec, model.source, model.limits)
     say("correlating the initial model")
     before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold, freq_window=freq_window)
     held = _resolve_hold_out(hold_out, before, measured)
