@@ -172,12 +172,39 @@ def _bounds(text):
     return tuple(rules)
 
 
+def _priors(text):
+    """`--prior KEY=STD,...` as prior rules (`model/_limits.py`), or `None` for `none`."""
+    from ..model._limits import check_prior
+
+    if text.strip().lower() == "none":
+        return None
+
+    def fail(message):
+        raise argparse.ArgumentTypeError(message)
+
+    rules = []
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        key, eq, value = item.partition("=")
+        if not eq:
+            fail(f"expected KEY=STD, got {item!r}")
+        try:
+            std = float(value)
+        except ValueError:
+            fail(f"expected a number in KEY=STD, got {item!r}")
+        rules.append(check_prior(key.strip(), std, fail))
+    if not rules:
+        fail(f"expected KEY=STD,... or 'none', got {text!r}")
+    return tuple(rules)
+
+
 def _warn_unmatched_bounds(model) -> None:
     from ..correlation._distance import param_kind
 
     names = model.affine.param_names
     for key in model.limits.unmatched(names, [param_kind(n) for n in names]):
-        warnings.warn(f"bounds: {key!r} matches no candidate parameter (its bound is not used)", stacklevel=2)
+        warnings.warn(f"bounds/priors: {key!r} matches no candidate parameter (its rule is not used)", stacklevel=2)
 
 
 def _hold_out(text):
@@ -199,7 +226,7 @@ def cmd_localize(args) -> int:
     inputs = [args.model, args.measured]
     check_output(args.json, inputs)
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards,
-                       groups=args.groups, bounds=args.bounds)
+                       groups=args.groups, bounds=args.bounds, priors=args.prior)
     _warn_unmatched_bounds(model)
     measured = _read_measured(args).modes
     held = localize_hold_out(args.hold_out, measured)
@@ -271,7 +298,7 @@ def cmd_update(args) -> int:
         check_report_folder(args.report)  # before any work: a user's own folder is refused at once
     check_output(args.json, inputs + [args.out])
     model = load_model(args.model, kinds=_kinds(args.params) or _DEFAULT_KINDS, ignore_cards=args.ignore_cards,
-                       groups=args.groups, bounds=args.bounds)
+                       groups=args.groups, bounds=args.bounds, priors=args.prior)
     _warn_unmatched_bounds(model)
     if model.spec is None and Path(args.out).suffix.lower() == ".npz":
         check_matrix_output(args.out, model.affine.n_dof, model.affine.n_params)
@@ -438,6 +465,10 @@ def _fit_options(p) -> None:
     p.add_argument("--bounds", type=_bounds, default=(), metavar="KEY=LO:HI,...",
                    help="bounds of the fitted values: KEY a kind (EI, mass, ...), a parameter name or a name pattern "
                         "(slab*); an empty end is open (EI=-0.5:, mass=:20); over the model file's [bounds]")
+    p.add_argument("--prior", type=_priors, default=(), metavar="KEY=STD,...|none",
+                   help="prior standard deviations (of the relative change; of log k for springs and joints; kg for "
+                        "masses): the fit becomes the maximum a posteriori estimate; over the model file's [priors]; "
+                        "'none' drops every prior")
     p.add_argument("--mac-threshold", type=fraction_arg, default=MAC_THRESHOLD)
     p.add_argument("--freq-window", type=_window, default=_window("30"), metavar="PCT", help=_FREQ_WINDOW_HELP)
     p.add_argument("--json", metavar="FILE")

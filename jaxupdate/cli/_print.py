@@ -49,9 +49,15 @@ def print_update(result, measured) -> None:
     if loc is not None:
         print(loc.format_table())
         print()
-    rows = [[r["name"], fmt(r["value"], ".6g"), fmt(r["std"], ".3g"), r["unit"]] for r in result.selected()]
+    selected = result.selected()
+    rows = [[r["name"], fmt(r["value"], ".6g"), fmt(r["std"], ".3g"), r["unit"]] for r in selected]
+    head = ["parameter", "value", "std", "unit"]
+    if any(r.get("at_bound") for r in selected):  # the column only when an estimate sits at a bound
+        head.append("at bound")
+        for row, r in zip(rows, selected):
+            row.append(r.get("at_bound") or "")
     c = result.correction
-    print(table(["parameter", "value", "std", "unit"], rows,
+    print(table(head, rows,
                 title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))
     if c.rank is not None:
         print(f"whitened Jacobian: rank {c.rank} of {len(c.names)}, condition number {fmt(c.condition, '.3g')}")
@@ -82,3 +88,6 @@ def print_update(result, measured) -> None:
             print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
                   f"{fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> {fmt(a['max_abs_frequency_error_pct'], '.3f')} %, "
                   f"smallest MAC {fmt(b['min_mac'], '.4f')} -> {fmt(a['min_mac'], '.4f')}")
+    cv = result.cross_validation
+    if cv is not None:
+        print(cv.summary())

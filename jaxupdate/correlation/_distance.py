@@ -36,6 +36,7 @@ per model size.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import warnings
 
@@ -456,7 +457,7 @@ class ModalProblem:
     - `p0`: the parameters at which the used test modes are chosen (nominal).
     - `limits`: the model's `Limits` (user bounds, the factors of parts of a
       matrix model): resolved per parameter into `lower`, `upper` (contract
-      units, `-inf`/`inf` where open) and the transform codes.
+      units, `-inf`/`inf` where open), `prior_std` (`inf`: none) and the transform codes.
 
     **Attributes:** `test` (used test modes, 0-based), `window` (model mode
     indices, rigid modes counted), `rows` (sensor DOFs), `n_rows`, `names`,
@@ -527,6 +528,8 @@ class ModalProblem:
         box = [limits.bound_of(n, k) or (-np.inf, np.inf) for n, k in zip(self.names, self.kinds)]
         self.lower = np.array([b[0] for b in box], dtype=np.float64)
         self.upper = np.array([b[1] for b in box], dtype=np.float64)
+        prior = [limits.prior_of(n, k) for n, k in zip(self.names, self.kinds)]
+        self.prior_std = np.array([np.inf if s is None else s for s in prior], dtype=np.float64)
         self.n_pairs = int(self.test.size)
         self.n_slots = n_t
         self.n_sensors = int(self.rows.size)
@@ -546,6 +549,30 @@ class ModalProblem:
         self._last_linearization = None
         self._last_args = None
         self._remember_turns(p0, pairing.clusters)
+
+    def without(self, slot: int) -> "ModalProblem":
+        """This problem with used test mode `slot` (0-based among all test modes) left out of the rows.
+
+        The arrays keep their shapes (the mode is masked, `use`), so the fits of
+        the copy run the programs this problem compiled (leave-one-mode-out:
+        `_cross_validation`). The pairing, the clusters and their turns are this
+        problem's.
+        """
+        keep = self.test != int(slot)
+        if keep.all():
+            raise ValueError(f"test mode {slot} is not used")
+        out = copy.copy(self)
+        out.test = self.test[keep]
+        out._symmetric = self._symmetric[keep]
+        out._use = self._use.copy()
+        out._use[int(slot)] = 0.0
+        out._j = {**self._j, "use": jnp.asarray(out._use)}
+        out.n_pairs = int(out.test.size)
+        out.n_rows = out.n_pairs * (out.n_sensors + 1)
+        out._pairs0 = self._pairs0.copy()
+        out._turns, out._windows = dict(self._turns), dict(self._windows)
+        out._last_linearization = out._last_args = None
+        return out
 
     def _remember_turns(self, p, clusters) -> None:
         if len(self._turns) >= 8:
@@ -754,10 +781,16 @@ class ModalProblem:
         hl = 2.0 * self.measured.frequency_pct / 100.0 * self.w_lam
         return np.concatenate([np.full(self.n_pairs * self.n_sensors, hz), np.full(self.n_pairs, hl)])
 
-    def dof(self, k: int) -> int:
+    def dof(self, k: int, n_prior: int = 0) -> int:
         """Degrees of freedom of the chi-square with `k` fitted parameters (one MSF per mode fitted too,
-        and the turns of the nominal clusters' test modes in their spans: `n_turns`)."""
-        return self.n_rows - self.n_pairs - self.n_turns - int(k)
+        and the turns of the nominal clusters' test modes in their spans: `n_turns`), `n_prior` of them
+        with a prior row each (the objective's rows: `_correction`)."""
+        return self.n_rows + int(n_prior) - self.n_pairs - self.n_turns - int(k)
+
+    def n_prior(self, params) -> int:
+        """How many of the parameters `params` (names or indices) carry a prior."""
+        index = {n: j for j, n in enumerate(self.names)}
+        return int(sum(np.isfinite(self.prior_std[index[n] if isinstance(n, str) else int(n)]) for n in params))
 
     def transform_codes(self, bounds: bool = True) -> np.ndarray:
         """Per parameter: `PLAIN`, `RELATIVE` (p > -1: a subdomain, or a matrix model's factor of a part),

@@ -24,7 +24,7 @@ from ..model._affine import AffineModel, make_affine
 from ..model._sparse import SPARSE_THRESHOLD, make_sparse_affine
 from ..model._dofs import parse_dof_label
 from ..base._errors import InputError
-from ..model._limits import Limits, check_bound
+from ..model._limits import Limits, check_bound, check_prior
 
 SYMMETRY_RTOL = 1e-8
 _KEYS = ("K0", "M0", "Kj", "Mj", "param_names", "dof_labels", "bounds", "prior_std", "parts")
@@ -197,7 +197,8 @@ def read_matrix_file(path) -> tuple[AffineModel, Limits]:
     if len(set(names)) != len(names) or any(not s for s in names):
         raise InputError("parameter names must be non-empty and unique", source=src, field="param_names")
     entries = [_entries(Kj[j], Mj[j], n) for j in range(len(names))]
-    limits = Limits(bounds=_bounds(raw, names, src), parts=_parts(raw, K0, M0, Kj, Mj, names, src), source=src)
+    limits = Limits(bounds=_bounds(raw, names, src), parts=_parts(raw, K0, M0, Kj, Mj, names, src), source=src,
+                    priors=_priors(raw, names, src))
     if n >= SPARSE_THRESHOLD:
         # Large models stay sparse (shift-invert eigsh, sparse Nelson); the dense
         # definiteness checks are left to the eigensolver, which refuses a
@@ -239,6 +240,23 @@ def _bounds(raw, names, src) -> tuple[tuple[str, float, float], ...]:
     # a row open at both ends is no rule (a pattern or a kind of the command line still applies to it)
     return tuple(check_bound(names[j], lo[j], hi[j], lambda m, j=j: fail(m, j)) for j in range(len(names))
                  if np.isfinite(lo[j]) or np.isfinite(hi[j]))
+
+
+def _priors(raw, names, src) -> tuple[tuple[str, float], ...]:
+    """The `prior_std` key (p) as prior rules by parameter name; `NaN` is no prior."""
+    if "prior_std" not in raw:
+        return ()
+    try:
+        s = np.asarray(raw["prior_std"], dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise InputError("expected p numbers", source=src, field="prior_std") from None
+    if s.shape != (len(names),):
+        raise InputError(f"expected {len(names)} numbers (one per parameter), got {s.size}", source=src, field="prior_std")
+
+    def fail(message, j):
+        raise InputError(message, source=src, field=f"prior_std[{j}]")
+
+    return tuple(check_prior(names[j], s[j], lambda m, j=j: fail(m, j)) for j in range(len(names)) if not np.isnan(s[j]))
 
 
 def _parts(raw, K0, M0, Kj, Mj, names, src) -> frozenset[str]:

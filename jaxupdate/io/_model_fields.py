@@ -178,3 +178,23 @@ def _bound_number(value, open_end: float, src, field) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
         raise InputError(f"expected a number, got {excerpt(value)}", source=src, field=field)
     return float(value)
+
+
+def prior_rules(data: dict, src) -> tuple[tuple[str, float], ...]:
+    """The `[priors]` table of a model file (contract v1.2): `KEY = STD`, a kind or a parameter name per key."""
+    from ..model._limits import check_prior
+
+    table = data.get("priors", {})
+    if not isinstance(table, dict):
+        raise InputError("expected a table of KEY = STD", source=src, field="priors")
+    rules = []
+    for key, value in table.items():
+        field = f"priors.{key}"
+
+        def fail(message, field=field):
+            raise InputError(message, source=src, field=field)
+
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            fail(f"expected a number, got {excerpt(value)}")
+        rules.append(check_prior(str(key), float(value), fail))
+    return tuple(rules)

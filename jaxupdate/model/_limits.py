@@ -1,4 +1,5 @@
-"""What a model says of its parameters beyond its matrices: user bounds and the factors of parts.
+"""What a model says of its parameters beyond its matrices: user bounds, prior standard deviations, the
+factors of parts.
 
 - **Bounds** (contract v1.2, `[bounds]` of a model file, `bounds` of a
   matrix model, `--bounds` on the command line): `(key, lo, hi)` rules, in the
@@ -8,6 +9,11 @@
   parameter, a rule naming it wins over its kind's, which wins over a
   pattern's. The command line's rules are laid over the file's
   (`Limits.overridden`).
+- **Priors** (`[priors]`, `prior_std`, `--prior KEY=STD,...`): `(key, std)`
+  rules with the same keys and precedence; the standard deviation of the
+  relative change (subdomains, matrix parameters), of `log k` for springs and
+  joints, in kg for point masses (contract v1.2). The fit is then the maximum a
+  posteriori estimate (`_correction`). `--prior none` drops every rule.
 - **Parts** (matrix models): the parameters whose `K_j`, `M_j` are a part
   of `K0`, `M0` (`K0 = R + sum K_j` with `R` and every `K_j` positive
   semidefinite, as an export of slabs and springs is): their factor `1 + p`
@@ -32,14 +38,24 @@ class Limits:
     bounds: tuple[tuple[str, float, float], ...] = ()
     parts: frozenset[str] = frozenset()
     source: str | None = None
+    priors: tuple[tuple[str, float], ...] = ()
 
     def bound_of(self, name: str, kind: str) -> tuple[float, float] | None:
         """`(lo, hi)` of parameter `name` of kind `kind` (name over kind over pattern), or `None`."""
-        for match in (lambda k: k == name, lambda k: k == kind, lambda k: fnmatch.fnmatchcase(name, k)):
-            hits = [(lo, hi) for k, lo, hi in self.bounds if match(k)]
-            if hits:
-                return hits[-1]  # the last rule of a key wins (the command line's, laid over the file's)
-        return None
+        hit = _rule_of(((k, (lo, hi)) for k, lo, hi in self.bounds), name, kind)
+        return None if hit is None else hit
+
+    def prior_of(self, name: str, kind: str) -> float | None:
+        """The prior standard deviation of parameter `name` (name over kind over pattern), or `None`."""
+        return _rule_of(self.priors, name, kind)
+
+    def with_priors(self, rules) -> "Limits":
+        """These limits with the prior `rules` `(key, std)` laid over; `None` drops every prior (`--prior none`)."""
+        if rules is None:
+            return dataclasses.replace(self, priors=())
+        rules = tuple(rules)
+        keys = {k for k, _ in rules}
+        return dataclasses.replace(self, priors=tuple(r for r in self.priors if r[0] not in keys) + rules)
 
     def overridden(self, rules) -> "Limits":
         """These limits with the bound `rules` `(key, lo, hi)` laid over (they win for their keys)."""
@@ -48,10 +64,30 @@ class Limits:
         return dataclasses.replace(self, bounds=tuple(r for r in self.bounds if r[0] not in keys) + rules)
 
     def unmatched(self, names, kinds) -> list[str]:
-        """The bound keys that match none of the parameters `names` (of `kinds`)."""
+        """The bound and prior keys that match none of the parameters `names` (of `kinds`)."""
         pairs = list(zip(names, kinds))
-        return [k for k, _, _ in self.bounds
-                if not any(k in (n, kd) or fnmatch.fnmatchcase(n, k) for n, kd in pairs)]
+        keys = dict.fromkeys([k for k, _, _ in self.bounds] + [k for k, _ in self.priors])
+        return [k for k in keys if not any(k in (n, kd) or fnmatch.fnmatchcase(n, k) for n, kd in pairs)]
+
+
+def _rule_of(rules, name: str, kind: str):
+    """The value of the rule for `name`: one naming it, else its kind's, else a matching pattern's (the last
+    rule of a key wins: the command line's, laid over the file's); `None` when none applies."""
+    rules = list(rules)
+    for match in (lambda k: k == name, lambda k: k == kind, lambda k: fnmatch.fnmatchcase(name, k)):
+        hits = [v for k, v in rules if match(k)]
+        if hits:
+            return hits[-1]
+    return None
+
+
+def check_prior(key: str, std: float, fail) -> tuple[str, float]:
+    """One prior rule checked: a non-empty key and a positive finite standard deviation."""
+    if not key:
+        fail("a prior needs a parameter kind or name")
+    if not (math.isfinite(std) and std > 0.0):
+        fail(f"prior of {key!r}: expected a positive standard deviation, got {std:g}")
+    return key, float(std)
 
 
 def check_bound(key: str, lo: float, hi: float, fail) -> tuple[str, float, float]:

@@ -97,7 +97,8 @@ def implausible(rows: list[dict], refs: dict[str, float] | None = None) -> list[
     Flagged: a stiffness increase above `STIFFNESS_INCREASE_FLAG` (+50 %), a
     value at a bound of the correction's reparameterization (`_correction`:
     `p = expm1(theta)` for relative changes, `p = ref exp(theta)` for masses
-    and springs, `theta` clipped to `THETA_RANGE`), a standard deviation larger
+    and springs, `theta` clipped to `THETA_RANGE`) or at a user bound (the
+    row's `at_bound`, contract v1.2), a standard deviation larger
     than the value itself (the data do not determine it). `refs` are the
     natural units of masses and springs (`_distance.parameter_references`);
     without them their bounds are not checked.
@@ -115,7 +116,9 @@ def implausible(rows: list[dict], refs: dict[str, float] | None = None) -> list[
             theta, code = math.log1p(value), RELATIVE
         elif parts[0] in ("mass", "spring", "joint") and refs and refs.get(name, 0.0) > 0.0 and value > 0.0:
             theta, code = math.log(value / refs[name]), JOINT if parts[0] == "joint" else POSITIVE
-        if theta is not None:
+        if r.get("at_bound"):
+            why.append(f"at its {r['at_bound']} bound (the data want more than the bound allows)")
+        elif theta is not None:
             lo, hi = THETA_RANGE[code]
             if theta <= lo + BOUND_TOL or theta >= hi - BOUND_TOL:
                 why.append("at a bound of the correction (the fit wanted to go further)")
@@ -235,6 +238,9 @@ def report_fields(result, measured, max_panels: int = 9) -> dict:
         before_pairs=result.before.pairs, gain=result.gain(), selected=selected, localization=loc,
         used=result.used, held_out=result.held_out, flags=flags,
     )
+    cv = getattr(result, "cross_validation", None)
+    if cv is not None:
+        story.append(("Modes the fit never saw", cv.summary()[0].upper() + cv.summary()[1:] + "."))
     spec = result.model.spec
     changes, extensions, alternatives = {}, {}, set()
     if spec is not None:

@@ -26,6 +26,23 @@ by `optimistix.least_squares` with Levenberg-Marquardt; the Jacobian is exact:
   deviation);
 - `p = theta` for matrix-model parameters.
 
+**User bounds** (contract v1.2; `model/_limits.py`) act in the natural
+coordinate `u` of each parameter (`theta` above): `u = lo + softplus(theta)`,
+`hi - softplus(-theta)` or `lo + (hi - lo) sigmoid(theta)` (`Box`), inside the
+domain's clip range; an estimate within `AT_BOUND_RTOL` of the box (or a
+relative change with `1 + p < DOMAIN_FACTOR_FLOOR`) is reported `at_bound`.
+
+**Priors** (contract v1.2): a parameter with a prior standard deviation `s`
+adds the whitened row `g / s` to the residual, `g` its relative change (or
+its mass in kg; its value for a matrix parameter) and `log(k / ref)` for a
+spring or a joint (`ref`: nominal rigid for a joint, the DOF's own stiffness
+for a spring). The fit is then the maximum a posteriori estimate under a
+Gaussian prior centred on the nominal model; `chi2` is the objective (data
+rows plus `chi2_prior`), its `dof` counts the prior rows, and the covariance
+is the inverse of the augmented normal matrix `J^T J + diag(g'^2 / s^2)`
+(the Laplace approximation of the posterior). A combination the data cannot
+see is then resolved by its prior and named so (`unidentifiable`).
+
 **Re-pairing:** the test modes are paired with the model's at the start; after
 each Levenberg-Marquardt solve they are re-paired by MAC at the solution and
 the solve is repeated if the pairing changed (up to `max_outer` times), so a
@@ -233,12 +250,20 @@ class _Slots:
         lower, upper = (problem.lower[self.idx], problem.upper[self.idx]) if bounds else (-inf, inf)
         self.box = Box(lower, upper, self.codes, self.refs)
         self.host_box = (self.box.mode, self.box.lo, self.box.hi)
+        # priors: weight 1 / s of the row g / s, g on a log scale for springs and joints (module notes)
+        self.prior_std = problem.prior_std[self.idx]
+        self.prior_w = np.where(np.isfinite(self.prior_std), 1.0 / self.prior_std, 0.0)
+        kinds = np.array([problem.kinds[i] for i in self.idx], dtype=object)
+        self.prior_log = np.isin(kinds, ("spring", "joint")) & (self.codes != PLAIN)
+        self.n_prior = int(np.count_nonzero(self.prior_w))
         self.arrays = (
             jnp.asarray(np.concatenate([self.idx, np.full(self.pad, len(problem.names))])),
             jnp.asarray(np.concatenate([self.codes, np.zeros(self.pad, dtype=self.codes.dtype)])),
             jnp.asarray(np.concatenate([self.refs, np.ones(self.pad)])),
             jnp.asarray(self.p_base),
             self.box.padded(self.pad),
+            (jnp.asarray(np.concatenate([self.prior_w, np.zeros(self.pad)])),
+             jnp.asarray(np.concatenate([self.prior_log, np.zeros(self.pad, dtype=bool)]))),
         )
 
     def args(self, dist_args):
@@ -261,6 +286,19 @@ class _Slots:
         c = self.codes
         dp_du = np.where(c == PLAIN, 1.0, np.where((c == RELATIVE) | (c == JOINT), np.exp(u), self.refs * np.exp(u)))
         return dp_du * du_dtheta(th, *self.host_box)
+
+    def prior_rows(self, theta) -> np.ndarray:
+        """The prior rows `g / s` at `theta` (host; zero for parameters without a prior)."""
+        th = np.asarray(theta, dtype=np.float64)[: self.k]
+        u = boxed(th, *self.host_box, xp=np)
+        p = to_parameters(th, self.codes, self.refs, np, box=self.host_box)
+        return self.prior_w * np.where(self.prior_log, u, p)
+
+    def prior_jacobian(self, theta) -> np.ndarray:
+        """`d(prior rows)/dtheta`, `(k, k)` diagonal, zero rows for parameters without a prior."""
+        th = np.asarray(theta, dtype=np.float64)[: self.k]
+        dg = np.where(self.prior_log, du_dtheta(th, *self.host_box), self.dp_dtheta(th))
+        return np.diag(self.prior_w * dg)
 
     def at_bound(self, theta) -> list[str | None]:
         """Per fitted parameter: `"lower"`, `"upper"` (at a user bound, or at the domain's clip range) or `None`."""
@@ -367,9 +405,12 @@ def _lm_pass(theta, args, rtol: float, atol: float, max_steps: int = MAX_STEPS, 
 
 
 def _fit_residual(theta, args):
-    idx, codes, refs, p_base, box, dist_args = args
-    p = p_base.at[idx].set(to_parameters(theta, codes, refs, box=box), mode="drop")
-    return whitened_distance(p, dist_args, active=idx)
+    """The whitened data rows, then one prior row per slot (zero without a prior; module notes)."""
+    idx, codes, refs, p_base, box, (prior_w, prior_log), dist_args = args
+    values = to_parameters(theta, codes, refs, box=box)
+    p = p_base.at[idx].set(values, mode="drop")
+    prior = prior_w * jnp.where(prior_log, boxed(theta, *box), values)
+    return jnp.concatenate([whitened_distance(p, dist_args, active=idx), prior])
 
 
 _fit_residual_jit = eqx.filter_jit(_fit_residual)
@@ -393,6 +434,9 @@ class CorrectionResult:
       pairing was stable; `result`: optimistix's message.
     - `pairs`: the final pairing (1-based test and model modes, MAC).
     - `time_s`: wall time.
+    - `chi2_prior`: the prior rows' part of `chi2` (0 without priors);
+      `prior_std`: per parameter (`inf`: none), of the relative change, the
+      mass or `log k` (`prior_log`).
     - `at_bound`: per parameter `"lower"`, `"upper"` or `None`: the estimate
       sits at a user bound or at the edge of the physical domain (the data
       want more than the bound allows; `_Slots.at_bound`).
@@ -419,15 +463,36 @@ class CorrectionResult:
     std_reasons: tuple[str | None, ...] = ()
     warnings: tuple[str, ...] = ()
     at_bound: tuple[str | None, ...] = ()
+    chi2_prior: float = 0.0
+    prior_std: tuple[float, ...] = ()
+    prior_log: tuple[bool, ...] = ()
 
     def selected(self) -> list[dict]:
         """Per parameter: name, value, std; a std that is not determined is `None` with `std_note` saying why."""
         reasons = self.std_reasons or (None,) * len(self.names)
         bound = self.at_bound or (None,) * len(self.names)
-        return [
+        rows = [
             {"name": n, **finite_or_note("value", v), **finite_or_note("std", s, why), "at_bound": b}
             for n, v, s, why, b in zip(self.names, self.values, self.std, reasons, bound)
         ]
+        for j, row in enumerate(rows):
+            s = self.prior_std[j] if self.prior_std else np.inf
+            row["prior_std"] = float(s) if np.isfinite(s) else None
+            row["posterior_to_prior"] = self.posterior_to_prior(j)
+        return rows
+
+    def posterior_to_prior(self, j: int) -> float | None:
+        """The posterior standard deviation of parameter `j` over its prior's, in the prior's coordinate (a
+        log-scale prior: `std / value`); near 1 the data did not move it, near 0 the data determine it."""
+        s = self.prior_std[j] if self.prior_std else np.inf
+        std, value = float(self.std[j]), float(self.values[j])
+        if not (np.isfinite(s) and np.isfinite(std)):
+            return None
+        if self.prior_log and self.prior_log[j]:
+            if not value > 0.0:
+                return None
+            std = std / value
+        return std / s
 
     def identifiability(self) -> dict:
         """Rank and condition of the whitened Jacobian, the combinations the data cannot see, the warnings."""
@@ -445,6 +510,7 @@ class CorrectionResult:
             "selected": self.selected(),
             **finite_or_note("chi2", self.chi2, "not determined: the residual is not finite"),
             **finite_or_note("chi2_start", self.chi2_start, "not determined: the residual is not finite"),
+            "chi2_prior": self.chi2_prior,
             "dof": self.dof,
             "iterations": self.iterations,
             "converged": self.converged,
@@ -536,7 +602,7 @@ def fit_parameters(
         # modes from there (a start far from `p_base` may have reordered them)
         p_ref = p_base
     pairs = np.asarray(pairs)
-    chi2_start = problem.chi2(p_start, pairs, p_ref)
+    chi2_start = problem.chi2(p_start, pairs, p_ref) + float(np.sum(slots.prior_rows(theta) ** 2))
     iterations = 0
     outer = 0
     p_now = p_start.copy()
@@ -582,7 +648,15 @@ def fit_parameters(
     joint = problem.transform_codes(True)[idx] == JOINT
     D = np.where(joint, refs * dp, dp)
     J = -S[:, idx] * dp[None, :]
+    prior_r = slots.prior_rows(theta)
     unc = parameter_uncertainty(J, D, names)
+    resolved = ()
+    if slots.n_prior:
+        # the Laplace approximation of the posterior: the data's Jacobian with the prior rows beneath
+        data_only = unc
+        unc = parameter_uncertainty(np.vstack([J, slots.prior_jacobian(theta)[slots.prior_w > 0]]), D, names)
+        resolved = tuple(f"{c}: not seen by the data, resolved by the prior (its standard deviation is the prior's)"
+                         for c in data_only.unidentifiable)
     if unc.rank is None:
         converged = False
         message += " (Jacobian not finite at the solution: a paired mode is in a cluster)"
@@ -592,9 +666,9 @@ def fit_parameters(
         std=unc.std,
         covariance=unc.covariance,
         p=p_now,
-        chi2=float(r @ r),
+        chi2=float(r @ r + prior_r @ prior_r),
         chi2_start=float(chi2_start),
-        dof=problem.dof(len(names)),
+        dof=problem.dof(len(names), slots.n_prior),
         iterations=iterations,
         outer=outer,
         converged=converged,
@@ -606,8 +680,11 @@ def fit_parameters(
         condition=unc.condition,
         unidentifiable=unc.unidentifiable,
         std_reasons=unc.reasons,
-        warnings=unc.warnings + _bound_warnings(names, slots.at_bound(theta)),
+        warnings=unc.warnings + resolved + _bound_warnings(names, slots.at_bound(theta)),
         at_bound=tuple(slots.at_bound(theta)),
+        chi2_prior=float(prior_r @ prior_r),
+        prior_std=tuple(float(x) for x in slots.prior_std),
+        prior_log=tuple(bool(x) for x in slots.prior_log),
     )
 
 

@@ -450,7 +450,7 @@ def _test_step(setup: _Setup, state: _State, res: CorrectionResult, j: int, n_c:
     f = _variance_factor(res.chi2, res.dof)
     stat = drop / f
     lr = float(scipy.stats.chi2.ppf(1.0 - alpha / max(n_c, 1), 1))
-    z, bound, _ = largest_residual(problem, b_now, _variance_factor(state.chi2, problem.dof(len(state.selected))), alpha)
+    z, bound, _ = largest_residual(problem, b_now, _variance_factor(state.chi2, problem.dof(len(state.selected), problem.n_prior(state.selected))), alpha)
     common = dict(name=setup.names[j], chi2=res.chi2, change=drop, statistic=stat, factor=f, n_candidates=n_c,
                   max_z=z, z_bound=bound, tried=tried)
     if stat > lr:
@@ -522,7 +522,7 @@ def _alternatives(setup: _Setup, state: _State, steps) -> tuple[tuple[Alternativ
 def _stop_words(setup: _Setup, state: _State, step: Step) -> str:
     """The stop reason when the best candidate fails the tests: what the remaining distance looks like."""
     problem, alpha = setup.problem, setup.alpha
-    nu = problem.dof(len(state.selected))
+    nu = problem.dof(len(state.selected), problem.n_prior(state.selected))
     gof = float(scipy.stats.chi2.ppf(1.0 - alpha, nu))
     head = (
         f"best improvement Delta chi2 = {step.change:.2f} by {step.name} is not significant "

@@ -10,7 +10,9 @@
    every candidate (`select="all"`);
 4. correct the selected parameters by nonlinear least squares (`correct`;
    the stepwise localization already ends with that fit);
-5. correlate the updated model with every measured mode again.
+5. correlate the updated model with every measured mode again;
+6. leave each used mode out of the final fit in turn and predict it
+   (`_cross_validation`): the gain on modes the fit never saw.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 from ..base._arguments import count, fraction, open_fraction
 from ..base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
 from ._correction import CorrectionResult, correct
+from ._cross_validation import CrossValidation, leave_one_mode_out
 from ..modal._pairing import FREQ_WINDOW
 from ..base._errors import InputError
 from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
@@ -57,6 +60,7 @@ class UpdateResult:
     method: str
     time_s: float
     far_from_real: list[int] = dataclasses.field(default_factory=list)
+    cross_validation: CrossValidation | None = None
 
     def selected(self) -> list[dict]:
         """The corrected parameters; `alternatives`: the candidates the data cannot tell from each
@@ -107,6 +111,9 @@ class UpdateResult:
         }
         if self.localization is not None:
             out["localization"] = self.localization.to_json()
+        if self.cross_validation is not None:
+            out["cross_validation"] = self.cross_validation.to_json()
+            out["cross_validation_summary"] = self.cross_validation.summary()
         return out
 
 
@@ -185,6 +192,7 @@ def update(
     mac_threshold: float = MAC_THRESHOLD,
     progress=None,
     freq_window: float | None = FREQ_WINDOW,
+    cross_validate: bool = True,
 ) -> UpdateResult:
     """Localize and correct `model` against `measured`; correlate before and after.
 
@@ -201,6 +209,7 @@ def update(
       real: `complex_test_modes`), `[]` for none.
     - `progress`: optional callable taking a one-line message per stage.
     - `freq_window`: the pairing's relative frequency window (`pair_modes`), in every pairing.
+    - `cross_validate`: leave each used mode out of the final fit in turn (`_cross_validation`).
     """
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -234,8 +243,12 @@ def update(
     paired0 = {r["test"] for r in before.pairs}
     used = [k + 1 for k in used0 if k + 1 in paired0]
     not_in_fit = [k + 1 for k in used0 if k + 1 not in paired0]
+    cv = None
+    if cross_validate:
+        say(f"leaving each of {len(used)} used modes out in turn")
+        cv = leave_one_mode_out(cand, measured, used, fit, before, mac_threshold=mac_threshold, freq_window=freq_window)
     return UpdateResult(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
-        far_from_real=[k for k in complex_test_modes(measured) if k in held],
+        far_from_real=[k for k in complex_test_modes(measured) if k in held], cross_validation=cv,
     )

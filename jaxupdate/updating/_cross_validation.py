@@ -1,0 +1,136 @@
+"""Leave-one-mode-out: does the update predict a mode the fit did not see better than the nominal model?
+
+For each test mode the final fit used, the selected parameters are fitted
+again to the other used modes (Levenberg-Marquardt from the final values, the
+modes paired at the final model, as `fit_parameters`) and the left-out mode
+is predicted by that model: its frequency error against the nominal model's,
+both in units of the mode's measurement standard deviation (the stated
+frequency uncertainty, a uniform half-width: `UNIFORM_STD` of it). A used mode
+predicted worse than nominal by more than `WORSE_BY` standard deviations
+flags the update as over-fitted for that mode: the fit moved parameters to
+fit what the other modes do not support.
+
+The refits run the final fit's compiled programs: the left-out mode is masked
+(`ModalProblem.without`), the arrays keep their sizes. A mode the final model
+does not pair gets no figure (said in `note`).
+
+Reference: the leave-one-out cross-validation of Stone (1974), J. R. Stat.
+Soc. B 36; in model updating, e.g. Mottershead, Link & Friswell, MSSP 25
+(2011) (the validation of an updated model on data the fit did not use).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ..base._errors import InputError
+from ..correlation._correlate import correlate
+from ..correlation._distance import UNIFORM_STD, ModalProblem
+from ..data._measured import MeasuredModes
+from ..model._loaded import LoadedModel
+from ._correction import CorrectionResult, fit_parameters
+
+#: A left-out mode predicted worse than nominal by more than this many of its standard deviations is flagged.
+WORSE_BY = 2.0
+
+
+@dataclasses.dataclass(frozen=True)
+class CrossValidation:
+    """Leave-one-mode-out figures per used test mode (1-based `test`), JSON-ready (`to_json`)."""
+
+    rows: tuple[dict, ...]
+    time_s: float
+    note: str | None = None
+
+    def worse(self) -> list[int]:
+        """The test modes the update predicts worse than nominal by more than `WORSE_BY` standard deviations."""
+        return [r["test"] for r in self.rows if r.get("worse")]
+
+    def better(self) -> bool | None:
+        """Whether the update predicts the left-out modes better than nominal (RMS of the standardized
+        errors); `None` without figures."""
+        rows = [r for r in self.rows if r.get("predicted_error_pct") is not None]
+        if not rows:
+            return None
+        rms = lambda key: np.sqrt(np.mean([(r[key] / r["std_pct"]) ** 2 for r in rows]))  # noqa: E731
+        return bool(rms("predicted_error_pct") < rms("nominal_error_pct"))
+
+    def summary(self) -> str:
+        """One sentence for the tables and the report."""
+        rows = [r for r in self.rows if r.get("predicted_error_pct") is not None]
+        if not rows:
+            return f"leave-one-mode-out: no figure ({self.note or 'no used mode to leave out'})"
+        z_pred = np.sqrt(np.mean([(r["predicted_error_pct"] / r["std_pct"]) ** 2 for r in rows]))
+        z_nom = np.sqrt(np.mean([(r["nominal_error_pct"] / r["std_pct"]) ** 2 for r in rows]))
+        words = (f"leave-one-mode-out: each of {len(rows)} used modes predicted by a fit without it is "
+                 f"{z_pred:.3g} standard deviations off (RMS), the nominal model {z_nom:.3g}: the update predicts "
+                 f"unseen modes {'better' if z_pred < z_nom else 'no better'} than the nominal model")
+        worse = self.worse()
+        if worse:
+            words += (f"; mode(s) {', '.join(map(str, worse))} predicted worse than nominal by more than "
+                      f"{WORSE_BY:g} standard deviations: the selection is fitted to what the other modes do not support")
+        return words
+
+    def to_json(self) -> list[dict]:
+        return [dict(r) for r in self.rows]
+
+
+def _std_pct(measured: MeasuredModes, k: int) -> float:
+    """The frequency standard deviation of test mode `k` (0-based), in %: the stated half-width's `UNIFORM_STD`."""
+    per = measured.frequency_pct_per_mode
+    half = float(per[k]) if per is not None else float(measured.frequency_pct)
+    return half * UNIFORM_STD
+
+
+def leave_one_mode_out(
+    model: LoadedModel,
+    measured: MeasuredModes,
+    used: list[int],
+    fit: CorrectionResult,
+    before,
+    *,
+    mac_threshold: float,
+    freq_window: float | None,
+) -> CrossValidation:
+    """Leave-one-mode-out of the final fit `fit` (module notes).
+
+    **Arguments:** `model` (the candidates), `measured` (every test mode),
+    `used` (1-based test modes the fit used), `fit` (its `CorrectionResult`),
+    `before` (the nominal `Correlation`), the pairing options of the fit.
+    """
+    t0 = time.perf_counter()
+    names = tuple(fit.names)
+    if not names:
+        return CrossValidation((), 0.0, "no parameter was fitted")
+    if len(used) < 2:
+        return CrossValidation((), 0.0, "one used mode: none to fit without it")
+    nominal = {r["test"]: r for r in before.pairs}
+    # the start of each refit: the final fit's own parameters (the model's p: a joint's relative change, not k)
+    start = np.array([fit.p[model.affine.param_index(n)] for n in names])
+    rows = []
+    # the fit's data (the used modes), paired at the final model; each mode masked out of it in turn
+    data = measured.select([t - 1 for t in used])
+    try:
+        problem = ModalProblem(model.affine, data, mac_threshold=mac_threshold, model_source=model.source,
+                               freq_window=freq_window, limits=model.limits, p0=fit.p)
+    except InputError as exc:
+        return CrossValidation((), time.perf_counter() - t0, str(exc))
+    pairs = problem.pair(fit.p)[0]  # the final model's pairs, tracked from there by each refit
+    for slot, t in enumerate(used):
+        row = {"test": t, "nominal_error_pct": nominal[t]["frequency_error_pct"] if t in nominal else None,
+               "predicted_error_pct": None, "std_pct": _std_pct(measured, t - 1), "worse": False}
+        if slot not in problem.test or problem.n_pairs < 2:
+            row["note"] = "not paired at the final model" if slot not in problem.test else "no other used mode"
+            rows.append(row)
+            continue
+        loo = fit_parameters(problem.without(slot), names, start=start, p_base=fit.p, pairs=pairs, max_outer=3)
+        after = correlate(model, measured.select([t - 1]), loo.p, mac_threshold=0.0, freq_window=freq_window)
+        if after.pairs and row["nominal_error_pct"] is not None:
+            pred = after.pairs[0]["frequency_error_pct"]
+            row["predicted_error_pct"] = pred
+            row["worse"] = bool(abs(pred) > abs(row["nominal_error_pct"]) + WORSE_BY * row["std_pct"])
+        rows.append(row)
+    return CrossValidation(tuple(rows), time.perf_counter() - t0)

@@ -1,0 +1,70 @@
+"""Leave-one-mode-out: the gain judged on modes the fit never saw, and an over-fitted selection flagged.
+
+The structure is the four-storey shear building (a matrix model, quick to
+fit), all four modes measured at the four floors. Over-fitting: every storey
+fitted to data whose only error is noise (1 % on frequencies, 5 % on shapes,
+stated as such): each mode left out is predicted from the other three by
+four parameters that chased their noise. A sound selection: one storey 30 %
+softer, found by the default command, predicts each left-out mode far better
+than the nominal model.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from jaxupdate import MeasuredModes, update
+from jaxupdate.io import load_model, write_matrix_model
+
+from test_model_file import shear_building
+
+
+@pytest.fixture(scope="module")
+def building(tmp_path_factory):
+    K0, M0, Kj, names, labels = shear_building()
+    path = tmp_path_factory.mktemp("sb") / "sb.npz"
+    write_matrix_model(path, K0, M0, Kj, np.zeros_like(Kj), names, labels)
+    return load_model(path), (K0, M0, Kj)
+
+
+def _measured(K, M, seed, f_noise, z_noise):
+    w, v = scipy.linalg.eigh(K, M)
+    rng = np.random.default_rng(seed)
+    return MeasuredModes(
+        sensors=tuple((j + 1, "ux") for j in range(4)),
+        frequencies_hz=np.sqrt(w) / (2 * np.pi) * (1.0 + f_noise * rng.standard_normal(4)),
+        shapes=v + z_noise * np.abs(v).max(axis=0) * rng.standard_normal((4, 4)),
+        frequency_pct=100 * f_noise, shape_pct=100 * z_noise,
+    )
+
+
+def test_an_over_fitted_selection_predicts_unseen_modes_no_better_and_is_flagged(building):
+    model, (K0, M0, _) = building
+    flagged = 0
+    for seed in range(4):
+        result = update(model, _measured(K0, M0, seed, 0.01, 0.05), select="all", hold_out=[])
+        cv = result.cross_validation
+        assert len(cv.rows) == 4 and all(r["predicted_error_pct"] is not None for r in cv.rows)
+        assert cv.better() is False, cv.summary()
+        assert "no better than the nominal model" in cv.summary()
+        flagged += bool(cv.worse())
+    assert flagged >= 3  # measured: modes flagged on seeds 0, 2 and 3; seed 1 no better but within 2 std
+
+
+def test_a_sound_selection_predicts_each_left_out_mode_better(building):
+    model, (K0, M0, Kj) = building
+    measured = _measured(K0 - 0.3 * Kj[:, :, 1], M0, 0, 0.001, 0.01)
+    result = update(model, measured, hold_out=[])
+    assert result.correction.names == ("storey2.k",)
+    cv = result.cross_validation
+    assert cv.better() is True and not cv.worse()
+    # each left-out mode within a few of its standard deviations (the noise drawn is 0.1 %, 1.7 of the stated
+    # uniform half-width's standard deviations); the nominal model is far off on the modes storey 2 moves
+    for r in cv.rows:
+        assert abs(r["predicted_error_pct"]) < 4 * r["std_pct"]
+    assert max(abs(r["nominal_error_pct"]) for r in cv.rows) > 20 * max(abs(r["predicted_error_pct"]) for r in cv.rows)
+    doc = json.loads(json.dumps(result.to_json(measured.sensors)))
+    assert [r["test"] for r in doc["cross_validation"]] == [1, 2, 3, 4]
+    assert "better than the nominal model" in doc["cross_validation_summary"]
