@@ -68,20 +68,30 @@ def model(files):
     return loaded
 
 
+@pytest.fixture(scope="module")
+def updated(model, files):
+    """`update` with every test mode in the fit: its localization is `localize(model, measured)` with the
+    defaults (stepwise, the same modes, tolerances and pairing window), so the stepwise localization on
+    the sparse path runs once for both tests below (a second, identical call took 60-100 s on 2 cores)."""
+    _, measured = files
+    return update(model, measured, hold_out=[])
+
+
 @pytest.mark.parametrize("method", ["stepwise", "subspace", "fuzzy"])
-def test_localize_runs_on_the_sparse_path(model, files, method):
+def test_localize_runs_on_the_sparse_path(model, files, updated, method):
     _, measured = files
     if method == "stepwise":
-        result = localize(model, measured, method=method)
+        # `update`'s own call of `localize` (the public function, default arguments, all modes used)
+        result = updated.localization
+        assert result.method == "stepwise" and updated.held_out == [] and updated.used == list(range(1, 7))
         assert result.selected[0] == "S3.EI"
     else:  # the paper's methods, ranked (their own stopping rules may keep none at this low noise)
         result = localize(model, measured, method=method, stop=False, max_params=3)
         assert len(result.selected) == 3, method
 
 
-def test_update_names_and_corrects_the_span(model, files):
-    _, measured = files
-    result = update(model, measured, hold_out=[])
+def test_update_names_and_corrects_the_span(updated):
+    result = updated
     assert result.correction.names[0] == "S3.EI"
     value = dict(zip(result.correction.names, result.correction.values))["S3.EI"]
     assert value == pytest.approx(-0.3, abs=0.02)
