@@ -709,3 +709,22 @@ def test_planar_deck_is_a_plane_frame(tmp_path):
     with pytest.warns(UserWarning):
         np.testing.assert_allclose(frequencies(out, 6), expected, rtol=1e-9)
     assert "E*I2 -30 %" in out.read_text() and "E*I1 -30 %" in out.read_text()  # PID1 bends by I2 and by I1
+
+
+def test_mat1_without_rho_is_a_massless_member_held_by_conm2s(tmp_path):
+    # Nastran's default RHO = 0: the bars carry no mass, two CONM2s do; the rotations are massless
+    cards = [c for c in BASE if c[0] != "MAT1"] + [
+        ("MAT1", [1, 2.1e11, None, 0.3]), ("CBAR", [12, 1, 2, 3, 0.0, 1.0, 0.0]),
+        ("CONM2", [70, 2, 0, 5.0]), ("CONM2", [71, 3, 0, 2.0])]
+    deck = tmp_path / "massless.bdf"
+    deck.write_text(deck_text(cards, "small", case_control=False))
+    model = load_model(deck, params=[])
+    assert {m["rho"] for m in model.spec.materials.values()} == {0.0}
+    K, M = (np.asarray(a) for a in model.affine.matrices())
+    m = np.asarray(model.affine.massless)
+    assert sorted(model.affine.dof_labels[i] for i in m) == [f"{n}:{d}" for n in (2, 3) for d in ("rx", "ry", "rz")]
+    t = np.setdiff1d(np.arange(K.shape[0]), m)
+    Kc = K[np.ix_(t, t)] - K[np.ix_(t, m)] @ np.linalg.solve(K[np.ix_(m, m)], K[np.ix_(m, t)])
+    import scipy.linalg
+    f_ref = np.sqrt(scipy.linalg.eigh(Kc, M[np.ix_(t, t)], eigvals_only=True)) / (2 * np.pi)
+    np.testing.assert_allclose(modal_analysis(model.affine).elastic_frequencies_hz, f_ref, rtol=1e-9)

@@ -19,7 +19,9 @@ Quick Reference Guide for each card):
 - `PBAR` (shear flexibility only from `K1`, `K2`), `PBARL`, `PBEAM` (one
   station; default `K1 = K2 = 1`, as Nastran), `PROD` (`_nastran_sections`).
 - `MAT1`: `E`, `G`, `NU` completed as Nastran does (two given: the third
-  from `E = 2 (1 + NU) G`; `E` alone: `G = NU = 0`), `RHO`.
+  from `E = 2 (1 + NU) G`; `E` alone: `G = NU = 0`), `RHO` (blank: 0, as
+  Nastran; a member of `RHO = 0` without `NSM` is massless, a connector whose
+  mass CONM2s hold, and its DOFs without other mass are condensed).
 - Mass: `PARAM,COUPMASS > 0` -> consistent, else lumped (MSC Nastran's
   default); `NSM` adds to the mass per length; `PARAM,WTMASS` scales every
   mass. For bars and beams the mass is translational only: the coupled one

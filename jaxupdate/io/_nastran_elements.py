@@ -74,9 +74,8 @@ class _Builder:
             raise card.error(f"material {sec.mid} (of property {sec.pid or sec_name}) is not defined (MAT1)", eid)
         mat = self.mats[sec.mid]
         mass_per_length = (mat["RHO"] * sec.A + sec.NSM) * self.wtmass
-        if mass_per_length <= 0.0:
-            raise mat["card"].error("RHO is zero and the property adds no NSM: jaxupdate's members need mass "
-                                    "(a massless member with CONM2s is not supported)", sec.mid)
+        if mass_per_length < 0.0:
+            raise mat["card"].error(f"the mass per length RHO A + NSM is negative ({mass_per_length:g})", sec.mid)
         if mat["G"] <= 0.0 and (sec.J > 0.0 or sec.K1 or sec.K2):
             raise mat["card"].error("G is zero (E alone is given, so Nastran sets G = NU = 0) but the property has "
                                     "torsion or shear stiffness: give G or NU", sec.mid)

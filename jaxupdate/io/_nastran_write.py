@@ -117,7 +117,8 @@ def _material_factors(spec, new, old_mat, mat, deck_mat) -> tuple[float, float, 
     """`f_a`, `f_t`, `f_m` of a changed element: its material's `E`, `G` and `rho` ratios (`_updated3d`)."""
     m0, m1 = spec.materials[old_mat], new.materials[mat]
     f_t = new.shear_modulus(mat) / spec.shear_modulus(old_mat) if deck_mat["G"] > 0 else 1.0
-    return m1["E"] / m0["E"], f_t, m1["rho"] / m0["rho"]
+    # a massless member (RHO = 0, no NSM) keeps no mass to scale
+    return m1["E"] / m0["E"], f_t, m1["rho"] / m0["rho"] if m0["rho"] > 0 else 1.0
 
 
 def _mat1(new_mid, deck_mat, f_a, f_t, f_m) -> list[str]:

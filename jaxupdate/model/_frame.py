@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from ._dofs import FRAME2D_DOFS
 from ..base._errors import InputError, excerpt
 from ..base._units import check_coordinate, check_density, check_modulus, unit_system
-from ._spec import MIN_RELATIVE_LENGTH, SpecTopology, check_release_rows, positive
+from ._spec import MIN_RELATIVE_LENGTH, SpecTopology, check_release_rows, density, positive
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,12 +79,14 @@ def validate(spec: FrameSpec, source: str | None = None) -> FrameSpec:
 
 
 def _check_properties(spec: FrameSpec, system, source: str | None) -> None:
-    """Materials (`E`, `rho`) and sections (`A`, `I`): present, positive, plausible in the unit system."""
+    """Materials (`E`, `rho`) and sections (`A`, `I`): present, positive (`rho` may be zero: a massless
+    member), plausible in the unit system."""
     for name, mat in spec.materials.items():
         for key in ("E", "rho"):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
-            positive(mat[key], source, f"materials.{name}.{key}")
+        positive(mat["E"], source, f"materials.{name}.E")
+        density(mat, name, source)
         check_modulus(float(mat["E"]), system, source, f"materials.{name}.E")
         check_density(float(mat["rho"]), system, source, f"materials.{name}.rho")
     for name, sec in spec.sections.items():

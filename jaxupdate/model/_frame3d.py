@@ -18,7 +18,7 @@ import numpy as np
 
 from ._dofs import FRAME3D_DOFS
 from ..base._errors import InputError
-from ._spec import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, check_release_rows, positive
+from ._spec import MAX_COORDINATE, MIN_RELATIVE_LENGTH, SpecTopology, check_release_rows, density, positive
 from ._joints import joint_of
 from ..base._units import check_modulus, unit_system
 
@@ -94,7 +94,8 @@ def _check_properties(spec: Frame3DSpec, source):
         for key in ("E", "rho"):
             if key not in mat:
                 raise InputError(f"missing {key!r}", source=source, field=f"materials.{name}")
-            positive(mat[key], source, f"materials.{name}.{key}")
+        positive(mat["E"], source, f"materials.{name}.E")
+        density(mat, name, source)
         # the lower bound only (scaled to the units): stiff penalty members of a space frame may go far above
         # any real material's E, which the plane frames' upper bound would refuse
         bounds = system.e_bounds()

@@ -44,17 +44,27 @@ MAX_COORDINATE = MAX_COORDINATE_M
 MIN_RELATIVE_LENGTH = 1.0e-8
 
 
-def positive(value, source, field) -> float:
-    """`value` as a finite float > 0, else a one-line `InputError` naming `field` of `source`."""
+def positive(value, source, field, *, zero: bool = False) -> float:
+    """`value` as a finite float > 0 (`>= 0` with `zero`), else a one-line `InputError` naming `field` of
+    `source`."""
     try:
         x = float(value)
     except (TypeError, ValueError, OverflowError):
         raise InputError(f"expected a number, got {excerpt(value)}", source=source, field=field) from None
     if isinstance(value, bool) or not math.isfinite(x):
         raise InputError(f"expected a finite number, got {excerpt(value)}", source=source, field=field)
-    if x <= 0.0:
+    if zero and x < 0.0:
+        raise InputError(f"must be zero or positive, got {x:g}", source=source, field=field)
+    if not zero and x <= 0.0:
         raise InputError(f"must be positive, got {x:g}", source=source, field=field)
     return x
+
+
+def density(mat, name, source) -> float:
+    """The `rho` of material `name`: finite and `>= 0`. Zero is a massless member, a connector whose mass
+    the model holds elsewhere (point masses, Nastran's default `RHO = 0`): its DOFs without other mass are
+    massless and condensed out of the eigenproblem (`linalg/_host`)."""
+    return positive(mat["rho"], source, f"materials.{name}.rho", zero=True)
 
 
 def check_release_rows(releases, elem_ids, source: str | None, check_dofs) -> None:
