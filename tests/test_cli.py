@@ -105,10 +105,13 @@ def test_output_never_over_an_input(example, capsys):
 
 def test_mechanism_exits_3(tmp_path, capsys):
     path = tmp_path / "mech.toml"
-    path.write_text(GOOD.replace('supports = [[1, "ux uy rz"], [4, "ux uy"]]', 'supports = [[1, "ux uy"]]').replace(
-        'springs = [[4, "rz", 1.0e6]]', ""))
+    # pinned bases and a beam pinned at both ends: the portal sways with no energy (a single pin would
+    # leave a rigid-body rotation, which is no mechanism)
+    path.write_text(GOOD.replace('supports = [[1, "ux uy rz"], [4, "ux uy"]]', 'supports = [[1, "ux uy"], [4, "ux uy"]]')
+                    .replace('springs = [[4, "rz", 1.0e6]]', 'releases = [[2, "i", "rz"], [2, "j", "rz"]]'))
     line = refused(capsys, ["modes", path], code=3)
-    assert "mechanism" in line and str(path) in line  # the refusal names the file
+    assert "mechanism: 1 zero-energy modes where its supports and springs allow 0" in line
+    assert str(path) in line  # the refusal names the file
 
 
 def test_matrix_model_and_bad_arguments(tmp_path, capsys):

@@ -3,6 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 
 from jaxupdate import NumericalError, frame_affine_model, make_affine, modal_analysis
 from jaxupdate.base._config import check_x64
@@ -10,10 +11,16 @@ from jaxupdate.base._config import check_x64
 from _frames import beam, portal
 
 
-def test_single_pin_is_a_mechanism():
+def test_single_pin_leaves_one_rigid_body_mode():
+    # the rigid-body modes are counted from the physics (`model/_rigid.py`): a beam on one pin turns
+    # about it freely, a rigid-body mode and no mechanism (tests/test_free_free.py has the mechanisms)
     spec = beam(4, supports=[(1, ("ux", "uy"))])
-    with pytest.raises(NumericalError, match="mechanism: 1 zero-energy modes where its supports allow 0"):
-        modal_analysis(frame_affine_model(spec, params=[]))
+    model = frame_affine_model(spec, params=[])
+    modes = modal_analysis(model, count=3)
+    assert model.expected_rigid == 1 and modes.n_rigid == 1
+    K, M = (np.asarray(a) for a in model.matrices())
+    lam = scipy.linalg.eigh(K, M, eigvals_only=True)[1:4]
+    np.testing.assert_allclose(modes.elastic_frequencies_hz, np.sqrt(lam) / (2 * np.pi), rtol=1e-9)
 
 
 def test_lumped_pin_with_massless_rotation_works():

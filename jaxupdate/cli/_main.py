@@ -34,18 +34,27 @@ def cmd_modes(args) -> int:
     f = modes.elastic_frequencies_hz
     n_mass = model.affine.n_dof - len(model.affine.massless)
     extra = f" ({n_mass} with mass)" if n_mass != model.affine.n_dof else ""
-    print(f"{args.model}: {model.affine.n_dof} DOF{extra}, {modes.n_rigid} rigid-body mode(s)")
-    print(table(["mode", "frequency Hz"], [[k + 1, f"{x:.4f}"] for k, x in enumerate(f)]))
+    fs = modes.suspension_frequencies_hz
+    susp = f", {len(fs)} suspension mode(s)" if len(fs) else ""
+    print(f"{args.model}: {model.affine.n_dof} DOF{extra}, {modes.n_rigid} rigid-body mode(s){susp}")
+    rows = [[f"S{k + 1}", f"{x:.4f}", "suspension"] for k, x in enumerate(fs)]
+    rows += [[k + 1, f"{x:.4f}", "elastic"] for k, x in enumerate(f)]
+    print(table(["mode", "frequency Hz", "kind"], rows) if len(fs) else
+          table(["mode", "frequency Hz"], [r[:2] for r in rows]))
+    if len(fs):
+        print("(S: suspension modes, the structure moving as a rigid body on its springs; left out of the pairing)")
     if len(f) < args.count:
         print(f"(the model has only {len(f)} elastic modes)")
     if args.json:
-        shapes = modes.elastic_shapes
+        shapes, s_shapes = modes.elastic_shapes, modes.suspension_shapes
         write_json(
             args.json,
             {
                 "modes": [{"frequency_hz": float(x), "shape": shapes[:, k].tolist()} for k, x in enumerate(f)],
                 "dof_labels": list(model.affine.dof_labels),
                 "rigid_body_modes": modes.n_rigid,
+                "suspension_modes": [{"frequency_hz": float(x), "shape": s_shapes[:, k].tolist()}
+                                     for k, x in enumerate(fs)],
             },
             [args.model],
         )

@@ -13,7 +13,7 @@ from ..base._constants import EXTRA_MODES, MAC_THRESHOLD
 from ..modal._pairing import FREQ_WINDOW, pair_modes
 from ._table import correlation_table
 from ..modal._mac import comac, mac
-from ..modal._analysis import Modes, modal_analysis
+from ..modal._analysis import Modes, modal_analysis, pairing_modes
 from ..model._loaded import LoadedModel, sensor_rows
 from ..data._measured import MeasuredModes
 
@@ -74,7 +74,7 @@ def correlate(
     n_model_modes = None if n_model_modes is None else count(n_model_modes, "n_model_modes")
     rows = sensor_rows(model.affine, measured.sensors, measured.source, model.source)
     n_modes = measured.n_modes + EXTRA_MODES if n_model_modes is None else int(n_model_modes)
-    modes = modal_analysis(model.affine, p, count=n_modes)
+    modes = pairing_modes(modal_analysis(model.affine, p, count=n_modes), measured.frequencies_hz)
     phi_model = modes.elastic_shapes[rows]
     f_model = modes.elastic_frequencies_hz
     slip = unit_slip_message(measured.frequencies_hz, f_model, measured.source)

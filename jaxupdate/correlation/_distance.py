@@ -51,7 +51,7 @@ from ..base._config import check_x64
 from ..base._constants import EXTRA_MODES, MAC_THRESHOLD
 from ..modal._pairing import FREQ_WINDOW, Pairing, modal_scale_factor, model_clusters, pair_modes
 from ..base._errors import InputError
-from ..modal._analysis import modal_analysis
+from ..modal._analysis import modal_analysis, pairing_modes
 from ..modal._nelson import CLUSTER_RTOL, close_matrix, cluster_flags_of, mode_subset
 from ..model._assembly import SUBDOMAIN_KINDS
 from ..modal._tracked import tracked_modes
@@ -481,10 +481,12 @@ class ModalProblem:
         self.w_lam, self.w_z = row_weights(measured, weighting)
         self.rows = sensor_rows(model, measured.sensors, measured.source, model_source)
         p0 = np.zeros(model.n_params) if p0 is None else np.asarray(p0, dtype=np.float64)
-        modes = modal_analysis(model, p0, count=measured.n_modes + int(n_extra))
-        self.n_rigid = modes.n_rigid
+        modes = pairing_modes(modal_analysis(model, p0, count=measured.n_modes + int(n_extra)),
+                              measured.frequencies_hz)
+        # the window starts at the first elastic mode: rigid-body and suspension modes stay out of the pairing
+        self.first_elastic = modes.first_elastic
         n_el = modes.elastic_eigenvalues.size
-        self.window = tuple(range(self.n_rigid, self.n_rigid + n_el))
+        self.window = tuple(range(self.first_elastic, self.first_elastic + n_el))
         pairing = pair_modes(
             measured.shapes,
             modes.elastic_shapes[self.rows],
@@ -774,6 +776,6 @@ def pair_info(problem: ModalProblem, pairs, macs) -> PairInfo:
     t = problem.test
     return PairInfo(
         test=tuple(int(k) + 1 for k in t),
-        model=tuple(int(problem.window[int(i)]) - problem.n_rigid + 1 for i in np.asarray(pairs)[t]),
+        model=tuple(int(problem.window[int(i)]) - problem.first_elastic + 1 for i in np.asarray(pairs)[t]),
         mac=tuple(float(c) for c in np.asarray(macs)[t]),
     )

@@ -90,9 +90,14 @@ class AffineModel(AbstractAffineModel):
       (`"<node>:<dof>"`).
     - `massless`: DOFs with no mass in `M0` nor in any `M_i` (condensed out of
       the eigenproblem).
-    - `expected_rigid`: number of rigid-body modes the supports leave (3 for a
-      free-free plane frame, 0 for a supported one), or `None` when unknown
-      (matrix models).
+    - `expected_rigid`: number of rigid-body modes the supports and springs
+      leave (3 for a free-free plane frame, 1 for one hung on two vertical
+      springs, 0 for a supported one: `_rigid.rigid_body_modes`), or `None`
+      when unknown (matrix models).
+    - `suspension`: number of rigid-body motions that springs alone restrain
+      on a frame without supports (a test structure on bungees: 2 for a plane
+      frame on two vertical springs); their modes may be suspension modes
+      (`modal/_analysis.py`). 0 with supports and for matrix models.
     - `stiff`: DOFs with mass held by a penalty spring far stiffer than the
       structure (a frame's nominally rigid joint candidates, `_joints`): the
       eigensolvers take the inverted pencil for them and leave their own modes
@@ -110,6 +115,7 @@ class AffineModel(AbstractAffineModel):
     massless: tuple[int, ...] = eqx.field(static=True, default=())
     expected_rigid: int | None = eqx.field(static=True, default=None)
     stiff: tuple[int, ...] = eqx.field(static=True, default=())
+    suspension: int = eqx.field(static=True, default=0)
 
     def __check_init__(self):
         n = self.K0.shape[0]
@@ -203,7 +209,7 @@ def kept_stiff(stiff, massless) -> tuple[int, ...]:
 
 
 def make_affine(
-    K0, M0, entries, param_names, dof_labels, expected_rigid=None, stiff=()
+    K0, M0, entries, param_names, dof_labels, expected_rigid=None, stiff=(), suspension=0
 ) -> AffineModel:
     """Build an `AffineModel` from numpy matrices and per-parameter COO entries."""
     check_x64("AffineModel")
@@ -223,4 +229,5 @@ def make_affine(
         massless=massless,
         expected_rigid=expected_rigid,
         stiff=kept_stiff(stiff, massless),
+        suspension=int(suspension),
     )

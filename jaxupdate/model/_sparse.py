@@ -177,7 +177,7 @@ class SparseAffineModel(AbstractAffineModel):
       (duplicates are summed).
     - `rows`, `cols`, `k_vals`, `m_vals`: `(param, nnz)` padded entries of the
       influence matrices, as in `AffineModel`.
-    - `param_names`, `dof_labels`, `massless`, `expected_rigid`, `stiff`: as in `AffineModel`.
+    - `param_names`, `dof_labels`, `massless`, `expected_rigid`, `stiff`, `suspension`: as in `AffineModel`.
     - `pattern`: the host-side CSC pattern (static).
     """
 
@@ -195,6 +195,7 @@ class SparseAffineModel(AbstractAffineModel):
     massless: tuple[int, ...] = eqx.field(static=True, default=())
     expected_rigid: int | None = eqx.field(static=True, default=None)
     stiff: tuple[int, ...] = eqx.field(static=True, default=())
+    suspension: int = eqx.field(static=True, default=0)
 
     dense: ClassVar[bool] = False
 
@@ -259,11 +260,12 @@ class SparseAffineModel(AbstractAffineModel):
         K0, M0 = (a.toarray() for a in self.matrices_sparse())
         rows, cols, kv, mv = (np.asarray(a) for a in (self.rows, self.cols, self.k_vals, self.m_vals))
         entries = [(rows[j], cols[j], kv[j], mv[j]) for j in range(self.n_params)]
-        return make_affine(K0, M0, entries, self.param_names, self.dof_labels, self.expected_rigid, self.stiff)
+        return make_affine(K0, M0, entries, self.param_names, self.dof_labels, self.expected_rigid, self.stiff,
+                           self.suspension)
 
 
 def make_sparse_affine(K0, M0, entries, param_names, dof_labels, expected_rigid=None,
-                       stiff=()) -> SparseAffineModel:
+                       stiff=(), suspension=0) -> SparseAffineModel:
     """A `SparseAffineModel` from sparse (or COO-convertible) `K0`, `M0` and per-parameter COO entries.
 
     **Arguments:** `K0`, `M0`: `scipy.sparse` matrices (or `(rows, cols, vals)`
@@ -305,6 +307,7 @@ def make_sparse_affine(K0, M0, entries, param_names, dof_labels, expected_rigid=
         massless=massless,
         expected_rigid=expected_rigid,
         stiff=kept_stiff(stiff, massless),
+        suspension=int(suspension),
     )
 
 
@@ -322,7 +325,7 @@ def sparse_from_dense(model: AffineModel) -> SparseAffineModel:
     rows, cols, kv, mv = (np.asarray(a) for a in (model.rows, model.cols, model.k_vals, model.m_vals))
     entries = [(rows[j], cols[j], kv[j], mv[j]) for j in range(model.n_params)]
     return make_sparse_affine(K0, M0, entries, model.param_names, model.dof_labels, model.expected_rigid,
-                              model.stiff)
+                              model.stiff, model.suspension)
 
 
 def sparse_eigenpairs(model: SparseAffineModel, p=None, count: int = 10):

@@ -34,6 +34,7 @@ from ..base._errors import InputError
 from ._assembly import DEFAULT_KINDS, EXTENSION_KINDS, FRAME2D_KINDS, MASS_KINDS, block_coo, check_kinds, check_stiffness
 from ._frame import FrameSpec
 from ._sparse import SparseAffineModel, make_sparse_affine
+from ._rigid import rigid_fields
 from ._joints import (
     frame_joint_candidates,
     joint_blocks,
@@ -247,7 +248,7 @@ def frame2d_affine_model(
     ka, kb, m = (np.asarray(a) for a in frame.element_matrices())
     dofs_all = idx_dofs(spec, idx)
     entries = [_entries_for(nm, spec, idx, dofs_all, ka, kb, m, source) for nm in names]
-    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=plane_rigid_modes(spec))
+    return make_affine(K0, M0, entries, names, idx.labels, **rigid_fields(spec, idx.free, K0))
 
 
 def released_blocks(spec: FrameSpec, idx: FrameIndex):
@@ -281,11 +282,6 @@ def released_blocks(spec: FrameSpec, idx: FrameIndex):
             (idx.dof[(joint_key(e, end), d)], np.array([5 if end == "j" else 2]), np.ones(1)))
     parts, m, dofs = joint_blocks(np.stack([ka, kb], axis=1), m, dofs, len(idx.free), columns)
     return parts[:, 0], parts[:, 1], m, dofs
-
-
-def plane_rigid_modes(spec) -> int:
-    """The rigid-body modes a plane frame's supports leave: 3 free-free (no support, no spring), else 0."""
-    return 0 if spec.supports or spec.springs else 3
 
 
 def jointed_coo(spec: FrameSpec, names, joints, source):
@@ -323,7 +319,7 @@ def _jointed_affine_model(spec: FrameSpec, names, joints, source) -> AffineModel
     M0 = np.zeros((n, n))
     np.add.at(K0, (kr, kc), kv)
     np.add.at(M0, (mr, mc), mv)
-    return make_affine(K0, M0, entries, names, idx.labels, expected_rigid=plane_rigid_modes(spec), stiff=stiff)
+    return make_affine(K0, M0, entries, names, idx.labels, stiff=stiff, **rigid_fields(spec, idx.free, K0))
 
 
 def frame2d_sparse_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=None):
@@ -372,7 +368,7 @@ def frame2d_sparse_model(spec, params=None, *, kinds=DEFAULT_KINDS, source=None)
         entries,
         names,
         idx.labels,
-        expected_rigid=plane_rigid_modes(spec),
+        **rigid_fields(spec, idx.free, K0),
     )
 
 
@@ -385,4 +381,4 @@ def _sparse_jointed_plane(spec, names, source) -> SparseAffineModel:
     n = len(idx.free)
     return make_sparse_affine(scipy.sparse.coo_matrix((kv, (kr, kc)), shape=(n, n)),
                               scipy.sparse.coo_matrix((mv, (mr, mc)), shape=(n, n)), entries, names, idx.labels,
-                              expected_rigid=plane_rigid_modes(spec), stiff=stiff)
+                              stiff=stiff, **rigid_fields(spec, idx.free, (kr, kc, kv)))

@@ -47,6 +47,7 @@ from ._joints import (
     joint_springs,
     spec_joints,
 )
+from ._rigid import rigid_fields
 from ._links import link_transform, observer_entries, reduce_entries
 from .elements.frame3d import frame3d_element_matrices
 
@@ -288,15 +289,16 @@ def frame3d_affine_model(spec: Frame3DSpec, params=None, *, kinds=DEFAULT_KINDS_
         n += len(observed)
     else:
         check_stiffness(r0, c0, k0, n, labels, source)
-    rigid = 0 if (spec.supports or spec.springs) else 6
+    keys = idx.independent + ([idx.free[i] for i in observed] if idx.links is not None else [])
+    rigid = rigid_fields(spec, keys, (r0, c0, k0))
     if sparse:
         from ._sparse import make_sparse_affine
 
         K0 = scipy.sparse.coo_matrix((k0, (r0, c0)), shape=(n, n))
         M0 = scipy.sparse.coo_matrix((m0, (r0, c0)), shape=(n, n))
-        return make_sparse_affine(K0, M0, entries, names, labels, expected_rigid=rigid, stiff=idx.stiff())
+        return make_sparse_affine(K0, M0, entries, names, labels, stiff=idx.stiff(), **rigid)
     K0 = np.zeros((n, n))
     M0 = np.zeros((n, n))
     np.add.at(K0, (r0, c0), k0)
     np.add.at(M0, (r0, c0), m0)
-    return make_affine(K0, M0, entries, names, labels, expected_rigid=rigid, stiff=idx.stiff())
+    return make_affine(K0, M0, entries, names, labels, stiff=idx.stiff(), **rigid)
