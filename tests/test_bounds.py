@@ -17,7 +17,6 @@ from jaxupdate import LoadedModel, MeasuredModes, correct, frame_affine_model
 from jaxupdate.cli._main import main
 from jaxupdate.io import load_model, read_matrix_model, write_matrix_model, write_model_file, write_modes_json
 from jaxupdate.io._matrix_model import matrix_parts
-from jaxupdate.model._limits import Limits
 from jaxupdate.modal._analysis import modal_analysis
 from jaxupdate.updating._correction import BOTH, FREE, LOWER, UPPER, boxed, du_dtheta, unboxed
 

@@ -589,7 +589,7 @@ def fit_parameters(
     names = tuple(names)
     p_base = np.zeros(len(problem.names)) if p_base is None else np.asarray(p_base, dtype=np.float64).copy()
     slots = _Slots(problem, names, bounds, p_base)
-    idx, codes, refs, k = slots.idx, slots.codes, slots.refs, slots.k
+    idx, refs, k = slots.idx, slots.refs, slots.k
     if start is None:
         start = _default_start(problem, slots, pairs)
     theta = slots.theta(np.asarray(start, dtype=np.float64))
@@ -689,13 +689,18 @@ def fit_parameters(
 
 
 def _bound_warnings(names, at_bound) -> tuple[str, ...]:
-    """One line per parameter fitted to a bound: the data want more than it allows."""
-    hit = [(n, b) for n, b in zip(names, at_bound) if b is not None]
-    if not hit:
-        return ()
-    return (", ".join(f"{n} at its {b} bound" for n, b in hit)
-            + ": the data want more than the bounds (or the physical domain) allow: these candidates cannot "
-            "explain the data within them",)
+    """One line for the parameters fitted to a bound (the data want more than it allows); a joint at the
+    bottom of its range is said to be pinned, which is a physical answer, not a bound hit."""
+    pinned = [n for n, b in zip(names, at_bound) if b == "lower" and n.startswith("joint.")]
+    hit = [(n, b) for n, b in zip(names, at_bound) if b is not None and n not in pinned]
+    out = []
+    if pinned:
+        out.append(f"{', '.join(pinned)}: fitted as pinned (the rotational stiffness at the bottom of its range)")
+    if hit:
+        out.append(", ".join(f"{n} at its {b} bound" for n, b in hit)
+                   + ": the data want more than the bounds (or the physical domain) allow: these candidates cannot "
+                   "explain the data within them")
+    return tuple(out)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -450,7 +450,8 @@ def _test_step(setup: _Setup, state: _State, res: CorrectionResult, j: int, n_c:
     f = _variance_factor(res.chi2, res.dof)
     stat = drop / f
     lr = float(scipy.stats.chi2.ppf(1.0 - alpha / max(n_c, 1), 1))
-    z, bound, _ = largest_residual(problem, b_now, _variance_factor(state.chi2, problem.dof(len(state.selected), problem.n_prior(state.selected))), alpha)
+    dof_now = problem.dof(len(state.selected), problem.n_prior(state.selected))
+    z, bound, _ = largest_residual(problem, b_now, _variance_factor(state.chi2, dof_now), alpha)
     common = dict(name=setup.names[j], chi2=res.chi2, change=drop, statistic=stat, factor=f, n_candidates=n_c,
                   max_z=z, z_bound=bound, tried=tried)
     if stat > lr:
