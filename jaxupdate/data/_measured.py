@@ -84,6 +84,13 @@ class MeasuredModes:
       from a modes file's `identification.modes[j].mpc`). `update` keeps a
       mode far from real (`MPC_HOLD_OUT`) out of its fit by default. `None`:
       real normal modes as given.
+    - `uncertainty_stated`: whether the source stated the uncertainty
+      (default `True`). The readers set `False` for a modes file without an
+      `uncertainty` block and a Universal File without the line
+      `write_modes_uff` keeps in ID line 2: the scalars are then the defaults,
+      and `localize` and `update` estimate the uncertainty from the residual
+      of a first fit instead of assuming them (`updating/_estimated.py`).
+      Modes identified from FRFs state their own (`jaxupdate identify`).
     """
 
     sensors: tuple[tuple[int, str], ...]
@@ -95,6 +102,7 @@ class MeasuredModes:
     frequency_pct_per_mode: np.ndarray | None = None
     shape_pct_per_mode: np.ndarray | None = None
     mpc_per_mode: np.ndarray | None = None
+    uncertainty_stated: bool = True
 
     def __post_init__(self):
         src = None if self.source is None else str(self.source)
@@ -109,6 +117,9 @@ class MeasuredModes:
         object.__setattr__(self, "frequencies_hz", freqs)
         object.__setattr__(self, "shapes", self._check_shapes(self.shapes, len(sensors), freqs.size, fail))
         self._check_uncertainty(freqs.size, fail)
+        if not isinstance(self.uncertainty_stated, (bool, np.bool_)):
+            fail(f"uncertainty_stated must be True or False, got {excerpt(self.uncertainty_stated)}", "uncertainty")
+        object.__setattr__(self, "uncertainty_stated", bool(self.uncertainty_stated))
 
     @staticmethod
     def _check_sensors(value, fail: Callable) -> tuple[tuple[int, str], ...]:

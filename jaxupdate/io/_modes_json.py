@@ -193,6 +193,8 @@ def _read_uncertainty(doc: dict, n_modes: int, src: str, fail) -> dict:
         pct[key] = value
     if "per_mode" in unc:
         pct.update(_per_mode(unc["per_mode"], n_modes, src, fail))
+    # a file without the block states none: the defaults stand in, and the engine estimates it (issue 29)
+    pct["uncertainty_stated"] = "uncertainty" in doc
     return pct
 
 
@@ -235,8 +237,9 @@ def _to_json(data: MeasuredModes, identification: dict | None = None) -> str:
             {"frequency_hz": float(data.frequencies_hz[j]), "shape": [float(v) for v in data.shapes[:, j]]}
             for j in range(data.n_modes)
         ],
-        "uncertainty": _uncertainty(data),
     }
+    if data.uncertainty_stated:  # data that stated none are written without the block, so they read back so
+        doc["uncertainty"] = _uncertainty(data)
     # Compact rows (one mode per line) keep files of many sensors readable; Python
     # writes floats by their shortest repr, so reading back is exact.
     lines = [
@@ -245,9 +248,10 @@ def _to_json(data: MeasuredModes, identification: dict | None = None) -> str:
         f'  "sensors": {json.dumps(doc["sensors"])},',
         '  "modes": [',
         ",\n".join(f"    {json.dumps(m, allow_nan=False)}" for m in doc["modes"]),
-        "  ],",
-        f'  "uncertainty": {json.dumps(doc["uncertainty"], allow_nan=False)}' + ("," if identification else ""),
+        "  ]" + ("," if "uncertainty" in doc or identification else ""),
     ]
+    if "uncertainty" in doc:
+        lines.append(f'  "uncertainty": {json.dumps(doc["uncertainty"], allow_nan=False)}' + ("," if identification else ""))
     if identification:
         lines.append(f'  "identification": {json.dumps(identification, indent=1, allow_nan=False)}')
     lines.append("}")
@@ -259,7 +263,8 @@ def write_modes_json(data: MeasuredModes, path, identification: dict | None = No
 
     The file is written beside `path` under a temporary name and renamed over it,
     so `path` is never left half-written. Values are written exactly (shortest
-    round-trip float representation); the uncertainty block is always written.
+    round-trip float representation); the uncertainty block is written
+    unless the data stated none (`MeasuredModes.uncertainty_stated`).
 
     **Arguments:**
 

@@ -104,7 +104,8 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
     **Returns:**
 
     A `MeasuredModes` with `source = str(path)`; the uncertainty is the one that
-    `write_modes_uff` keeps in ID line 2, the defaults otherwise.
+    `write_modes_uff` keeps in ID line 2; otherwise the defaults, with
+    `uncertainty_stated = False` (a plain dataset 55 states none).
 
     **Raises:**
 
@@ -156,6 +157,7 @@ def read_modes_uff(path, sensors: Sequence[tuple[int, str]] | None = None) -> Me
         shapes=shapes[np.asarray(keep, dtype=int), :],
         source=src,
         **unc,
+        uncertainty_stated=bool(unc),  # no line: the file states none, the engine estimates it
     )
 
 
@@ -285,7 +287,8 @@ def write_modes_uff(data: MeasuredModes, path) -> None:
     Normal modes (analysis type 2), displacement (specific data type 8), real
     data; 3 values per node (`ux, uy, uz`) when no sensor is a rotation, 6 (`ux,
     uy, uz, rx, ry, rz`) otherwise, zeros where a node has no sensor. The
-    uncertainty is kept in ID line 2 (`read_modes_uff` reads it back). Values keep
+    uncertainty is kept in ID line 2 (`read_modes_uff` reads it back), unless
+    the data stated none (`MeasuredModes.uncertainty_stated`). Values keep
     six significant digits, the format's `E13.5`.
 
     **Arguments:**
@@ -313,6 +316,8 @@ def write_modes_uff(data: MeasuredModes, path) -> None:
     unc_line = f"uncertainty frequency_pct={data.frequency_pct!r} shape_pct={data.shape_pct!r}"
     if len(unc_line) > 80:
         unc_line = f"uncertainty frequency_pct={data.frequency_pct:.10g} shape_pct={data.shape_pct:.10g}"
+    if not data.uncertainty_stated:  # none stated: none written, so that it reads back as not stated
+        unc_line = "NONE"
     dsets = []
     for j in range(data.n_modes):
         comp = np.zeros((len(nodes), 6))
