@@ -49,6 +49,10 @@ def print_update(result, measured) -> None:
     if loc is not None:
         print(loc.format_table())
         print()
+    elif result.uncertainty is not None:
+        from ..updating._estimated import uncertainty_words
+
+        print(uncertainty_words(result.uncertainty))
     selected = result.selected()
     rows = [[r["name"], fmt(r["value"], ".6g"), fmt(r["std"], ".3g"), r["unit"]] for r in selected]
     head = ["parameter", "value", "std", "unit"]

@@ -48,10 +48,14 @@ from ..model._loaded import LoadedModel
 from ..base._constants import COLLINEAR_COS, DEAD_COLUMN_RTOL, MAC_THRESHOLD, SPAN_RTOL
 from ..base._output import finite_or_note, fmt
 from ..data._measured import MeasuredModes
+from ._estimated import estimated_uncertainty, stated_uncertainty, uncertainty_words, with_uncertainty
 from ._stepwise import STEP_FIT, Alternative, Step, StepwiseResult, stepwise_selection  # noqa: F401 (re-exported)
 
 METHODS = ("stepwise", "subspace", "fuzzy")
 DEFAULT_METHOD = "stepwise"
+#: Most selections run on data that state no uncertainty (`_estimated`): the
+#: defaults, then the estimate from the last fit until the selection repeats.
+MAX_PASSES = 4
 #: Default tolerance of each method: the residual drop (subspace, the paper's
 #: 1 %), the fraction of the first surface (fuzzy, the paper's 25 %), and the
 #: significance level of the statistical tests (stepwise).
@@ -88,6 +92,9 @@ class LocalizationResult:
     - `variance`: the estimated variance factors of the eigenvalue and shape
       rows at the final fit (`_stepwise.variance_factors`; stepwise), else `None`.
     - `steps`: the stepwise method's `Step` records.
+    - `uncertainty`: the uncertainty the selection used (`uncertainty_used`:
+      `frequency_pct`, `shape_pct`, `source` `"stated"` or `"estimated"`;
+      `_estimated`), `None` for a result built by hand.
     - `details`: method-specific numbers (thresholds, degrees of freedom, ...).
     - `time_s`: wall time.
     """
@@ -108,6 +115,7 @@ class LocalizationResult:
     alternatives: tuple = ()
     variance: dict | None = None
     steps: tuple = ()
+    uncertainty: dict | None = None
 
     def alternatives_of(self, k: int) -> tuple:
         """The alternatives of the `k`-th selection (empty when none or not computed)."""
@@ -136,6 +144,8 @@ class LocalizationResult:
         }
         if self.variance is not None:
             out["variance_factors"] = _jsonable(self.variance)
+        if self.uncertainty is not None:
+            out["uncertainty_used"] = _jsonable(self.uncertainty)
         if self.steps:
             out["steps"] = _jsonable([st.to_json() for st in self.steps])
         if self.fuzzy is not None:
@@ -160,6 +170,8 @@ class LocalizationResult:
         if self.criterion != "average_surface" and len(self.path):
             lines.append(f"{crit} before selection: {self.path[0]:.6g}")
         lines.append(f"stopped: {self.stop_reason}")
+        if self.uncertainty is not None:
+            lines.append(uncertainty_words(self.uncertainty))
         if self.variance is not None:
             lines.append("variance factors (scatter / stated): " + ", ".join(
                 f"{k} rows {v['factor']:.2f} ({v['verdict']})" for k, v in self.variance.items()))
@@ -551,13 +563,64 @@ def localize(
     - `shortlist`: candidates refitted nonlinearly per step (stepwise).
     - `freq_window`: the pairing's relative frequency window (`pair_modes`).
 
-    **Returns:** a `LocalizationResult`.
+    **Returns:** a `LocalizationResult`; its `uncertainty` says which
+    uncertainty the selection used. Data that state none
+    (`measured.uncertainty_stated` false) are localized with the defaults,
+    then again with the uncertainty estimated from the residual of the last
+    selection's fit, until the selection repeats (at most `MAX_PASSES`
+    selections; `_estimated`); the last is returned.
     """
     shortlist, n_alpha = count(shortlist, "shortlist"), count(n_alpha, "n_alpha", minimum=2)
-    ctx = _context(model, measured, method, kinds, tol, max_params, stop, weighting, mac_threshold, freq_window,
-                   time.perf_counter())
-    if method == "subspace":
-        return _subspace(ctx)
-    if method == "fuzzy":
-        return _fuzzy(ctx, n_alpha, fuzzy_solver, fuzzy_variant)
-    return _stepwise_unit(ctx, shortlist)
+
+    def once(data):
+        ctx = _context(model, data, method, kinds, tol, max_params, stop, weighting, mac_threshold, freq_window,
+                       time.perf_counter())
+        if method == "subspace":
+            return _subspace(ctx), ctx
+        if method == "fuzzy":
+            return _fuzzy(ctx, n_alpha, fuzzy_solver, fuzzy_variant), ctx
+        return _stepwise_unit(ctx, shortlist), ctx
+
+    t0 = time.perf_counter()
+    first, ctx = once(measured)
+    if measured.uncertainty_stated:
+        return dataclasses.replace(first, uncertainty=stated_uncertainty(measured))
+    result, data, passes = first, measured, []
+    while True:
+        variance = result.variance
+        if variance is None:  # the paper's methods fit nothing: the selection's fit gives the residual
+            variance = _variance_of_selection(model, kinds, data, result.selected, mac_threshold, freq_window)
+        used = estimated_uncertainty(data, variance, len(result.selected), result.selected)
+        passes.append({"selected": list(result.selected), "frequency_pct": data.frequency_pct,
+                       "shape_pct": data.shape_pct})
+        data = with_uncertainty(measured, used)
+        previous = result.selected
+        result, _ = once(data)
+        if result.selected == previous or len(passes) + 1 >= MAX_PASSES:
+            break
+    used["estimate"]["passes"] = passes + [{"selected": list(result.selected), "frequency_pct": data.frequency_pct,
+                                            "shape_pct": data.shape_pct}]
+    return dataclasses.replace(result, uncertainty=used, time_s=time.perf_counter() - t0)
+
+
+def _variance_of_selection(model, kinds, measured, selected, mac_threshold, freq_window, fit=None) -> dict:
+    """`variance_factors` at the nonlinear fit of `selected` (none: at the nominal model; `fit`: that fit,
+    made already), rows weighted by `measured`'s uncertainty."""
+    from ._correction import correct
+    from ._stepwise import variance_factors
+
+    affine, source = candidate_model(model, kinds)
+    limits = model.limits if isinstance(model, LoadedModel) else None
+    problem = ModalProblem(affine, measured, weighting="uncertainty", mac_threshold=mac_threshold,
+                           model_source=source, freq_window=freq_window, limits=limits)
+    p, pairs = np.zeros(len(problem.names)), problem.nominal_pairs
+    if selected and fit is None:
+        spec = model.spec if isinstance(model, LoadedModel) else None
+        loaded = LoadedModel(affine, spec, source, model.limits) if isinstance(model, LoadedModel) else affine
+        fit = correct(loaded, measured, list(selected),
+                      mac_threshold=mac_threshold, freq_window=freq_window)
+    if selected:
+        p, pairs = np.asarray(fit.p, dtype=np.float64), fit.pairs_index
+    b, S = problem.distance_and_sensitivity(p, pairs)
+    idx = [problem.names.index(n) for n in selected]
+    return variance_factors(problem, b, S[:, idx] if idx else None)

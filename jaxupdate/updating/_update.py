@@ -13,6 +13,11 @@
 5. correlate the updated model with every measured mode again;
 6. leave each used mode out of the final fit in turn and predict it
    (`_cross_validation`): the gain on modes the fit never saw.
+
+Data that state no uncertainty (`MeasuredModes.uncertainty_stated` false)
+are fitted with one estimated from the residual of a first selection made
+with the defaults (`_estimated`; `localize` does it, and for `select="all"`
+the first correction); `uncertainty_used` says which.
 """
 
 from __future__ import annotations
@@ -29,7 +34,8 @@ from ._correction import CorrectionResult, correct
 from ._cross_validation import CrossValidation, leave_one_mode_out
 from ..modal._pairing import FREQ_WINDOW
 from ..base._errors import InputError
-from ._localization import DEFAULT_METHOD, LocalizationResult, candidate_model, localize
+from ._estimated import estimated_uncertainty, stated_uncertainty, with_uncertainty
+from ._localization import DEFAULT_METHOD, LocalizationResult, _variance_of_selection, candidate_model, localize
 from ..correlation._correlate import Correlation, correlate
 from ..model._loaded import LoadedModel
 from ..base._output import is_finite_number
@@ -61,6 +67,7 @@ class UpdateResult:
     time_s: float
     far_from_real: list[int] = dataclasses.field(default_factory=list)
     cross_validation: CrossValidation | None = None
+    uncertainty: dict | None = None
 
     def selected(self) -> list[dict]:
         """The corrected parameters; `alternatives`: the candidates the data cannot tell from each
@@ -109,6 +116,8 @@ class UpdateResult:
             },
             "time_s": self.time_s,
         }
+        if self.uncertainty is not None:
+            out["uncertainty_used"] = self.uncertainty
         if self.localization is not None:
             out["localization"] = self.localization.to_json()
         if self.cross_validation is not None:
@@ -229,14 +238,24 @@ def update(
     if select == "all":
         say(f"correcting all {affine.n_params} candidates")
         fit = correct(cand, data, "all", mac_threshold=mac_threshold, freq_window=freq_window)
+        unc = stated_uncertainty(data)
+        if not data.uncertainty_stated:
+            names = list(affine.param_names)
+            variance = _variance_of_selection(cand, None, data, names, mac_threshold, freq_window, fit=fit)
+            unc = estimated_uncertainty(data, variance, len(names), names)
+            say("correcting again with the uncertainty estimated from the residual")
+            fit = correct(cand, with_uncertainty(data, unc), "all", mac_threshold=mac_threshold, freq_window=freq_window)
     else:
         say(f"localizing ({method}) among {affine.n_params} candidates on {len(used0)} test modes")
         loc = localize(cand, data, method, tol=tol, max_params=max_params, mac_threshold=mac_threshold, freq_window=freq_window)
+        unc = loc.uncertainty
         if loc.correction is not None:
             fit = loc.correction
         else:
             say(f"correcting the {len(loc.selected)} selected parameters")
-            fit = correct(cand, data, list(loc.selected), mac_threshold=mac_threshold, freq_window=freq_window)
+            fit = correct(cand, with_uncertainty(data, unc), list(loc.selected), mac_threshold=mac_threshold,
+                          freq_window=freq_window)
+    measured = with_uncertainty(measured, unc)
     p = np.asarray(fit.p, dtype=np.float64)
     say("correlating the updated model")
     after = correlate(cand, measured, p, mac_threshold=mac_threshold, freq_window=freq_window)
@@ -250,5 +269,5 @@ def update(
     return UpdateResult(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
-        far_from_real=[k for k in complex_test_modes(measured) if k in held], cross_validation=cv,
+        far_from_real=[k for k in complex_test_modes(measured) if k in held], cross_validation=cv, uncertainty=unc,
     )
