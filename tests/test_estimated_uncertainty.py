@@ -86,6 +86,8 @@ def test_a_modes_file_without_the_block_states_none(tmp_path):
     assert read_modes(path).uncertainty_stated is False
     path.write_text(json.dumps({**doc, "uncertainty": {"frequency_pct": 0.5}}))
     assert read_modes(path).uncertainty_stated is True
+    path.write_text(json.dumps({**doc, "uncertainty": {}}))
+    assert read_modes(path).uncertainty_stated is False
     assert MeasuredModes(sensors=((2, "ux"),), frequencies_hz=[3.0], shapes=[1.0]).uncertainty_stated is True
 
 

@@ -194,7 +194,7 @@ def _read_uncertainty(doc: dict, n_modes: int, src: str, fail) -> dict:
     if "per_mode" in unc:
         pct.update(_per_mode(unc["per_mode"], n_modes, src, fail))
     # a file without the block states none: the defaults stand in, and the engine estimates it (issue 29)
-    pct["uncertainty_stated"] = "uncertainty" in doc
+    pct["uncertainty_stated"] = any(key in unc for key in ("frequency_pct", "shape_pct", "per_mode"))
     return pct
 
 
