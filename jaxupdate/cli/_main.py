@@ -316,7 +316,9 @@ def cmd_update(args) -> int:
     result = update(
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
         max_params=args.max_params, mac_threshold=args.mac_threshold, progress=progress, freq_window=args.freq_window,
+        keep_sensors=args.keep_sensors,
     )
+    measured = result.measured  # without the channels held out, with the uncertainty used
     print_update(result, measured)
     return _write_update_outputs(args, result, measured, loaded, inputs)
 
@@ -531,6 +533,9 @@ def _add_localize_update(sub) -> None:
     p.add_argument("--hold-out", type=_hold_out, default=None, metavar="MODES",
                    help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the "
                         "paired modes, and modes identified with MPC < 0.9)")
+    p.add_argument("--keep-sensors", action="store_true",
+                   help="keep the channels the channel check finds reversed, scaled or swapped in the fit "
+                        "(default: held out, each named)")
     p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
     p.set_defaults(func=cmd_update)
 

@@ -45,6 +45,12 @@ def print_correlation(corr, measured) -> None:
 
 def print_update(result, measured) -> None:
     """The localization, the corrected parameters and the correlation before and after of `update`."""
+    ch = result.channels
+    if ch is not None and ch.faults:
+        then = "held out of the fit" if result.sensors_held_out else "kept in the fit (--keep-sensors)"
+        for f in ch.faults:
+            print(f"channel check: {f.reason()}: {then}")
+        print()
     loc = result.localization
     if loc is not None:
         print(loc.format_table())

@@ -31,7 +31,8 @@ class Correlation:
     clusters of repeated frequencies, its shapes there are the basis the
     pairing turned to the test shapes (`Pairing.clusters`), in `mac_matrix`
     and `comac` too; `out_of_window` are the 1-based test modes refused a
-    MAC partner for its frequency.
+    MAC partner for its frequency; `model_shapes` are the model's elastic
+    shapes at the sensors as paired (clusters rotated), `(sensor, model mode)`.
     """
 
     pairs: list[dict]
@@ -42,6 +43,7 @@ class Correlation:
     modes: Modes
     rows: np.ndarray
     out_of_window: list[int] = dataclasses.field(default_factory=list)
+    model_shapes: np.ndarray | None = None
 
     def to_json(self, sensors) -> dict:
         return {
@@ -99,4 +101,5 @@ def correlate(
         modes=modes,
         rows=rows,
         out_of_window=[int(t) + 1 for t in pairing.out_of_window],
+        model_shapes=np.asarray(phi_model),
     )

@@ -238,6 +238,12 @@ def report_fields(result, measured, max_panels: int = 9) -> dict:
         before_pairs=result.before.pairs, gain=result.gain(), selected=selected, localization=loc,
         used=result.used, held_out=result.held_out, flags=flags,
     )
+    channels = getattr(result, "channels", None)
+    if channels is not None and channels.faults:
+        then = "held out of the fit" if result.sensors_held_out else "kept in the fit (--keep-sensors)"
+        story.insert(0, ("Channels the test got wrong",
+                         "; ".join(f.reason() for f in channels.faults) + f". Each is {then}: the structure is "
+                         "not blamed for what the wiring did."))
     cv = getattr(result, "cross_validation", None)
     if cv is not None:
         story.append(("Modes the fit never saw", cv.summary()[0].upper() + cv.summary()[1:] + "."))

@@ -2,7 +2,11 @@
 
 `update` chains the steps of the engine:
 
-1. correlate the nominal model with every measured mode;
+1. correlate the nominal model with every measured mode, and check every
+   channel for a reversed, scaled or swapped sensor (`check_channels`); one
+   the data say is wired wrongly is held out of everything that follows
+   (`keep_sensors` keeps it, still named), and the correlation is taken again
+   without it;
 2. hold back some paired test modes from the fit (default: the highest
    quarter of the paired modes, at least one when five or more pair), so that
    the gain can be judged on data the fit never saw;
@@ -36,6 +40,7 @@ from ..modal._pairing import FREQ_WINDOW
 from ..base._errors import InputError
 from ._estimated import estimated_uncertainty, stated_uncertainty, with_uncertainty
 from ._localization import DEFAULT_METHOD, LocalizationResult, _variance_of_selection, candidate_model, localize
+from ..correlation._channels import ChannelCheck, check_channels
 from ..correlation._correlate import Correlation, correlate
 from ..model._loaded import LoadedModel
 from ..base._output import is_finite_number
@@ -68,6 +73,15 @@ class UpdateResult:
     far_from_real: list[int] = dataclasses.field(default_factory=list)
     cross_validation: CrossValidation | None = None
     uncertainty: dict | None = None
+    channels: ChannelCheck | None = None
+    sensors_held_out: bool = True
+    measured: MeasuredModes | None = None
+
+    def held_out_sensors(self) -> list[dict]:
+        """The channels named by the channel check and held out of the run (empty when `keep_sensors`)."""
+        if self.channels is None or not self.sensors_held_out:
+            return []
+        return [f.to_json() for f in self.channels.faults]
 
     def selected(self) -> list[dict]:
         """The corrected parameters; `alternatives`: the candidates the data cannot tell from each
@@ -97,7 +111,10 @@ class UpdateResult:
                 }
         return out
 
-    def to_json(self, sensors) -> dict:
+    def to_json(self, sensors=None) -> dict:
+        """The JSON result; `sensors` default to the ones the run used (`measured`: faulty channels held out)."""
+        if self.measured is not None:
+            sensors = self.measured.sensors
         # a standard deviation that is not determined is already null with its note (`CorrectionResult.selected`)
         sel = self.selected()
         out = {
@@ -118,6 +135,9 @@ class UpdateResult:
         }
         if self.uncertainty is not None:
             out["uncertainty_used"] = self.uncertainty
+        if self.channels is not None:
+            out["held_out_sensors"] = self.held_out_sensors()
+            out["channel_check"] = {**self.channels.to_json(), "held_out": self.sensors_held_out}
         if self.localization is not None:
             out["localization"] = self.localization.to_json()
         if self.cross_validation is not None:
@@ -202,6 +222,7 @@ def update(
     progress=None,
     freq_window: float | None = FREQ_WINDOW,
     cross_validate: bool = True,
+    keep_sensors: bool = False,
 ) -> UpdateResult:
     """Localize and correct `model` against `measured`; correlate before and after.
 
@@ -219,6 +240,8 @@ def update(
     - `progress`: optional callable taking a one-line message per stage.
     - `freq_window`: the pairing's relative frequency window (`pair_modes`), in every pairing.
     - `cross_validate`: leave each used mode out of the final fit in turn (`_cross_validation`).
+    - `keep_sensors`: keep the channels the channel check names (`check_channels`) in the run; by
+      default they are held out (`held_out_sensors` in the JSON), each said in a warning.
     """
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -231,6 +254,13 @@ def update(
     cand = LoadedModel(affine, model.spec, model.source, model.limits)
     say("correlating the initial model")
     before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold, freq_window=freq_window)
+    channels = check_channels(measured, before.pairs, before.model_shapes)
+    if channels.faults:
+        measured = _without_faulty_channels(measured, channels, keep_sensors)
+        if not keep_sensors:
+            say(f"correlating again without {len(channels.faults)} channel(s) wired wrongly")
+            before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold,
+                               freq_window=freq_window)
     held = _resolve_hold_out(hold_out, before, measured)
     used0 = [k for k in range(measured.n_modes) if k + 1 not in held]
     data = measured.select(used0)
@@ -270,4 +300,17 @@ def update(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
         far_from_real=[k for k in complex_test_modes(measured) if k in held], cross_validation=cv, uncertainty=unc,
+        channels=channels, sensors_held_out=not keep_sensors, measured=measured,
     )
+
+
+def _without_faulty_channels(measured: MeasuredModes, channels: ChannelCheck, keep: bool) -> MeasuredModes:
+    """`measured` without the channels `channels` names (unless `keep`), each said in a warning."""
+    for f in channels.faults:
+        then = ("kept in the fit (keep_sensors)" if keep else
+                "held out of the fit (--keep-sensors keeps it)")
+        warnings.warn(f"{f.reason()}; {then}", UserWarning, stacklevel=3)
+    if keep:
+        return measured
+    bad = set(channels.sensors())
+    return measured.select_sensors([s for s in measured.sensors if s not in bad])
