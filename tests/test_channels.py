@@ -166,3 +166,18 @@ def test_keep_sensors_keeps_the_channel_named(frame, tmp_path, capsys):
     assert [tuple(f["sensor"]) for f in doc["channel_check"]["faults"]] == bad
     assert f"channel check: sensor {bad[0][0]}:{bad[0][1]} looks reversed" in capsys.readouterr().out
     assert len(doc["after"]["comac"]) == len(meas.sensors)
+
+
+@pytest.mark.slow
+def test_localize_ranks_without_the_channel(frame, tmp_path, capsys):
+    spec, *_ = frame
+    meas, member, _, bad = _measured(frame, 2, "scaled")
+    write_model_file(spec, tmp_path / "portal.toml")
+    write_modes_json(meas, tmp_path / "test.json")
+    js = tmp_path / "l.json"
+    assert main(["localize", str(tmp_path / "portal.toml"), str(tmp_path / "test.json"), "--json", str(js),
+                 "--params", "EI"]) == 0
+    doc = json.loads(js.read_text())
+    assert [tuple(h["sensor"]) for h in doc["held_out_sensors"]] == bad and doc["channel_check"]["held_out"]
+    assert doc["selected"][0]["name"] == member
+    assert f"channel check: sensor {bad[0][0]}:{bad[0][1]} looks scaled by " in capsys.readouterr().out

@@ -229,7 +229,7 @@ def _hold_out(text):
 
 def cmd_localize(args) -> int:
     from ..updating._localization import localize
-    from ..updating._update import localize_hold_out
+    from ..updating._update import checked_channels, localize_hold_out
     from ..io._load import load_model
 
     inputs = [args.model, args.measured]
@@ -238,16 +238,21 @@ def cmd_localize(args) -> int:
                        groups=args.groups, bounds=args.bounds, priors=args.prior)
     _warn_unmatched_bounds(model)
     measured = _read_measured(args).modes
+    measured, channels, _ = checked_channels(model, measured, args.keep_sensors, args.mac_threshold, args.freq_window)
     held = localize_hold_out(args.hold_out, measured)
     data = measured.select([k for k in range(measured.n_modes) if k + 1 not in held]) if held else measured
     progress(f"localizing ({args.method}) among {model.affine.n_params} candidates")
     result = localize(model, data, args.method, tol=args.tol, max_params=args.max_params, mac_threshold=args.mac_threshold,
                       freq_window=args.freq_window)
     print(result.format_table())
+    for f in channels.faults:
+        print(f"channel check: {f.reason()}: {'kept' if args.keep_sensors else 'held out of the ranking'}")
     if held:
         print(f"held out test modes: {', '.join(str(k) for k in held)}")
     if args.json:
-        write_json(args.json, {**result.to_json(), "held_out_test_modes": held}, inputs)
+        held_sensors = [] if args.keep_sensors else [f.to_json() for f in channels.faults]
+        write_json(args.json, {**result.to_json(), "held_out_test_modes": held, "held_out_sensors": held_sensors,
+                               "channel_check": {**channels.to_json(), "held_out": not args.keep_sensors}}, inputs)
     return 0
 
 
@@ -473,6 +478,9 @@ def _fit_options(p) -> None:
     p.add_argument("--tol", type=open_fraction_arg, default=None,
                    help="the method's tolerance (subspace 0.01, fuzzy 0.25, stepwise significance 0.01)")
     p.add_argument("--max-params", type=positive_int, default=None)
+    p.add_argument("--keep-sensors", action="store_true",
+                   help="keep the channels the channel check finds reversed, scaled or swapped (default: held "
+                        "out, each named)")
     p.add_argument("--bounds", type=_bounds, default=(), metavar="KEY=LO:HI,...",
                    help="bounds of the fitted values: KEY a kind (EI, mass, ...), a parameter name or a name pattern "
                         "(slab*); an empty end is open (EI=-0.5:, mass=:20); over the model file's [bounds]")
@@ -533,9 +541,6 @@ def _add_localize_update(sub) -> None:
     p.add_argument("--hold-out", type=_hold_out, default=None, metavar="MODES",
                    help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the "
                         "paired modes, and modes identified with MPC < 0.9)")
-    p.add_argument("--keep-sensors", action="store_true",
-                   help="keep the channels the channel check finds reversed, scaled or swapped in the fit "
-                        "(default: held out, each named)")
     p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
     p.set_defaults(func=cmd_update)
 

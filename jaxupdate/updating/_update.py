@@ -253,14 +253,7 @@ def update(
     affine, _ = candidate_model(model, kinds)
     cand = LoadedModel(affine, model.spec, model.source, model.limits)
     say("correlating the initial model")
-    before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold, freq_window=freq_window)
-    channels = check_channels(measured, before.pairs, before.model_shapes)
-    if channels.faults:
-        measured = _without_faulty_channels(measured, channels, keep_sensors)
-        if not keep_sensors:
-            say(f"correlating again without {len(channels.faults)} channel(s) wired wrongly")
-            before = correlate(cand, measured, np.zeros(affine.n_params), mac_threshold=mac_threshold,
-                               freq_window=freq_window)
+    measured, channels, before = checked_channels(cand, measured, keep_sensors, mac_threshold, freq_window, say)
     held = _resolve_hold_out(hold_out, before, measured)
     used0 = [k for k in range(measured.n_modes) if k + 1 not in held]
     data = measured.select(used0)
@@ -304,13 +297,22 @@ def update(
     )
 
 
-def _without_faulty_channels(measured: MeasuredModes, channels: ChannelCheck, keep: bool) -> MeasuredModes:
-    """`measured` without the channels `channels` names (unless `keep`), each said in a warning."""
+def checked_channels(model: LoadedModel, measured: MeasuredModes, keep: bool = False,
+                     mac_threshold: float = MAC_THRESHOLD, freq_window: float | None = FREQ_WINDOW, say=None):
+    """The channel check at the nominal model (`check_channels`): `(measured, check, correlation)`, the
+    data without the channels it names (unless `keep`; each said in a warning) and their correlation."""
+    before = correlate(model, measured, np.zeros(model.affine.n_params), mac_threshold=mac_threshold,
+                       freq_window=freq_window)
+    channels = check_channels(measured, before.pairs, before.model_shapes)
     for f in channels.faults:
-        then = ("kept in the fit (keep_sensors)" if keep else
-                "held out of the fit (--keep-sensors keeps it)")
+        then = "kept in the fit (--keep-sensors)" if keep else "held out of the fit (--keep-sensors keeps it)"
         warnings.warn(f"{f.reason()}; {then}", UserWarning, stacklevel=3)
-    if keep:
-        return measured
+    if keep or not channels.faults:
+        return measured, channels, before
     bad = set(channels.sensors())
-    return measured.select_sensors([s for s in measured.sensors if s not in bad])
+    measured = measured.select_sensors([s for s in measured.sensors if s not in bad])
+    if say is not None:
+        say(f"correlating again without {len(bad)} channel(s) wired wrongly")
+    before = correlate(model, measured, np.zeros(model.affine.n_params), mac_threshold=mac_threshold,
+                       freq_window=freq_window)
+    return measured, channels, before
