@@ -108,8 +108,12 @@ def test_jacobian_matches_finite_differences(spec, model, limits):
     full = slots.p(th)
     np.testing.assert_allclose(full[slots.idx], [-0.1, 5.0, 1e5], rtol=1e-12)
     b, S = prob.distance_and_sensitivity(full, prob.nominal_pairs)
-    np.testing.assert_allclose(b, res(th), atol=1e-10 * np.abs(b).max())
-    np.testing.assert_allclose(-S[:, slots.idx] * slots.dp_dtheta(th), J[:, : len(names)], atol=1e-8 * np.abs(J).max())
+    # the data rows, then one prior row per slot: zero here (no prior stated) in value and derivative
+    n = b.size
+    r = res(th)
+    assert r.size == n + th.size and np.all(r[n:] == 0.0) and np.all(J[n:] == 0.0)
+    np.testing.assert_allclose(b, r[:n], atol=1e-10 * np.abs(b).max())
+    np.testing.assert_allclose(-S[:, slots.idx] * slots.dp_dtheta(th), J[:n, : len(names)], atol=1e-8 * np.abs(J).max())
 
 
 # The covariance against the scatter over noise seeds: see
