@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from jaxupdate.cli._main import main
-from jaxupdate.examples import garteur_measured
 from jaxupdate import MeasuredModes
 from jaxupdate.io import write_matrix_model, write_modes_json
 

@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from jaxupdate import LoadedModel, MeasuredModes, localize, update
+from jaxupdate import MeasuredModes, localize, update
 from jaxupdate.cli._main import main
 from jaxupdate.model._frame import FrameSpec, validate
 from jaxupdate.modal._analysis import modal_analysis

@@ -49,7 +49,6 @@ normalized median absolute deviation).
 from __future__ import annotations
 
 import dataclasses
-import itertools
 
 import numpy as np
 from scipy import stats

@@ -13,7 +13,6 @@ import warnings
 from ..model._dofs import FRAME3D_DOFS
 from ..base._errors import InputError
 from ..model._frame3d import Frame3DSpec, validate3d
-from ..base._units import unit_system
 from ._model_fields import common_keys, int_id, number, property_tables, releases_of, fixed_rows, supports_of, text_field
 
 KNOWN_3D = {
