@@ -321,7 +321,7 @@ def cmd_update(args) -> int:
     result = update(
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
         max_params=args.max_params, mac_threshold=args.mac_threshold, progress=progress, freq_window=args.freq_window,
-        keep_sensors=args.keep_sensors,
+        keep_sensors=args.keep_sensors, extend=not args.no_extend,
     )
     measured = result.measured  # without the channels held out, with the uncertainty used
     print_update(result, measured)
@@ -541,6 +541,9 @@ def _add_localize_update(sub) -> None:
     p.add_argument("--hold-out", type=_hold_out, default=None, metavar="MODES",
                    help="test modes kept out of the fit (comma list, or 'none'; default: the highest quarter of the "
                         "paired modes, and modes identified with MPC < 0.9)")
+    p.add_argument("--no-extend", action="store_true",
+                   help="when the selection leaves the data unexplained, do not try the extension families the "
+                        "candidates lack (joint, spring, mass)")
     p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
     p.set_defaults(func=cmd_update)
 

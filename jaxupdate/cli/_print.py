@@ -98,6 +98,9 @@ def print_update(result, measured) -> None:
             print(f"{group.replace('_', ' ')} modes ({a['n_pairs']}): largest |frequency error| "
                   f"{fmt(b['max_abs_frequency_error_pct'], '.2f')} % -> {fmt(a['max_abs_frequency_error_pct'], '.3f')} %, "
                   f"smallest MAC {fmt(b['min_mac'], '.4f')} -> {fmt(a['min_mac'], '.4f')}")
+    ext = result.extension
+    if ext is not None and not ext.before.explained:
+        print(ext.summary())
     cv = result.cross_validation
     if cv is not None:
         print(cv.summary())

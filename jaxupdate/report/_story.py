@@ -244,6 +244,9 @@ def report_fields(result, measured, max_panels: int = 9) -> dict:
         story.insert(0, ("Channels the test got wrong",
                          "; ".join(f.reason() for f in channels.faults) + f". Each is {then}: the structure is "
                          "not blamed for what the wiring did."))
+    ext = getattr(result, "extension", None)
+    if ext is not None and not ext.before.explained:
+        story.append(("What the model lacked", ext.summary()[0].upper() + ext.summary()[1:] + "."))
     cv = getattr(result, "cross_validation", None)
     if cv is not None:
         story.append(("Modes the fit never saw", cv.summary()[0].upper() + cv.summary()[1:] + "."))

@@ -36,6 +36,7 @@ from ..base._arguments import count, fraction, open_fraction
 from ..base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
 from ._correction import CorrectionResult, correct
 from ._cross_validation import CrossValidation, leave_one_mode_out
+from ._extension import Extension, try_extensions
 from ..modal._pairing import FREQ_WINDOW
 from ..base._errors import InputError
 from ._estimated import estimated_uncertainty, stated_uncertainty, with_uncertainty
@@ -74,6 +75,7 @@ class UpdateResult:
     cross_validation: CrossValidation | None = None
     uncertainty: dict | None = None
     channels: ChannelCheck | None = None
+    extension: Extension | None = None
     sensors_held_out: bool = True
     measured: MeasuredModes | None = None
 
@@ -140,6 +142,8 @@ class UpdateResult:
             out["channel_check"] = {**self.channels.to_json(), "held_out": self.sensors_held_out}
         if self.localization is not None:
             out["localization"] = self.localization.to_json()
+        if self.extension is not None:
+            out["extension"] = self.extension.to_json()
         if self.cross_validation is not None:
             out["cross_validation"] = self.cross_validation.to_json()
             out["cross_validation_summary"] = self.cross_validation.summary()
@@ -223,6 +227,7 @@ def update(
     freq_window: float | None = FREQ_WINDOW,
     cross_validate: bool = True,
     keep_sensors: bool = False,
+    extend: bool = True,
 ) -> UpdateResult:
     """Localize and correct `model` against `measured`; correlate before and after.
 
@@ -242,6 +247,9 @@ def update(
     - `cross_validate`: leave each used mode out of the final fit in turn (`_cross_validation`).
     - `keep_sensors`: keep the channels the channel check names (`check_channels`) in the run; by
       default they are held out (`held_out_sensors` in the JSON), each said in a warning.
+    - `extend`: when the selection leaves the data unexplained or sits at a bound, try the extension
+      families the candidates lack and go on with the one that explains the data (`_extension`;
+      `select="auto"` only).
     """
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -252,6 +260,7 @@ def update(
         raise InputError(f"expected 'auto' or 'all', got {select!r}", source="argument", field="--select")
     affine, _ = candidate_model(model, kinds)
     cand = LoadedModel(affine, model.spec, model.source, model.limits)
+    extension = None
     say("correlating the initial model")
     measured, channels, before = checked_channels(cand, measured, keep_sensors, mac_threshold, freq_window, say)
     held = _resolve_hold_out(hold_out, before, measured)
@@ -272,12 +281,22 @@ def update(
         say(f"localizing ({method}) among {affine.n_params} candidates on {len(used0)} test modes")
         loc = localize(cand, data, method, tol=tol, max_params=max_params, mac_threshold=mac_threshold, freq_window=freq_window)
         unc = loc.uncertainty
-        if loc.correction is not None:
-            fit = loc.correction
-        else:
-            say(f"correcting the {len(loc.selected)} selected parameters")
-            fit = correct(cand, with_uncertainty(data, unc), list(loc.selected), mac_threshold=mac_threshold,
-                          freq_window=freq_window)
+        fit = _selection_fit(cand, data, loc, unc, mac_threshold, freq_window, say)
+        if extend:
+            fixed = dataclasses.replace(with_uncertainty(data, unc), uncertainty_stated=True)
+
+            def run(extended):
+                return localize(extended, fixed, method, tol=tol, max_params=max_params, mac_threshold=mac_threshold,
+                                freq_window=freq_window)
+
+            alpha = tol if method == "stepwise" and tol is not None else 0.01
+            extension, adopted = try_extensions(cand, fixed, fit, run, alpha=alpha, mac_threshold=mac_threshold,
+                                                freq_window=freq_window, estimated=unc["source"] != "stated", say=say)
+            if adopted is not None:
+                cand, loc = adopted
+                fit = _selection_fit(cand, fixed, loc, unc, mac_threshold, freq_window, say)
+                before = correlate(cand, measured, np.zeros(cand.affine.n_params), mac_threshold=mac_threshold,
+                                   freq_window=freq_window)
     measured = with_uncertainty(measured, unc)
     p = np.asarray(fit.p, dtype=np.float64)
     say("correlating the updated model")
@@ -293,8 +312,17 @@ def update(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
         far_from_real=[k for k in complex_test_modes(measured) if k in held], cross_validation=cv, uncertainty=unc,
-        channels=channels, sensors_held_out=not keep_sensors, measured=measured,
+        channels=channels, sensors_held_out=not keep_sensors, measured=measured, extension=extension,
     )
+
+
+def _selection_fit(cand, data, loc, unc, mac_threshold, freq_window, say) -> CorrectionResult:
+    """The final fit of a localization's selection: its own (stepwise), or a correction of it."""
+    if loc.correction is not None:
+        return loc.correction
+    say(f"correcting the {len(loc.selected)} selected parameters")
+    return correct(cand, with_uncertainty(data, unc), list(loc.selected), mac_threshold=mac_threshold,
+                   freq_window=freq_window)
 
 
 def checked_channels(model: LoadedModel, measured: MeasuredModes, keep: bool = False,
