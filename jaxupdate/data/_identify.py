@@ -43,6 +43,7 @@ from ..base._errors import InputError
 from ._frf_data import MeasuredFRF
 from ._measured import MeasuredModes
 from ..base._constants import MPC_HOLD_OUT
+from ._identify_checks import driving_point_ratio, residual_correlation_z, unreliable_reasons
 from ._modal_fit import PoleResidueFit, fit_pole_residue, frequency_and_damping
 from ._stabilization import Stabilization, lscf_poles, pick_columns, stabilization
 
@@ -73,7 +74,12 @@ class IdentifiedModes:
       (relative to the largest component).
     - `stabilization`: the diagram and the rule.
     - `fit`: the pole-residue fit; `band_hz`: the band.
-    - `warnings`: lines for the user (complex modes, weak excitation).
+    - `warnings`: lines for the user (complex modes, weak excitation, unreliable uncertainty).
+    - `unreliable_because`: per mode, the reasons its stated uncertainty is
+      not to be trusted (band edge, node at the driving point, misfit;
+      `_identify_checks.py`), empty when none.
+    - `driving_point_ratio`, `residual_correlation_z`: `(mode,)` the numbers
+      the node and misfit checks read (NaN where they cannot be computed).
     """
 
     sensors: tuple[tuple[int, str], ...]
@@ -92,6 +98,16 @@ class IdentifiedModes:
     band_hz: tuple[float, float]
     warnings: list[str]
     source: str | None = None
+    unreliable_because: tuple[tuple[str, ...], ...] = ()
+    driving_point_ratio: np.ndarray | None = None
+    residual_correlation_z: np.ndarray | None = None
+
+    @property
+    def uncertainty_reliable(self) -> np.ndarray:
+        """`(mode,)` False where the stated uncertainty is flagged unreliable."""
+        if not self.unreliable_because:
+            return np.ones(self.frequencies_hz.size, bool)
+        return np.array([not why for why in self.unreliable_because], bool)
 
     @property
     def frequency_pct(self) -> np.ndarray:
@@ -130,11 +146,20 @@ class IdentifiedModes:
                     "mpc": float(self.mpc[j]),
                     "mpd_deg": float(self.mpd_deg[j]),
                     "stable_orders": len(self.stabilization.columns[self.stabilization.modes[j]]),
+                    "uncertainty_reliable": bool(self.uncertainty_reliable[j]),
+                    "unreliable_because": list(self.unreliable_because[j]) if self.unreliable_because else [],
+                    "driving_point_ratio": _number(self.driving_point_ratio, j),
+                    "residual_correlation_z": _number(self.residual_correlation_z, j),
                 }
                 for j in range(self.frequencies_hz.size)
             ],
             "warnings": list(self.warnings),
         }
+
+
+def _number(a, j):
+    """`a[j]` as a float, or None for a missing array or a NaN (JSON has no NaN)."""
+    return None if a is None or not np.isfinite(a[j]) else float(a[j])
 
 
 def real_mode(psi: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -246,6 +271,12 @@ def identify(
             notes.append(f"mode at {f[j]:.2f} Hz is far from real (MPC {mpc[j]:.2f}, MPD {mpd[j]:.0f} deg)")
     shape_std = _shape_std(fit, n_out, n_in, shapes, np.random.default_rng(seed))
     _weak_excitation(frf, fit, f, notes)
+    dp = driving_point_ratio(fit.residues, n_out, n_in, frf.driving_points())
+    mz = residual_correlation_z(freq, rows, fit.reconstruction, fit.noise_std, f, zeta)
+    why = unreliable_reasons(f, zeta, (f_min, f_max), dp, mz)
+    for j in order:
+        if why[j]:
+            notes.append(f"mode at {f[j]:.2f} Hz: stated uncertainty unreliable: {'; '.join(why[j])}")
 
     pick = lambda a: a[..., order]
     return IdentifiedModes(
@@ -255,6 +286,8 @@ def identify(
         stabilization=dataclasses.replace(stab, modes=[stab.modes[j] for j in order]),
         fit=dataclasses.replace(fit, poles=fit.poles[order], residues=fit.residues[:, order]),
         band_hz=(f_min, f_max), warnings=notes, source=frf.source,
+        unreliable_because=tuple(tuple(why[j]) for j in order), driving_point_ratio=dp[order],
+        residual_correlation_z=mz[order],
     )
 
 
