@@ -87,8 +87,10 @@ def exact_frf(df_hz: float = DF_HZ, f_start_hz: float = 0.0, excitations=EXCITAT
 
     `damping`: `"rayleigh"` (viscous, `C = a M + b K`) or `"hysteretic"` (structural, `K (1 + i eta)` with
     `eta = 2 RAYLEIGH_ZETA`, no `C`): the undamped frequencies are the same, the poles are not
-    ($|\lambda| = \omega_r (1 + \eta^2)^{1/4}$ for the hysteretic one).
+    ($|\\lambda| = \\omega_r (1 + \\eta^2)^{1/4}$ for the hysteretic one).
     """
+    if f_start_hz < 0 or df_hz <= 0:
+        raise ValueError(f"needs f_start_hz >= 0 and df_hz > 0, got {f_start_hz} and {df_hz}")
     K, M = matrices()
     a, b = rayleigh()
     if damping == "hysteretic":
@@ -102,8 +104,6 @@ def exact_frf(df_hz: float = DF_HZ, f_start_hz: float = 0.0, excitations=EXCITAT
     F = np.zeros((K.shape[0], len(inp)))
     F[inp, range(len(inp))] = 1.0
     h = np.empty((K.shape[0], len(inp), f.size), complex)
-    if f_start_hz < 0 or df_hz <= 0:
-        raise ValueError(f"needs f_start_hz >= 0 and df_hz > 0, got {f_start_hz} and {df_hz}")
     for k, fk in enumerate(f):
         w = 2 * np.pi * fk
         h[:, :, k] = np.linalg.solve(K - w**2 * M + 1j * w * C, F)
