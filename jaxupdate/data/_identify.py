@@ -24,6 +24,10 @@ The chain (Peeters et al., "The PolyMAX frequency-domain method", Shock Vib.
    and adding it made the intervals cover the truth more often than they say
    (tests/test_identify.py, `test_stated_interval_covers_as_stated`: with the
    noise part alone the coverage over 50 seeds is the nominal one).
+5. where that statement cannot be trusted (the half-power band not inside the
+   band, a node at the driving point, a residual correlated around the pole),
+   the mode is flagged with the reason instead (`_identify_checks.py`, measured
+   on an outside simulator in `benchmarks/identify_outside.py`).
 
 Uncertainties are written as the engine reads them (`_distance.py`: the stated
 imprecision is the half-width of a uniform interval): `frequency_pct` is

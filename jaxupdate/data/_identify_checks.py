@@ -15,7 +15,7 @@ detected here from the data and the fit alone, so that the mode is marked
   the fit and the residual terms absorb part of the mode; the estimate is
   biased (on the outside data, mode 5 at 290 Hz with the band's top a quarter
   of its half-power band above it: mean error +0.6 to +1.2 stated standard
-  deviations, coverage 0.70 at 0.25 Hz lines).
+  deviations, coverage 0.73 at 0.25 Hz lines over 100 seeds).
 - **Node at the driving point**: the mode's residue at every driving point is
   below `NODE_FRACTION` of its largest residue over the sensors for that
   excitation, i.e. $|\phi_{dp}| < 0.1 \max_o |\phi_o|$ for a real mode
