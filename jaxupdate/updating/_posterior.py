@@ -1,0 +1,418 @@
+r"""The full posterior of the identified parameters: NUTS through the differentiable modal solve.
+
+After the final fit of a selection (`fit_parameters`), `sample_posterior`
+draws from the posterior of the fitted parameters with the No-U-Turn sampler
+(Hoffman & Gelman 2014) of BlackJAX, its step size and dense mass matrix
+tuned by Stan's window adaptation.
+
+**The density sampled.** Let `theta` be the fitted variable of the
+correction (`_correction`: `p = exp(theta) - 1` for a relative change, a log
+scale for point masses, springs and joints, user bounds through `Box`), so
+that every draw lies in the physical domain and inside the bounds. Let `g` be
+the coordinate in which a prior is stated (`_correction`, "Priors"): the
+relative change `p` (a subdomain, a matrix parameter), the mass in kg
+(`mass.<node>`), `log(k / ref)` (`spring.*`, `joint.*`). The posterior is
+stated in `g`:
+
+$$\pi(g) \propto \exp\big(-\tfrac12 \|r_d(g)\|^2\big)\,\prod_j \pi_j(g_j),$$
+
+`r_d` the whitened data rows of `_fit_residual` and `pi_j` the prior of
+parameter `j`: Gaussian `N(0, s_j^2)` where one is stated (its row `g_j / s_j`
+of `_fit_residual`), flat in `g_j` where none is; either is truncated to the
+user bounds and to the physical domain's clip range (`THETA_RANGE`), which
+makes every flat prior of a subdomain, a mass, a spring or a joint proper
+(a matrix parameter fitted plain and unbounded keeps an improper flat prior:
+the data must identify it). The maximum of `pi(g)` is the fit's MAP estimate
+(it minimizes the same `||r||^2`). The sampler works in `theta`, whose density
+is `pi(g(theta)) |dg/dtheta|`:
+
+$$\log \pi_\theta(\theta) = -\tfrac12 \|r(\theta)\|^2 + \sum_j \log \Big|\frac{dg_j}{d\theta_j}\Big| + \text{const},$$
+
+`r` the whole residual of `_fit_residual` (data rows and prior rows). The
+log-Jacobian is elementwise (each transform is): that of the box (`0`,
+`-softplus(-theta)`, `-softplus(theta)`, `log(hi - lo) - softplus(theta) -
+softplus(-theta)` for none, a lower, an upper or both bounds), plus `u` for a
+relative change (`dp/du = e^u`) and `log ref + u` for a point mass, `0` for a
+spring or a joint (its `g` is `u` itself) and for a matrix parameter fitted
+plain. Beyond the clip range the transform is constant, the density zero
+(`-inf`, a divergent trajectory, never a draw).
+
+**Noise scale.** The rows are whitened by the stated uncertainty of the
+measured modes (or the one estimated from the residual, `_estimated`, when
+the data state none): `sigma = half-width / sqrt(3)` per row, as in the fit;
+the variance factor `chi2 / dof` is *not* estimated: it is fixed at 1. A fit
+whose variance factor is far from 1 has a posterior narrower (factor above 1)
+or wider than the data support.
+
+**What it is conditional on.** The test modes stay paired as at the MAP (the
+model modes are tracked from there, `tracked_modes`); the parameters not
+selected stay at the fit's values; the model-form error is not in it.
+
+**Chains.** `chains` chains start at the MAP with a jitter drawn from
+`JITTER` times the Laplace covariance of `theta` (the inverse Gauss-Newton
+matrix `(J^T J)^{-1}` of the residual, its variances capped at 1). They run
+in the coordinate `z` standardized by it, `theta = theta_MAP + L z` with
+`L L^T` that covariance (affine: no Jacobian), where the posterior is near
+`N(0, I)`: the scale that the adaptation's regularization of the dense mass
+matrix assumes. They run one after the other
+(`vectorized=False`, the default: the host callbacks of the eigensolve run
+sequentially under `vmap`, so a vectorized run is no faster on a CPU; see
+`benchmarks/posterior.py`) or under `jax.vmap` (`vectorized=True`).
+
+**Diagnostics** (Vehtari, Gelman, Simpson, Carpenter & Bürkner 2021,
+"Rank-normalization, folding, and localization: an improved R-hat",
+Bayesian Analysis 16(2), as implemented by `blackjax.diagnostics`):
+rank-normalized split R-hat (the larger of the bulk and the folded one),
+bulk ESS (rank-normalized split chains) and tail ESS (the smaller of the ESS
+of the 5 % and 95 % quantile indicators), per parameter, and the divergent
+transitions. A result with `r_hat > 1.01`, an ESS below 400 or any
+divergence is warned about: it is not to be trusted.
+
+References: Hoffman & Gelman, "The No-U-Turn sampler", JMLR 15 (2014);
+Betancourt, "A conceptual introduction to Hamiltonian Monte Carlo" (2017);
+Cabezas et al., "BlackJAX: composable Bayesian inference in JAX" (2024);
+Vehtari et al. (2021) above.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..base._arguments import count
+from ..base._errors import InputError
+from ..correlation._distance import JOINT, POSITIVE, RELATIVE, ModalProblem
+from ._correction import BOTH, FREE, LOWER, THETA_RANGE, CorrectionResult, _fit_residual, _Slots, boxed, to_parameters
+
+#: Thresholds under which a posterior is not to be trusted (Vehtari et al. 2021: R-hat below 1.01, a bulk and a
+#: tail ESS of at least 100 per chain for 4 chains).
+RHAT_MAX = 1.01
+ESS_MIN = 400.0
+#: The chains start at the MAP plus this many Laplace standard deviations of jitter (a draw scaled by it).
+JITTER = 0.5
+#: The Laplace variances of `theta` that seed the chains and the mass matrix are capped here (a direction the
+#: data do not see would otherwise start a chain far out of the clip range).
+THETA_VAR_MAX = 1.0
+#: The fewest adaptation steps accepted (BlackJAX's window schedule needs a few; Stan's default is 1000).
+WARMUP_MIN = 20
+#: NUTS's largest tree depth (BlackJAX's and Stan's default 10: up to 1023 gradient evaluations per draw).
+MAX_DOUBLINGS = 10
+
+
+def _log_jacobian(theta, codes, refs, prior_log, box, clip):
+    """`sum_j log |dg_j / dtheta_j|` of the module notes, `-inf` outside the clip range `clip = (lo, hi)` of `u`."""
+    mode, lo, hi = box
+    sp = jax.nn.softplus
+    box_part = jnp.where(mode == FREE, 0.0, jnp.where(mode == LOWER, -sp(-theta), jnp.where(
+        mode == BOTH, jnp.log(jnp.where(mode == BOTH, hi - lo, 1.0)) - sp(theta) - sp(-theta), -sp(theta))))
+    u = boxed(theta, mode, lo, hi)
+    p_part = jnp.where(codes == RELATIVE, u, jnp.where(codes == POSITIVE, jnp.log(refs) + u, jnp.where(
+        codes == JOINT, u, 0.0)))
+    p_part = jnp.where(prior_log, 0.0, p_part)
+    inside = jnp.all((u >= clip[0]) & (u <= clip[1]))
+    return jnp.where(inside, jnp.sum(box_part + p_part), -jnp.inf)
+
+
+def _log_density(slots: _Slots, args) -> Callable:
+    """`log pi_theta` of the module notes, a function of the `k` fitted slots' `theta`."""
+    codes, refs = jnp.asarray(slots.codes), jnp.asarray(slots.refs)
+    prior_log = jnp.asarray(slots.prior_log)
+    box = tuple(jnp.asarray(a) for a in slots.host_box)
+    clip = tuple(jnp.asarray([THETA_RANGE.get(int(c), (-np.inf, np.inf))[e] for c in slots.codes]) for e in (0, 1))
+    pad = jnp.zeros(slots.pad)
+
+    def log_density(theta):
+        r = _fit_residual(jnp.concatenate([theta, pad]), args)
+        value = -0.5 * (r @ r) + _log_jacobian(theta, codes, refs, prior_log, box, clip)
+        # a residual that is not finite (a paired mode in a cluster): no density there, a divergence
+        return jnp.where(jnp.isfinite(value), value, -jnp.inf)
+
+    return log_density
+
+
+def _laplace_theta(slots: _Slots, args, theta_map) -> np.ndarray:
+    """The Laplace covariance of `theta` at the MAP: `(J^T J)^{-1}` of the whole residual, variances capped."""
+    pad = jnp.zeros(slots.pad)
+    J = np.asarray(jax.jit(jax.jacfwd(lambda t: _fit_residual(jnp.concatenate([t, pad]), args)))(theta_map))
+    w, V = np.linalg.eigh(J.T @ J)
+    return (V / np.maximum(w, 1.0 / THETA_VAR_MAX)) @ V.T
+
+
+def _chain_runner(log_density, warmup: int, draws: int):
+    """One chain: window adaptation from `start`, then `draws` NUTS steps; a pure function of `(key, start)`."""
+    import blackjax
+
+    def run(key, start):
+        k_warm, k_draw = jax.random.split(key)
+        adapt = blackjax.window_adaptation(blackjax.nuts, log_density, is_mass_matrix_diagonal=False,
+                                           max_num_doublings=MAX_DOUBLINGS, adaptation_info_fn=lambda *a: None)
+        (state, params), _ = adapt.run(k_warm, start, num_steps=warmup)
+        step = blackjax.nuts(log_density, **params).step  # params hold max_num_doublings too
+
+        def one(state, k):
+            state, info = step(k, state)
+            return state, (state.position, state.logdensity, info.is_divergent, info.acceptance_rate,
+                           info.num_integration_steps)
+
+        _, out = jax.lax.scan(one, state, jax.random.split(k_draw, draws))
+        return out, params["step_size"], params["inverse_mass_matrix"]
+
+    return run
+
+
+@dataclasses.dataclass(frozen=True)
+class Posterior:
+    """Draws from the posterior of the fitted parameters, with their summaries and the chains' diagnostics.
+
+    **Fields:**
+
+    - `names`: the parameters, in the fit's order; `draws`: `(chain, draw,
+      parameter)` in the contract's units (as `CorrectionResult.values`:
+      relative changes, kg, N/m or N m/rad); `theta`: the same draws in the
+      sampler's coordinate; `log_density`: `(chain, draw)`, `log pi_theta`.
+    - `median`, `q05`, `q95`, `mean`, `std`: per parameter, over all chains.
+    - `r_hat`, `ess_bulk`, `ess_tail`: per parameter (module notes);
+      `divergences`: per chain; `acceptance_rate`: mean per chain;
+      `gradient_evaluations`: per chain, in the draws (the warmup not counted);
+      `step_size`: per chain after adaptation (in the standardized `z`).
+    - `map_values`, `laplace_std`: the fit's estimate and linearized standard deviation.
+    - `chains`, `n_draws`, `warmup`, `seed`, `vectorized`, `time_s` (warmup and draws, compilation included),
+      `warnings`: the plain reasons not to trust it (empty: none).
+    """
+
+    names: tuple[str, ...]
+    draws: np.ndarray
+    theta: np.ndarray
+    log_density: np.ndarray
+    median: np.ndarray
+    q05: np.ndarray
+    q95: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    r_hat: np.ndarray
+    ess_bulk: np.ndarray
+    ess_tail: np.ndarray
+    divergences: np.ndarray
+    acceptance_rate: np.ndarray
+    gradient_evaluations: np.ndarray
+    step_size: np.ndarray
+    diverging: np.ndarray
+    map_values: np.ndarray
+    laplace_std: np.ndarray
+    chains: int
+    n_draws: int
+    warmup: int
+    seed: int
+    vectorized: bool
+    time_s: float
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def trusted(self) -> bool:
+        """No reason not to trust it: R-hat, both ESS and the divergences within the module's thresholds."""
+        return not self.warnings
+
+    def to_json(self) -> dict:
+        """The contract's `posterior` key (v1.2): per parameter `median`, `q05`, `q95`, `r_hat`, `ess_bulk`,
+        `ess_tail`; at the top the worst of them (`r_hat` the largest, each ESS the smallest) and the total
+        `divergences`. Extras (README): per parameter `mean`, `std`, `map`, `laplace_std`; `chains`, `draws`,
+        `warmup`, `seed`, `divergences_per_chain`, `acceptance_rate`, `step_size`, `gradient_evaluations`,
+        `time_s`, `trusted`, `warnings`, `noise_scale`."""
+        def num(x):
+            x = float(x)
+            return x if np.isfinite(x) else None
+
+        params = [
+            {"name": n, "median": num(self.median[j]), "q05": num(self.q05[j]), "q95": num(self.q95[j]),
+             "r_hat": num(self.r_hat[j]), "ess_bulk": num(self.ess_bulk[j]), "ess_tail": num(self.ess_tail[j]),
+             "mean": num(self.mean[j]), "std": num(self.std[j]), "map": num(self.map_values[j]),
+             "laplace_std": num(self.laplace_std[j])}
+            for j, n in enumerate(self.names)
+        ]
+        return {
+            "parameters": params,
+            "r_hat": num(np.max(self.r_hat)),
+            "ess_bulk": num(np.min(self.ess_bulk)),
+            "ess_tail": num(np.min(self.ess_tail)),
+            "divergences": int(np.sum(self.divergences)),
+            "divergences_per_chain": [int(d) for d in self.divergences],
+            "chains": self.chains,
+            "draws": self.n_draws,
+            "warmup": self.warmup,
+            "seed": self.seed,
+            "acceptance_rate": [num(a) for a in self.acceptance_rate],
+            "step_size": [num(s) for s in self.step_size],
+            "gradient_evaluations": [int(g) for g in self.gradient_evaluations],
+            "time_s": self.time_s,
+            "noise_scale": "the stated (or estimated) measurement uncertainty, variance factor fixed at 1",
+            "trusted": self.trusted,
+            "warnings": list(self.warnings),
+        }
+
+    def to_npz(self, path) -> Path:
+        """Write the draws as plain arrays, ArviZ's groups in the keys: `posterior/<name>` `(chain, draw)` in
+        contract units, `sample_stats/lp`, `sample_stats/diverging`, `sample_stats/acceptance_rate` is per
+        chain (`(chain,)`), `sample_stats/step_size` `(chain,)`. Load with
+        `az.from_dict(posterior={k[10:]: v for k, v in np.load(path).items() if k.startswith("posterior/")})`.
+        """
+        path = Path(path)
+        arrays = {f"posterior/{n}": self.draws[:, :, j] for j, n in enumerate(self.names)}
+        arrays.update({
+            "sample_stats/lp": self.log_density,
+            "sample_stats/diverging": self.diverging,
+            "sample_stats/acceptance_rate": self.acceptance_rate,
+            "sample_stats/step_size": self.step_size,
+        })
+        with path.open("wb") as f:
+            np.savez(f, **arrays)
+        return path
+
+
+def _contract_values(problem: ModalProblem, slots: _Slots, theta) -> np.ndarray:
+    """Contract values of `theta` draws `(..., k)`: `p`, or `k = ref (1 + p)` for a joint (`fit_parameters`)."""
+    p = to_parameters(np.asarray(theta), slots.codes, slots.refs, np, box=slots.host_box)
+    joint = problem.transform_codes(True)[slots.idx] == JOINT
+    return np.where(joint, slots.refs * (1.0 + p), p)
+
+
+def _diagnostics(draws: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rank-normalized split R-hat, bulk and tail ESS per parameter of `(chain, draw, parameter)` draws."""
+    from blackjax import diagnostics as dx
+
+    x = jnp.asarray(draws)
+    return (np.asarray(dx.rhat(x, 0, 1)), np.asarray(dx.ess_bulk(x, 0, 1)), np.asarray(dx.ess_tail(x, 0, 1)))
+
+
+def _trust_warnings(names, r_hat, ess_bulk, ess_tail, divergences) -> tuple[str, ...]:
+    out = []
+    bad = [f"{n} ({r:.3f})" for n, r in zip(names, r_hat) if not r <= RHAT_MAX]
+    if bad:
+        out.append(f"R-hat above {RHAT_MAX}: {', '.join(bad)}: the chains do not agree")
+    low = [f"{n} (bulk {b:.0f}, tail {t:.0f})" for n, b, t in zip(names, ess_bulk, ess_tail)
+           if not min(b, t) >= ESS_MIN]
+    if low:
+        out.append(f"effective sample size below {ESS_MIN:.0f}: {', '.join(low)}: too few independent draws")
+    n_div = int(np.sum(divergences))
+    if n_div:
+        out.append(f"{n_div} divergent transitions: the sampler did not explore the posterior faithfully")
+    return tuple(out)
+
+
+def sample_posterior(
+    problem: ModalProblem,
+    fit: CorrectionResult,
+    *,
+    bounds: bool = True,
+    draws: int = 1000,
+    chains: int = 4,
+    warmup: int = 500,
+    seed: int = 0,
+    vectorized: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> Posterior:
+    """Draw from the posterior of the parameters of a fit with NUTS (module notes).
+
+    **Arguments:**
+
+    - `problem`: the `ModalProblem` the fit was made on (data, weighting, priors, bounds).
+    - `fit`: its `CorrectionResult` (from `fit_parameters` or `correct`): the
+      parameters sampled, the MAP where the chains start, the pairing.
+    - `bounds`: as given to the fit (the same reparameterization).
+    - `draws`, `chains`, `warmup`: draws kept per chain, chains, adaptation steps per chain.
+    - `seed`: of the jitter of the starts and of the chains (`jax.random.key`).
+    - `vectorized`: run the chains under `jax.vmap` instead of one after the other.
+    - `progress`: called with one line per chain finished (and one when all are), e.g. `print`.
+
+    **Returns:** a `Posterior`; warns (`RuntimeWarning`) when it is not to be trusted.
+    """
+    import blackjax  # noqa: F401  (refused here, with the fit done, if it is missing)
+
+    if not isinstance(problem, ModalProblem):
+        raise InputError(f"expected a ModalProblem, got {type(problem).__name__}", source="argument", field="problem")
+    if not isinstance(fit, CorrectionResult):
+        raise InputError(f"expected a CorrectionResult, got {type(fit).__name__}", source="argument", field="fit")
+    draws, chains, warmup = count(draws, "draws", minimum=4), count(chains, "chains"), count(warmup, "warmup", minimum=WARMUP_MIN)
+    seed = count(seed, "seed", minimum=0)
+    if not np.all(np.isfinite(fit.values)):
+        raise InputError("the fit's values are not finite: nothing to start the chains from", source="argument",
+                         field="fit")
+    t0 = time.perf_counter()
+    slots = _Slots(problem, fit.names, bounds, fit.p)
+    k = slots.k
+    args = slots.args(problem.jax_args(fit.pairs_index, fit.p))
+    # the MAP in theta from the fitted values (contract units: a joint's value is k, its p = k / ref - 1)
+    joint = problem.transform_codes(True)[slots.idx] == JOINT
+    p_map = np.where(joint, fit.values / slots.refs - 1.0, fit.values)
+    theta_map = np.asarray(slots.theta(p_map))[:k]
+    cov_theta = _laplace_theta(slots, args, jnp.asarray(theta_map))
+    # The chains run in the standardized coordinate z, theta = theta_map + L z (L L^T the Laplace covariance):
+    # there the posterior is near N(0, I), the scale the adaptation's regularization of the mass matrix assumes
+    # (Stan's, towards 1e-3 I, which would swamp a variance of 1e-6 in theta). The map is affine: no Jacobian.
+    L = np.linalg.cholesky(cov_theta)
+    log_density_theta = _log_density(slots, args)
+    theta_map_j, L_j = jnp.asarray(theta_map), jnp.asarray(L)
+
+    def log_density(z):
+        return log_density_theta(theta_map_j + L_j @ z)
+
+    rng = np.random.default_rng(seed)
+    starts = JITTER * rng.standard_normal((chains, k))
+    keys = jax.random.split(jax.random.key(seed), chains)
+    run = _chain_runner(log_density, warmup, draws)
+    if vectorized:
+        outs = [jax.jit(jax.vmap(run))(keys, jnp.asarray(starts))]
+        if progress is not None:
+            progress(f"posterior: {chains} chains done ({time.perf_counter() - t0:.1f} s)")
+    else:
+        run_jit = jax.jit(run)
+        outs = []
+        for c in range(chains):
+            out = jax.block_until_ready(run_jit(keys[c], jnp.asarray(starts[c])))
+            outs.append(jax.tree.map(lambda a: a[None], out))
+            if progress is not None:
+                progress(f"posterior: chain {c + 1}/{chains} done ({time.perf_counter() - t0:.1f} s)")
+    (z, lp, diverging, accept, n_steps), step_size, _ = jax.tree.map(
+        lambda *a: np.concatenate([np.asarray(x) for x in a]), *outs)
+    theta = theta_map + z @ L.T
+    values = _contract_values(problem, slots, theta)
+    r_hat, ess_bulk, ess_tail = _diagnostics(values)
+    divergences = np.sum(diverging, axis=1)
+    flat = values.reshape(-1, k)
+    reasons = _trust_warnings(fit.names, r_hat, ess_bulk, ess_tail, divergences)
+    for line in reasons:
+        warnings.warn(f"posterior not to be trusted: {line}", RuntimeWarning, stacklevel=2)
+    return Posterior(
+        names=tuple(fit.names),
+        draws=values,
+        theta=theta,
+        log_density=lp,
+        median=np.median(flat, axis=0),
+        q05=np.quantile(flat, 0.05, axis=0),
+        q95=np.quantile(flat, 0.95, axis=0),
+        mean=flat.mean(axis=0),
+        std=flat.std(axis=0, ddof=1),
+        r_hat=r_hat,
+        ess_bulk=ess_bulk,
+        ess_tail=ess_tail,
+        divergences=divergences,
+        acceptance_rate=accept.mean(axis=1),
+        gradient_evaluations=n_steps.sum(axis=1),
+        step_size=np.asarray(step_size),
+        diverging=diverging,
+        map_values=np.asarray(fit.values, dtype=np.float64),
+        laplace_std=np.asarray(fit.std, dtype=np.float64),
+        chains=chains,
+        n_draws=draws,
+        warmup=warmup,
+        seed=seed,
+        vectorized=bool(vectorized),
+        time_s=time.perf_counter() - t0,
+        warnings=reasons,
+    )
