@@ -6,7 +6,7 @@ The library never changes JAX's configuration; enable float64 first:
 The names below come in three layers (see `docs/architecture.md`):
 
 - **workflows**: one call from a model and measured data to a result
-  (`correlate`, `localize`, `correct`, `update`, `identify`, `study`) and the
+  (`correlate`, `localize`, `correct`, `update`, `sample_posterior`, `identify`, `study`) and the
   result types;
 - **building blocks**: the model and data types, their construction and
   checks, the problem a fit solves (`ModalProblem`, `fit_parameters`), mode
@@ -28,6 +28,8 @@ from .data._identify import identify as identify
 from .data._identify import IdentifiedModes as IdentifiedModes
 from .updating._localization import localize as localize
 from .updating._localization import LocalizationResult as LocalizationResult
+from .updating._posterior import Posterior as Posterior
+from .updating._posterior import sample_posterior as sample_posterior
 from .study._study import Study as Study
 from .study._run import local_cluster as local_cluster
 from .study._run import study as study
@@ -118,6 +120,8 @@ __all__ = [
     "IdentifiedModes",
     "localize",
     "LocalizationResult",
+    "Posterior",
+    "sample_posterior",
     "Study",
     "local_cluster",
     "study",

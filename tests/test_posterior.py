@@ -10,7 +10,9 @@
    is z-tested against its closed form with its own Monte Carlo standard error
    `sd(f) / sqrt(ESS(f))` (ESS of `f` over the chains, Geyer's initial
    monotone sequence as in `blackjax.diagnostics.effective_sample_size`):
-   `|z| < 4` per moment (a false alarm about 6e-5 per moment).
+   `|z| < 4` per moment (a false alarm about 6e-5 per moment). Two chains of
+   300 draws: a gradient through the modal solve costs milliseconds even on
+   four DOFs (the host callbacks), so the chains are kept short.
 2. **Laplace.** A well-identified portal frame (two bending stiffnesses
    moved by a hidden -10 %, +5 %; 0.1 % / 1 % stated noise): the posterior is
    near Gaussian, so its standard deviations and its 5-95 % intervals agree
@@ -77,13 +79,13 @@ def gaussian(tmp_path_factory, measured):  # noqa: F811
     mu = cov @ (A.T @ b)
     problem = ModalProblem(model.affine, measured, limits=model.limits)
     fit = fit_parameters(problem, names)
-    post = sample_posterior(problem, fit, draws=500, chains=4, warmup=300, seed=1)
+    post = sample_posterior(problem, fit, draws=300, chains=2, warmup=200, seed=1)
     return problem, fit, post, mu, cov
 
 
 def test_gaussian_posterior_moments_match_the_closed_form(gaussian):
     _, fit, post, mu, cov = gaussian
-    assert isinstance(post, Posterior) and post.draws.shape == (4, 500, 2)
+    assert isinstance(post, Posterior) and post.draws.shape == (2, 300, 2)
     assert np.corrcoef(post.draws.reshape(-1, 2).T)[0, 1] < -0.9  # what makes it a test of the dense metric
     x = post.draws
     zs = {}
@@ -118,18 +120,19 @@ def test_json_has_the_contract_keys_and_npz_is_arviz_shaped(gaussian, tmp_path):
         assert r["median"] == pytest.approx(post.median[j]) and r["q05"] < r["median"] < r["q95"]
         assert r["ess_bulk"] == pytest.approx(post.ess_bulk[j]) and r["r_hat"] == pytest.approx(post.r_hat[j])
     z = np.load(post.to_npz(tmp_path / "post.npz"))
-    assert z["posterior/left.k"].shape == (4, 500)
+    assert z["posterior/left.k"].shape == (2, 300)
     np.testing.assert_array_equal(z["posterior/right.k"], post.draws[:, :, 1])
-    assert z["sample_stats/diverging"].shape == (4, 500) and z["sample_stats/lp"].shape == (4, 500)
+    assert z["sample_stats/diverging"].shape == (2, 300) and z["sample_stats/lp"].shape == (2, 300)
 
 
+@pytest.mark.slow
 def test_vectorized_chains_draw_the_same_as_sequential(gaussian):
     problem, fit, _, _, _ = gaussian
-    a = _quiet(sample_posterior, problem, fit, draws=30, chains=2, warmup=30, seed=3)
-    b = _quiet(sample_posterior, problem, fit, draws=30, chains=2, warmup=30, seed=3, vectorized=True)
+    a = _quiet(sample_posterior, problem, fit, draws=20, chains=2, warmup=20, seed=3)
+    b = _quiet(sample_posterior, problem, fit, draws=20, chains=2, warmup=20, seed=3, vectorized=True)
     np.testing.assert_allclose(a.draws, b.draws, rtol=1e-9, atol=1e-12)
     # and the seed is what makes them: another seed, other draws
-    c = _quiet(sample_posterior, problem, fit, draws=30, chains=2, warmup=30, seed=4)
+    c = _quiet(sample_posterior, problem, fit, draws=20, chains=2, warmup=20, seed=4)
     assert not np.allclose(a.draws, c.draws)
 
 

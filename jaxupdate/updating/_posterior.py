@@ -82,6 +82,7 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -120,15 +121,26 @@ def _log_jacobian(theta, codes, refs, prior_log, box, clip):
     return jnp.where(inside, jnp.sum(box_part + p_part), -jnp.inf)
 
 
-def _log_density(slots: _Slots, args) -> Callable:
-    """`log pi_theta` of the module notes, a function of the `k` fitted slots' `theta`."""
-    codes, refs = jnp.asarray(slots.codes), jnp.asarray(slots.refs)
-    prior_log = jnp.asarray(slots.prior_log)
+def _density_arrays(slots: _Slots, theta_map, L) -> tuple:
+    """What `_log_density` needs besides the residual's arguments, as arrays (traced: one compilation of the
+    chains serves every fit of the same sizes)."""
     box = tuple(jnp.asarray(a) for a in slots.host_box)
     clip = tuple(jnp.asarray([THETA_RANGE.get(int(c), (-np.inf, np.inf))[e] for c in slots.codes]) for e in (0, 1))
-    pad = jnp.zeros(slots.pad)
+    return (jnp.asarray(slots.codes), jnp.asarray(slots.refs), jnp.asarray(slots.prior_log), box, clip,
+            jnp.zeros(slots.pad), jnp.asarray(theta_map), jnp.asarray(L))
 
-    def log_density(theta):
+
+def _log_density(dens, args) -> Callable:
+    """`log pi_theta` of the module notes at `theta = theta_MAP + L z`, a function of the standardized `z`.
+
+    The chains run in `z` (`L L^T` the Laplace covariance): there the posterior is near `N(0, I)`, the
+    scale that the adaptation's regularization of the mass matrix assumes (Stan's, towards `1e-3 I`, which
+    would swamp a variance of `1e-6` in `theta`). The map is affine: no Jacobian.
+    """
+    codes, refs, prior_log, box, clip, pad, theta_map, L = dens
+
+    def log_density(z):
+        theta = theta_map + L @ z
         r = _fit_residual(jnp.concatenate([theta, pad]), args)
         value = -0.5 * (r @ r) + _log_jacobian(theta, codes, refs, prior_log, box, clip)
         # a residual that is not finite (a paired mode in a cluster): no density there, a divergence
@@ -145,7 +157,7 @@ def _laplace_theta(slots: _Slots, args, theta_map) -> np.ndarray:
     return (V / np.maximum(w, 1.0 / THETA_VAR_MAX)) @ V.T
 
 
-def _chain_runner(log_density, warmup: int, draws: int):
+def _nuts_chain(log_density, warmup: int, draws: int):
     """One chain: window adaptation from `start`, then `draws` NUTS steps; a pure function of `(key, start)`."""
     import blackjax
 
@@ -167,6 +179,48 @@ def _chain_runner(log_density, warmup: int, draws: int):
     return run
 
 
+def _random_walk_chain(log_density, warmup: int, draws: int, k: int):
+    """The baseline: random-walk Metropolis in `z` with the Gaussian proposal `N(0, (2.38^2 / k) I)`, the
+    optimal scaling for a Gaussian target (Roberts, Gelman & Gilks 1997) in the coordinate where the posterior is
+    near `N(0, I)`; `warmup` steps are discarded (nothing is adapted)."""
+    import blackjax
+
+    scale = 2.38 / np.sqrt(k)
+    algo = blackjax.additive_step_random_walk.normal_random_walk(log_density, jnp.full(k, scale))
+
+    def run(key, start):
+        k_warm, k_draw = jax.random.split(key)
+
+        def one(state, kk):
+            state, info = algo.step(kk, state)
+            return state, (state.position, state.logdensity, jnp.zeros((), bool), info.acceptance_rate,
+                           jnp.ones((), jnp.int32))
+
+        state, _ = jax.lax.scan(one, algo.init(start), jax.random.split(k_warm, warmup))
+        _, out = jax.lax.scan(one, state, jax.random.split(k_draw, draws))
+        return out, jnp.asarray(scale), jnp.eye(k)
+
+    return run
+
+
+def _run(key, start, dens, args, config):
+    sampler, warmup, draws, k = config
+    log_density = _log_density(dens, args)
+    chain = _nuts_chain(log_density, warmup, draws) if sampler == "nuts" else _random_walk_chain(
+        log_density, warmup, draws, k)
+    return chain(key, start)
+
+
+#: One chain, compiled once per sizes and `config = (sampler, warmup, draws, k)` (static).
+_chain = eqx.filter_jit(_run)
+#: The chains under `jax.vmap` (`vectorized=True`).
+_chains_vmapped = eqx.filter_jit(eqx.filter_vmap(_run, in_axes=(0, 0, None, None, None)))
+
+
+#: The samplers of `sample_posterior`: NUTS, and random-walk Metropolis as the baseline of `benchmarks/posterior.py`.
+SAMPLERS = ("nuts", "random-walk")
+
+
 @dataclasses.dataclass(frozen=True)
 class Posterior:
     """Draws from the posterior of the fitted parameters, with their summaries and the chains' diagnostics.
@@ -180,7 +234,8 @@ class Posterior:
     - `median`, `q05`, `q95`, `mean`, `std`: per parameter, over all chains.
     - `r_hat`, `ess_bulk`, `ess_tail`: per parameter (module notes);
       `divergences`: per chain; `acceptance_rate`: mean per chain;
-      `gradient_evaluations`: per chain, in the draws (the warmup not counted);
+      `gradient_evaluations`: per chain, in the draws (the warmup not counted; for the random walk, density
+      evaluations); `sampler`;
       `step_size`: per chain after adaptation (in the standardized `z`).
     - `map_values`, `laplace_std`: the fit's estimate and linearized standard deviation.
     - `chains`, `n_draws`, `warmup`, `seed`, `vectorized`, `time_s` (warmup and draws, compilation included),
@@ -212,6 +267,7 @@ class Posterior:
     seed: int
     vectorized: bool
     time_s: float
+    sampler: str = "nuts"
     warnings: tuple[str, ...] = ()
 
     @property
@@ -223,7 +279,7 @@ class Posterior:
         """The contract's `posterior` key (v1.2): per parameter `median`, `q05`, `q95`, `r_hat`, `ess_bulk`,
         `ess_tail`; at the top the worst of them (`r_hat` the largest, each ESS the smallest) and the total
         `divergences`. Extras (README): per parameter `mean`, `std`, `map`, `laplace_std`; `chains`, `draws`,
-        `warmup`, `seed`, `divergences_per_chain`, `acceptance_rate`, `step_size`, `gradient_evaluations`,
+        `warmup`, `seed`, `sampler`, `divergences_per_chain`, `acceptance_rate`, `step_size`, `gradient_evaluations`,
         `time_s`, `trusted`, `warnings`, `noise_scale`."""
         def num(x):
             x = float(x)
@@ -251,6 +307,7 @@ class Posterior:
             "step_size": [num(s) for s in self.step_size],
             "gradient_evaluations": [int(g) for g in self.gradient_evaluations],
             "time_s": self.time_s,
+            "sampler": self.sampler,
             "noise_scale": "the stated (or estimated) measurement uncertainty, variance factor fixed at 1",
             "trusted": self.trusted,
             "warnings": list(self.warnings),
@@ -315,6 +372,7 @@ def sample_posterior(
     warmup: int = 500,
     seed: int = 0,
     vectorized: bool = False,
+    sampler: str = "nuts",
     progress: Callable[[str], None] | None = None,
 ) -> Posterior:
     """Draw from the posterior of the parameters of a fit with NUTS (module notes).
@@ -328,6 +386,8 @@ def sample_posterior(
     - `draws`, `chains`, `warmup`: draws kept per chain, chains, adaptation steps per chain.
     - `seed`: of the jitter of the starts and of the chains (`jax.random.key`).
     - `vectorized`: run the chains under `jax.vmap` instead of one after the other.
+    - `sampler`: `"nuts"`, or `"random-walk"`: Metropolis with the Laplace covariance scaled by `2.38^2 / k`
+      as its proposal (the baseline of `benchmarks/posterior.py`; `warmup` steps discarded).
     - `progress`: called with one line per chain finished (and one when all are), e.g. `print`.
 
     **Returns:** a `Posterior`; warns (`RuntimeWarning`) when it is not to be trusted.
@@ -340,6 +400,8 @@ def sample_posterior(
         raise InputError(f"expected a CorrectionResult, got {type(fit).__name__}", source="argument", field="fit")
     draws, chains, warmup = count(draws, "draws", minimum=4), count(chains, "chains"), count(warmup, "warmup", minimum=WARMUP_MIN)
     seed = count(seed, "seed", minimum=0)
+    if sampler not in SAMPLERS:
+        raise InputError(f"expected one of {', '.join(SAMPLERS)}, got {sampler!r}", source="argument", field="sampler")
     if not np.all(np.isfinite(fit.values)):
         raise InputError("the fit's values are not finite: nothing to start the chains from", source="argument",
                          field="fit")
@@ -352,29 +414,20 @@ def sample_posterior(
     p_map = np.where(joint, fit.values / slots.refs - 1.0, fit.values)
     theta_map = np.asarray(slots.theta(p_map))[:k]
     cov_theta = _laplace_theta(slots, args, jnp.asarray(theta_map))
-    # The chains run in the standardized coordinate z, theta = theta_map + L z (L L^T the Laplace covariance):
-    # there the posterior is near N(0, I), the scale the adaptation's regularization of the mass matrix assumes
-    # (Stan's, towards 1e-3 I, which would swamp a variance of 1e-6 in theta). The map is affine: no Jacobian.
     L = np.linalg.cholesky(cov_theta)
-    log_density_theta = _log_density(slots, args)
-    theta_map_j, L_j = jnp.asarray(theta_map), jnp.asarray(L)
-
-    def log_density(z):
-        return log_density_theta(theta_map_j + L_j @ z)
-
+    dens = _density_arrays(slots, theta_map, L)
     rng = np.random.default_rng(seed)
-    starts = JITTER * rng.standard_normal((chains, k))
+    starts = jnp.asarray(JITTER * rng.standard_normal((chains, k)))
     keys = jax.random.split(jax.random.key(seed), chains)
-    run = _chain_runner(log_density, warmup, draws)
+    config = (sampler, warmup, draws, k)
     if vectorized:
-        outs = [jax.jit(jax.vmap(run))(keys, jnp.asarray(starts))]
+        outs = [_chains_vmapped(keys, starts, dens, args, config)]
         if progress is not None:
             progress(f"posterior: {chains} chains done ({time.perf_counter() - t0:.1f} s)")
     else:
-        run_jit = jax.jit(run)
         outs = []
         for c in range(chains):
-            out = jax.block_until_ready(run_jit(keys[c], jnp.asarray(starts[c])))
+            out = jax.block_until_ready(_chain(keys[c], starts[c], dens, args, config))
             outs.append(jax.tree.map(lambda a: a[None], out))
             if progress is not None:
                 progress(f"posterior: chain {c + 1}/{chains} done ({time.perf_counter() - t0:.1f} s)")
@@ -414,5 +467,6 @@ def sample_posterior(
         seed=seed,
         vectorized=bool(vectorized),
         time_s=time.perf_counter() - t0,
+        sampler=sampler,
         warnings=reasons,
     )
