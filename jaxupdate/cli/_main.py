@@ -299,6 +299,14 @@ def _deck_notes(args) -> list[str] | None:
     return deck_summary(read_deck(args.model, args.ignore_cards, args.groups), str(args.model))
 
 
+def _posterior_options(args) -> dict | None:
+    """`update`'s `posterior` argument from `--posterior` and its options (`None` without it)."""
+    if not (args.posterior or args.posterior_npz):
+        return None
+    return {"draws": args.posterior_draws, "chains": args.posterior_chains, "warmup": args.posterior_warmup,
+            "seed": args.posterior_seed}
+
+
 def cmd_update(args) -> int:
     from ..updating._update import update
     from ..io._load import load_model
@@ -306,6 +314,8 @@ def cmd_update(args) -> int:
 
     inputs = [args.model, args.measured]
     _check_updated_path(args.out, args.model, inputs)
+    if args.posterior_npz:
+        check_output(args.posterior_npz, inputs + [args.out], "--posterior-npz")
     if args.report:
         from ..report._report import check_report_folder
 
@@ -321,7 +331,7 @@ def cmd_update(args) -> int:
     result = update(
         model, measured, method=args.method, select=args.select, hold_out=args.hold_out, tol=args.tol,
         max_params=args.max_params, mac_threshold=args.mac_threshold, progress=progress, freq_window=args.freq_window,
-        keep_sensors=args.keep_sensors, extend=not args.no_extend,
+        keep_sensors=args.keep_sensors, extend=not args.no_extend, posterior=_posterior_options(args),
     )
     measured = result.measured  # without the channels held out, with the uncertainty used
     print_update(result, measured)
@@ -358,8 +368,13 @@ def _write_update_outputs(args, result, measured, loaded, inputs) -> int:
             data = with_frf_report(data, result, loaded.frf, loaded.identified)
         return write_report(args.report, data, inputs)
 
+    def draws():
+        return result.posterior.to_npz(args.posterior_npz, inputs)
+
     failed = []
-    for what, write in (("updated model", updated_model), ("report", report if args.report else None)):
+    outputs = (("posterior draws", draws if args.posterior_npz and result.posterior is not None else None),
+               ("updated model", updated_model), ("report", report if args.report else None))
+    for what, write in outputs:
         if write is None:
             continue
         try:
@@ -373,7 +388,7 @@ def _write_update_outputs(args, result, measured, loaded, inputs) -> int:
             kind = "" if isinstance(exc, (InputError, NumericalError)) else f"{type(exc).__name__}: "
             print(f"jaxupdate: error: the {what} was not written ({kind}{' '.join(str(exc).split())})", file=sys.stderr)
             continue
-        print(f"{what}: {written}" if what == "report" else f"updated model: {written}")
+        print(f"{what}: {written}")
     if failed:
         kept = "the JSON result" if args.json else "the printed tables"
         print(f"jaxupdate: error: the fit finished; {' and '.join(failed)} failed, {kept} kept "
@@ -544,6 +559,16 @@ def _add_localize_update(sub) -> None:
     p.add_argument("--no-extend", action="store_true",
                    help="when the selection leaves the data unexplained, do not try the extension families the "
                         "candidates lack (joint, spring, mass)")
+    p.add_argument("--posterior", action="store_true",
+                   help="after the fit, draw from the posterior of its parameters with NUTS (BlackJAX)")
+    p.add_argument("--posterior-draws", type=positive_int, default=1000, metavar="N",
+                   help="draws kept per chain (default 1000)")
+    p.add_argument("--posterior-chains", type=positive_int, default=4, metavar="N", help="chains (default 4)")
+    p.add_argument("--posterior-warmup", type=positive_int, default=500, metavar="N",
+                   help="adaptation steps per chain (default 500)")
+    p.add_argument("--posterior-seed", type=seed_arg, default=0, metavar="S", help="the sampler's seed (default 0)")
+    p.add_argument("--posterior-npz", metavar="FILE",
+                   help="write the draws as ArviZ-style arrays (posterior/<name>, (chain, draw)); implies --posterior")
     p.add_argument("--report", metavar="DIR", help="write an HTML report with figures into DIR")
     p.set_defaults(func=cmd_update)
 

@@ -71,6 +71,17 @@ def print_update(result, measured) -> None:
                 title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))
     if c.rank is not None:
         print(f"whitened Jacobian: rank {c.rank} of {len(c.names)}, condition number {fmt(c.condition, '.3g')}")
+    post = getattr(result, "posterior", None)
+    if post is not None:
+        prow = [[n, fmt(post.map_values[j], ".6g"), fmt(post.laplace_std[j], ".3g"), fmt(post.median[j], ".6g"),
+                 f"{fmt(post.q05[j], '.4g')} .. {fmt(post.q95[j], '.4g')}", fmt(post.r_hat[j], ".3f"),
+                 fmt(post.ess_bulk[j], ".0f"), fmt(post.ess_tail[j], ".0f")]
+                for j, n in enumerate(post.names)]
+        print(table(["parameter", "fit", "Laplace std", "median", "5 % .. 95 %", "R-hat", "ESS bulk", "ESS tail"],
+                    prow, title=f"posterior (NUTS, {post.chains} chains x {post.n_draws} draws, "
+                                f"{int(sum(post.divergences))} divergences, {post.time_s:.0f} s)"))
+        for w in post.warnings:
+            print(f"warning: posterior: {w}")
     for w in c.warnings:
         if loc is None or w not in loc.warnings:  # the localization's table already said it
             print(f"warning: {w}")

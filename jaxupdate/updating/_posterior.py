@@ -77,6 +77,7 @@ Vehtari et al. (2021) above.
 from __future__ import annotations
 
 import dataclasses
+import io
 import time
 import warnings
 from collections.abc import Callable
@@ -313,12 +314,14 @@ class Posterior:
             "warnings": list(self.warnings),
         }
 
-    def to_npz(self, path) -> Path:
+    def to_npz(self, path, inputs=()) -> Path:
         """Write the draws as plain arrays, ArviZ's groups in the keys: `posterior/<name>` `(chain, draw)` in
         contract units, `sample_stats/lp`, `sample_stats/diverging`, `sample_stats/acceptance_rate` is per
         chain (`(chain,)`), `sample_stats/step_size` `(chain,)`. Load with
         `az.from_dict(posterior={k[10:]: v for k, v in np.load(path).items() if k.startswith("posterior/")})`.
         """
+        from ..io._atomic import atomic_write_bytes
+
         path = Path(path)
         arrays = {f"posterior/{n}": self.draws[:, :, j] for j, n in enumerate(self.names)}
         arrays.update({
@@ -327,8 +330,9 @@ class Posterior:
             "sample_stats/acceptance_rate": self.acceptance_rate,
             "sample_stats/step_size": self.step_size,
         })
-        with path.open("wb") as f:
-            np.savez(f, **arrays)
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write_bytes(path, buf.getvalue(), inputs)  # never half a file, never an input
         return path
 
 
@@ -344,7 +348,8 @@ def _diagnostics(draws: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     from blackjax import diagnostics as dx
 
     x = jnp.asarray(draws)
-    return (np.asarray(dx.rhat(x, 0, 1)), np.asarray(dx.ess_bulk(x, 0, 1)), np.asarray(dx.ess_tail(x, 0, 1)))
+    k = draws.shape[-1]  # blackjax squeezes a single parameter's axis away: one value per parameter, always
+    return tuple(np.asarray(f(x, 0, 1)).reshape(k) for f in (dx.rhat, dx.ess_bulk, dx.ess_tail))
 
 
 def _trust_warnings(names, r_hat, ess_bulk, ess_tail, divergences) -> tuple[str, ...]:

@@ -76,6 +76,7 @@ class UpdateResult:
     uncertainty: dict | None = None
     channels: ChannelCheck | None = None
     extension: Extension | None = None
+    posterior: object | None = None  # a `_posterior.Posterior` (with `posterior=`)
     sensors_held_out: bool = True
     measured: MeasuredModes | None = None
 
@@ -144,6 +145,8 @@ class UpdateResult:
             out["localization"] = self.localization.to_json()
         if self.extension is not None:
             out["extension"] = self.extension.to_json()
+        if self.posterior is not None:
+            out["posterior"] = self.posterior.to_json()
         if self.cross_validation is not None:
             out["cross_validation"] = self.cross_validation.to_json()
             out["cross_validation_summary"] = self.cross_validation.summary()
@@ -228,6 +231,7 @@ def update(
     cross_validate: bool = True,
     keep_sensors: bool = False,
     extend: bool = True,
+    posterior: dict | None = None,
 ) -> UpdateResult:
     """Localize and correct `model` against `measured`; correlate before and after.
 
@@ -250,6 +254,9 @@ def update(
     - `extend`: when the selection leaves the data unexplained or sits at a bound, try the extension
       families the candidates lack and go on with the one that explains the data (`_extension`;
       `select="auto"` only).
+    - `posterior`: draw from the posterior of the final fit's parameters with NUTS (`_posterior`); a
+      dict of `sample_posterior`'s options (`draws`, `chains`, `warmup`, `seed`), `{}` for its defaults,
+      `None` (default) for none.
     """
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -304,6 +311,15 @@ def update(
     paired0 = {r["test"] for r in before.pairs}
     used = [k + 1 for k in used0 if k + 1 in paired0]
     not_in_fit = [k + 1 for k in used0 if k + 1 not in paired0]
+    post = None
+    if posterior is not None and fit.names:
+        from ..correlation._distance import ModalProblem
+        from ._posterior import sample_posterior
+
+        say(f"sampling the posterior of {len(fit.names)} parameters (NUTS)")
+        problem = ModalProblem(cand.affine, with_uncertainty(data, unc), mac_threshold=mac_threshold,
+                               model_source=cand.source, freq_window=freq_window, limits=cand.limits)
+        post = sample_posterior(problem, fit, progress=say, **posterior)
     cv = None
     if cross_validate:
         say(f"leaving each of {len(used)} used modes out in turn")
@@ -313,6 +329,7 @@ def update(
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
         far_from_real=[k for k in complex_test_modes(measured) if k in held], cross_validation=cv, uncertainty=unc,
         channels=channels, sensors_held_out=not keep_sensors, measured=measured, extension=extension,
+        posterior=post,
     )
 
 
