@@ -369,7 +369,10 @@ def _write_update_outputs(args, result, measured, loaded, inputs) -> int:
         return write_report(args.report, data, inputs)
 
     def draws():
-        return result.posterior.to_npz(args.posterior_npz, inputs)
+        from ..io._atomic import atomic_write_bytes
+
+        atomic_write_bytes(args.posterior_npz, result.posterior.npz_bytes(), inputs)
+        return Path(args.posterior_npz)
 
     failed = []
     outputs = (("posterior draws", draws if args.posterior_npz and result.posterior is not None else None),

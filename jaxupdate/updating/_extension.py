@@ -22,18 +22,24 @@ is what an uncertainty stated too small or a model error distributed over the
 structure leaves (the GARTEUR frame of the demo, whose truth is finer than
 its candidates: chi-square 388 on 232 degrees of freedom, largest |z| 4.0
 against 4.1); no local physics explains it, and none is sought (it is said).
-When the largest residual or a bound fails, each *extension family* the model kind supports
-and the run did not include (`EXTENSION_KINDS`: joint flexibility at frame
-connections, support and connection springs, point masses) is added to the
-run's candidates in turn and the localization repeated at the uncertainty the
-first run used (an estimated uncertainty is held fixed: estimated again, it
-would absorb the very misfit being tested). A family *explains* the data when
-its selection includes one of its parameters and its final fit passes both
-tests with no estimate at a bound; among those that do, the one with the
-smallest chi-square is taken, and `update` goes on with its selection. The
-summary says which ("the model lacked joint flexibility at a frame
-connection: ...") and by how much, or that none did, with the time the trials
-took.
+When the largest residual or a bound fails, each *extension family* the
+model kind supports and the run did not include (`EXTENSION_KINDS`: joint
+flexibility at frame connections, support and connection springs, point
+masses) is offered in turn: forward steps of the stepwise selection, from the
+fitted selection, over that family's candidates only (at most `MAX_ADDED`
+parameters, each added only when its chi-square drop passes the stepwise
+test, Bonferroni over the family's candidates), at the uncertainty the first
+run used (an estimated uncertainty is held fixed: estimated again, it would
+absorb the very misfit being tested). This is the engineer's step "add the
+missing parameters, fit them": what the data found stays, and it costs a
+screening and a few fits, not a second localization (which on the GARTEUR
+frame, with every node's mass and every connection's joint as candidates,
+took minutes per family). A family *explains* the data when it added a
+parameter and the extended fit passes both tests with no estimate at a bound;
+among those that do, the one with the smallest chi-square is taken, and
+`update` goes on with it. The summary says which ("the model lacked joint
+flexibility at a frame connection: ...") and by how much, or that none did,
+with the time the trials took.
 
 **What this cannot see.** With an uncertainty estimated from the residual
 (none stated) the first fit's chi-square is near its degrees of freedom by
@@ -54,6 +60,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import numpy as np
 import scipy.stats
 
 from ..base._errors import InputError
@@ -62,7 +69,7 @@ from ..data._measured import MeasuredModes
 from ..model._assembly import EXTENSION_KINDS
 from ..model._loaded import LoadedModel
 from ._correction import CorrectionResult
-from ._stepwise import largest_residual
+from ._stepwise import extend_selection, largest_residual
 
 #: What each family adds, in the summary's words.
 FAMILY_WORDS = {
@@ -70,6 +77,8 @@ FAMILY_WORDS = {
     "spring": "a support or connection spring",
     "mass": "an unmodelled point mass",
 }
+#: The most parameters one family adds to the selection.
+MAX_ADDED = 3
 MATRIX_NOTE = (
     "a matrix model holds only the physics of its influence matrices: joint flexibility, a support spring or a "
     "point mass that is not among its parameters cannot be added (export their influence matrices with the model)"
@@ -155,8 +164,9 @@ class Extension:
         win = self.after()
         if win is not None:
             params = ", ".join(f"{n} = {v:.4g}" for n, v in zip(win["selected"], win["values"]))
-            return (f"{head}; the model lacked {FAMILY_WORDS[self.explains]}: with {self.explains} candidates the "
-                    f"selection {params} explains the data (chi-square {self.before.chi2:.1f} -> "
+            dropped = f", {', '.join(win['dropped'])} dropped" if win["dropped"] else ""
+            return (f"{head}; the model lacked {FAMILY_WORDS[self.explains]}: with {', '.join(win['added'])} "
+                    f"added{dropped}, the selection {params} explains the data (chi-square {self.before.chi2:.1f} -> "
                     f"{win['verdict']['chi2']:.1f}; {took})")
         best = min((t for t in self.trials if t["verdict"]), key=lambda t: t["verdict"]["chi2"], default=None)
         tail = "" if best is None else (f"; best {best['family']}: chi-square {self.before.chi2:.1f} -> "
@@ -183,12 +193,13 @@ def missing_families(model: LoadedModel) -> list[str]:
     return [k for k in EXTENSION_KINDS if k not in present]
 
 
-def try_extensions(model: LoadedModel, data: MeasuredModes, fit: CorrectionResult, run, *, alpha: float,
+def try_extensions(model: LoadedModel, data: MeasuredModes, fit: CorrectionResult, *, alpha: float,
                    mac_threshold: float, freq_window: float | None, estimated: bool, say=None):
-    """Judge `fit` and, when it fails, rerun `run(candidates)` (the localization at the same uncertainty,
-    returning a `LocalizationResult`) with each missing family added; `(Extension, adopted)` with `adopted`
-    the `(candidates, localization)` of the family that explains the data, or `None`."""
-    from ._localization import candidate_model  # the localization imports this module's callers
+    """Judge `fit` and, when it fails with a local misfit, extend its selection with each missing family in
+    turn: forward stepwise steps from the fitted selection over that family's candidates only (at most
+    `MAX_ADDED`, each tested as the stepwise tests do, at the same uncertainty). `(Extension, adopted)` with
+    `adopted` the `(candidates, fit)` of the family that explains the data, or `None`."""
+    from ._localization import _subset_model, candidate_model  # the localization imports this module's caller
 
     before = fit_verdict(model, data, fit, alpha, mac_threshold=mac_threshold, freq_window=freq_window)
     if before.explained or not before.local:
@@ -202,31 +213,34 @@ def try_extensions(model: LoadedModel, data: MeasuredModes, fit: CorrectionResul
     trials, tried, best = [], [], None
     for family in families:
         try:
-            affine, _ = candidate_model(model, tuple(kinds) + (family,))
+            full, _ = candidate_model(model, tuple(kinds) + (family,))
         except InputError as exc:
-            trials.append({"family": family, "error": str(exc)})
+            trials.append({"family": family, "error": str(exc), "verdict": None})
             continue
-        if affine.n_params <= model.affine.n_params:
+        offered = [n for n in full.param_names if param_kind(n) == family]
+        if not offered:
             continue  # the structure has none of this family to offer (a spring kind without springs)
         tried.append(family)
         if say is not None:
-            say(f"the selection leaves the data unexplained: trying {FAMILY_WORDS[family]} ({family} candidates)")
+            say(f"the selection leaves the data unexplained: trying {FAMILY_WORDS[family]} "
+                f"({len(offered)} {family} candidates)")
+        affine = _subset_model(full, list(fit.names) + offered)
         cand = LoadedModel(affine, model.spec, model.source, model.limits)
-        loc = run(cand)
-        trial = {"family": family, "n_candidates": affine.n_params, "selected": list(loc.selected),
-                 "values": [float(v) for v in loc.values]}
-        if loc.correction is not None:
-            verdict = fit_verdict(cand, data, loc.correction, alpha, mac_threshold=mac_threshold,
-                                  freq_window=freq_window)
+        problem = ModalProblem(affine, data, mac_threshold=mac_threshold, model_source=model.source,
+                               freq_window=freq_window, limits=model.limits)
+        p0 = np.array([fit.p[model.affine.param_index(n)] if n in fit.names else 0.0 for n in affine.param_names])
+        names, ext_fit, steps = extend_selection(problem, fit.names, p0, significance=alpha, max_added=MAX_ADDED)
+        trial = {"family": family, "n_candidates": len(offered), "added": [n for n in names if n not in fit.names],
+                 "dropped": [n for n in fit.names if n not in names],
+                 "selected": list(names), "values": [float(v) for v in ext_fit.values] if ext_fit else [],
+                 "verdict": None}
+        if ext_fit is not None and trial["added"]:
+            verdict = fit_verdict(cand, data, ext_fit, alpha, mac_threshold=mac_threshold, freq_window=freq_window)
             trial["verdict"] = verdict.to_json()
-            uses = any(param_kind(n) == family for n in loc.selected)
-            if uses and verdict.explained and verdict.chi2 < before.chi2 and (best is None or verdict.chi2 < best[0]):
-                best = (verdict.chi2, family, cand, loc)
-        else:
-            trial["verdict"] = None
+            if verdict.explained and verdict.chi2 < before.chi2 and (best is None or verdict.chi2 < best[0]):
+                best = (verdict.chi2, family, cand, ext_fit)
         trials.append(trial)
-    trials = tuple(t for t in trials if "verdict" in t)
     note = None if tried else "the structure offers no candidate of the families the run lacks"
-    ext = Extension(before, tuple(tried), None if best is None else best[1], trials, time.perf_counter() - t0,
+    ext = Extension(before, tuple(tried), None if best is None else best[1], tuple(trials), time.perf_counter() - t0,
                     note=note, estimated=estimated)
     return ext, (None if best is None else (best[2], best[3]))

@@ -314,15 +314,12 @@ class Posterior:
             "warnings": list(self.warnings),
         }
 
-    def to_npz(self, path, inputs=()) -> Path:
-        """Write the draws as plain arrays, ArviZ's groups in the keys: `posterior/<name>` `(chain, draw)` in
-        contract units, `sample_stats/lp`, `sample_stats/diverging`, `sample_stats/acceptance_rate` is per
-        chain (`(chain,)`), `sample_stats/step_size` `(chain,)`. Load with
+    def npz_bytes(self) -> bytes:
+        """The draws as plain arrays, ArviZ's groups in the keys (an `.npz` file's bytes): `posterior/<name>`
+        `(chain, draw)` in contract units, `sample_stats/lp` and `sample_stats/diverging` `(chain, draw)`,
+        `sample_stats/acceptance_rate` and `sample_stats/step_size` `(chain,)`. Load with
         `az.from_dict(posterior={k[10:]: v for k, v in np.load(path).items() if k.startswith("posterior/")})`.
-        """
-        from ..io._atomic import atomic_write_bytes
-
-        path = Path(path)
+        The command line writes them atomically (`update --posterior-npz`)."""
         arrays = {f"posterior/{n}": self.draws[:, :, j] for j, n in enumerate(self.names)}
         arrays.update({
             "sample_stats/lp": self.log_density,
@@ -332,7 +329,12 @@ class Posterior:
         })
         buf = io.BytesIO()
         np.savez(buf, **arrays)
-        atomic_write_bytes(path, buf.getvalue(), inputs)  # never half a file, never an input
+        return buf.getvalue()
+
+    def to_npz(self, path) -> Path:
+        """Write `npz_bytes` to `path`."""
+        path = Path(path)
+        path.write_bytes(self.npz_bytes())
         return path
 
 

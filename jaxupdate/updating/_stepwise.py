@@ -629,3 +629,34 @@ def _finish(setup, state, path, steps, warns, stop_reason, stop_index, rule) -> 
         variance=variance,
         warnings=tuple(warns),
     )
+
+
+def extend_selection(problem: ModalProblem, base, p_start, *, significance: float = 0.01, max_added: int = 3,
+                     shortlist: int = 5, per_family: int = 2, bounds: bool = True):
+    """Forward steps from the selection `base` (names, fitted at `p_start`) over the problem's other
+    candidates, with the stepwise tests (`_extension`: the families a run lacked, added to what it found).
+
+    Each addition is followed by the backward elimination of the earlier picks it makes superfluous.
+
+    **Returns:** `(names, fit, steps)`: the selection, its final fit, the steps (added and removed).
+    """
+    names = problem.names
+    setup = _Setup(problem, float(significance), int(shortlist), int(per_family), bool(bounds))
+    p0 = np.asarray(p_start, dtype=np.float64).copy()
+    pairs = problem.pair(p0)[0]
+    state = _State(p0, pairs, problem.chi2(p0, pairs), [names.index(n) for n in base])
+    if state.selected:
+        state.take(setup.fit(state.selected, p0[state.selected], p0, pairs, max_outer=3, **STEP_FIT))
+    steps = []
+    for _ in range(int(max_added)):
+        step, res, _ = _one_step(setup, state)
+        if res is None or step.action == "reject":
+            break
+        steps.append(step)
+        state.selected.append(names.index(step.name))
+        state.take(res)
+        # what the addition makes superfluous goes (two point masses standing in for a joint)
+        steps += _backward(setup, state, len(state.selected))
+    if state.selected:
+        state.take(setup.fit(state.selected, state.p[state.selected], state.p, state.pairs))
+    return tuple(names[i] for i in state.selected), state.fit, tuple(steps)

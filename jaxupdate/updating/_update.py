@@ -291,17 +291,11 @@ def update(
         fit = _selection_fit(cand, data, loc, unc, mac_threshold, freq_window, say)
         if extend:
             fixed = dataclasses.replace(with_uncertainty(data, unc), uncertainty_stated=True)
-
-            def run(extended):
-                return localize(extended, fixed, method, tol=tol, max_params=max_params, mac_threshold=mac_threshold,
-                                freq_window=freq_window)
-
             alpha = tol if method == "stepwise" and tol is not None else 0.01
-            extension, adopted = try_extensions(cand, fixed, fit, run, alpha=alpha, mac_threshold=mac_threshold,
+            extension, adopted = try_extensions(cand, fixed, fit, alpha=alpha, mac_threshold=mac_threshold,
                                                 freq_window=freq_window, estimated=unc["source"] != "stated", say=say)
             if adopted is not None:
-                cand, loc = adopted
-                fit = _selection_fit(cand, fixed, loc, unc, mac_threshold, freq_window, say)
+                cand, fit = adopted
                 before = correlate(cand, measured, np.zeros(cand.affine.n_params), mac_threshold=mac_threshold,
                                    freq_window=freq_window)
     measured = with_uncertainty(measured, unc)
