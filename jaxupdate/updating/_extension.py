@@ -78,7 +78,9 @@ FAMILY_WORDS = {
     "mass": "an unmodelled point mass",
 }
 #: The most parameters one family adds to the selection.
-MAX_ADDED = 3
+MAX_ADDED = 2
+#: Candidates of the family refitted per step (the best by the linear screening).
+SHORTLIST = 2
 MATRIX_NOTE = (
     "a matrix model holds only the physics of its influence matrices: joint flexibility, a support spring or a "
     "point mass that is not among its parameters cannot be added (export their influence matrices with the model)"
@@ -120,11 +122,11 @@ class Verdict:
 
 def fit_verdict(model: LoadedModel, data: MeasuredModes, fit: CorrectionResult, alpha: float, *,
                 mac_threshold: float, freq_window: float | None) -> Verdict:
-    """The tests on `fit` (a selection's final fit of `data`), at level `alpha`."""
+    """The tests on `fit` (a selection's final fit of `data`), at level `alpha`: on the fit's own rows (the
+    modes paired at the nominal model, at the fit's final pairing), not on modes that pair only after it."""
     problem = ModalProblem(model.affine, data, mac_threshold=mac_threshold, model_source=model.source,
-                           freq_window=freq_window, limits=model.limits, p0=fit.p)
-    pairs = problem.pair(fit.p)[0]
-    b = problem.distance(fit.p, pairs)
+                           freq_window=freq_window, limits=model.limits)
+    b = problem.distance(fit.p, fit.pairs_index)
     z, bound, _ = largest_residual(problem, b, 1.0, alpha)
     dof = max(int(fit.dof), 1)
     at = tuple(n for n, a in zip(fit.names, fit.at_bound or ()) if a)
@@ -229,7 +231,8 @@ def try_extensions(model: LoadedModel, data: MeasuredModes, fit: CorrectionResul
         problem = ModalProblem(affine, data, mac_threshold=mac_threshold, model_source=model.source,
                                freq_window=freq_window, limits=model.limits)
         p0 = np.array([fit.p[model.affine.param_index(n)] if n in fit.names else 0.0 for n in affine.param_names])
-        names, ext_fit, steps = extend_selection(problem, fit.names, p0, significance=alpha, max_added=MAX_ADDED)
+        names, ext_fit, steps = extend_selection(problem, fit.names, p0, significance=alpha, max_added=MAX_ADDED,
+                                                 shortlist=SHORTLIST, per_family=1)
         trial = {"family": family, "n_candidates": len(offered), "added": [n for n in names if n not in fit.names],
                  "dropped": [n for n in fit.names if n not in names],
                  "selected": list(names), "values": [float(v) for v in ext_fit.values] if ext_fit else [],
