@@ -25,19 +25,35 @@ far outside what the others show stands out. Then, per channel,
 - the best gain `g_i` (the data as `g a_ik s_k`: `g = -1` is a reversed
   channel, `g = 2` a sensitivity twice the stated one) and its misfit
   `z2_i(g)`, `m - 1` degrees of freedom;
-- for two channels that are both misfit, their misfit exchanged
-  (`x_jk` against `s_k a_ik` and the reverse), `m` degrees of freedom each.
+- for a suspect and any other channel, their misfits exchanged (`x_jk`
+  against `s_k a_ik` and the reverse), `m` degrees of freedom each.
 
-A channel is named when its misfit as wired is beyond the chi-square
-quantile `1 - ALPHA / n_channels` (a Bonferroni bound over the channels, so
-clean data raise a false alarm with probability about `ALPHA` per run), and a
-fault explains it: the fitted misfit is within the `1 - ALPHA` quantile and at
-least `IMPROVEMENT` times smaller, and a gain is far from 1 (negative:
-reversed; beyond `GAIN_RATIO` either way: scaled) — a structural error does
-not scale one channel by half or twice in every mode. A pair is named swapped
-before either is tried alone (one hypothesis, no fitted number, explains
-both). With fewer than `MIN_MODES` paired modes or `MIN_CHANNELS` channels the
-check has too little to go on and says so.
+A channel is a suspect when its misfit as wired is beyond the chi-square
+quantile `1 - ALPHA / n_channels` (a Bonferroni bound over the channels), and
+it is named when a fault explains it:
+
+- **swapped** with another channel `j` (tried first: one hypothesis, no
+  fitted number, explains two channels): the two misfits exchanged sum to at
+  most `1 / SWAP_IMPROVEMENT` of the two as wired, and each is smaller;
+- **reversed**: the best gain is negative and within `GAIN_RATIO` of -1, and
+  the misfit with the sign flipped is at most `1 / IMPROVEMENT` of the misfit
+  as wired;
+- **scaled**: the best gain is beyond `GAIN_RATIO` either way (or negative
+  and far from -1) and at least `GAIN_T` of its own standard errors (the
+  scatter of the modes about it) from 1: the same factor in every mode, not
+  the mode-dependent change a structural error makes.
+
+The worst explained suspect is taken out and everything is computed again
+without it, so a second fault is judged against clean channels. With fewer
+than `MIN_MODES` paired modes or `MIN_CHANNELS` channels the check has too
+little to go on and says so: with six channels, a semi-rigid joint next to a
+slab sensor made that channel look scaled by 0.61 in every mode.
+
+Measured (`tests/test_channels.py`, the portal with 22 channels and a member
+20-40 % softer): reversed and doubled channels named on 20 of 20 seeds, a
+swap of two channels drawn at random on 17 of 20 (the rest exchanged two
+identical axial readings); no channel named on 40 clean runs, model-form
+errors outside the candidates included.
 
 References: Allemang, *The modal assurance criterion — twenty years of use
 and abuse*, Sound and Vibration 37 (2003) (the modal scale factor); Ewins,
