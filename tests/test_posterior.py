@@ -133,7 +133,10 @@ def test_vectorized_chains_draw_the_same_as_sequential(gaussian):
     problem, fit, _, _, _ = gaussian
     a = _quiet(sample_posterior, problem, fit, draws=20, chains=2, warmup=20, seed=3)
     b = _quiet(sample_posterior, problem, fit, draws=20, chains=2, warmup=20, seed=3, vectorized=True)
-    np.testing.assert_allclose(a.draws, b.draws, rtol=1e-9, atol=1e-12)
+    # the same chains: vmap batches the linear algebra (another summation order), so the draws agree to
+    # round-off grown along 40 leapfrog trajectories (3e-8 relative seen), not bit for bit; an independent
+    # chain differs at the posterior's own scale (about 0.1 here)
+    np.testing.assert_allclose(a.draws, b.draws, rtol=1e-6, atol=1e-9)
     # and the seed is what makes them: another seed, other draws
     c = _quiet(sample_posterior, problem, fit, draws=20, chains=2, warmup=20, seed=4)
     assert not np.allclose(a.draws, c.draws)
