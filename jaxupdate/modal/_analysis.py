@@ -205,19 +205,24 @@ def modal_analysis(model: AffineModel, p=None, count: int | None = None, *, rigi
             f"the stiffness is not positive semidefinite: eigenvalue {lam[0]:.3g} against a largest of "
             f"{scale:.3g} (the mode moves DOF {worst} most; a negative stiffness or parameter?)"
         )
-    n_rigid = count_rigid(lam, rigid_rtol)
-    if model.expected_rigid is not None and n_rigid > model.expected_rigid:
-        worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]
-        hint = _soft_hint(model, rigid_rtol * scale)
+    def hint():
         d = np.abs(np.diag(K))
         if d.size and np.min(d) > 0.0 and np.max(d) > 1e8 * np.median(d):
-            hint = (
-                f"; or the stiffness is badly scaled (diagonal of K from {np.min(d):.3g} to {np.max(d):.3g}: "
-                "a penalty spring or a very short element?)"
-            )
+            return (f"; or the stiffness is badly scaled (diagonal of K from {np.min(d):.3g} to {np.max(d):.3g}: "
+                    "a penalty spring or a very short element?)")
+        return _soft_hint(model, rigid_rtol * scale)
+
+    return _kept_modes(model, lam, phi, count_rigid(lam, rigid_rtol), count, hint)
+
+
+def _kept_modes(model, lam, phi, n_rigid: int, count, hint) -> Modes:
+    """The modes `modal_analysis` returns: the rigid-body ones (more than the supports and springs allow is
+    a mechanism, refused with `hint()` appended), the suspension ones, then `count` elastic (all: `None`)."""
+    if model.expected_rigid is not None and n_rigid > model.expected_rigid:
+        worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]
         raise NumericalError(
             f"the model is a mechanism: {n_rigid} zero-energy modes where its supports and springs allow "
-            f"{model.expected_rigid} (the last one moves DOF {worst} most){hint}"
+            f"{model.expected_rigid} (the last one moves DOF {worst} most){hint()}"
         )
     n_susp = count_suspension(lam, n_rigid, model)
     stop = lam.size if count is None else min(lam.size, n_rigid + n_susp + int(count))
@@ -261,14 +266,4 @@ def _sparse_modal_analysis(model, p, count) -> Modes:
     scale = max(rayleigh_scale(K.diagonal(), M.diagonal(), model.stiff), float(np.max(np.abs(lam))),
                 np.finfo(float).tiny)
     n_rigid = int(np.sum(lam < RIGID_RTOL * scale))
-    if model.expected_rigid is not None and n_rigid > model.expected_rigid:
-        worst = model.dof_labels[int(np.argmax(np.abs(phi[:, n_rigid - 1])))]
-        hint = _soft_hint(model, RIGID_RTOL * scale)
-        raise NumericalError(
-            f"the model is a mechanism: {n_rigid} zero-energy modes where its supports and springs allow "
-            f"{model.expected_rigid} (the last one moves DOF {worst} most){hint}"
-        )
-    n_susp = count_suspension(lam, n_rigid, model)
-    stop = lam.size if count is None else min(lam.size, n_rigid + n_susp + int(count))
-    return Modes(eigenvalues=lam[:stop], shapes=phi[:, :stop], n_rigid=n_rigid, dof_labels=model.dof_labels,
-                 n_suspension=n_susp)
+    return _kept_modes(model, lam, phi, n_rigid, count, lambda: _soft_hint(model, RIGID_RTOL * scale))
