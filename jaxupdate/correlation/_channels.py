@@ -156,12 +156,9 @@ def _spread(r: np.ndarray, floor: np.ndarray) -> np.ndarray:
 def shape_residuals(x: np.ndarray, a: np.ndarray, floor: np.ndarray):
     """Per channel: the model shapes at the scale fitted without that channel (`fit`, `(c, m)`) and the
     residual spread of each mode over the channels (`sigma`, `(m,)`)."""
-    c = x.shape[0]
-    fit = np.empty_like(x)
-    for i in range(c):
-        keep = np.ones(c, bool)
-        keep[i] = False
-        fit[i] = _scale_factors(x, a, keep) * a[i]
+    xa, aa = x * a, a * a
+    rest_xa, rest_aa = xa.sum(axis=0) - xa, aa.sum(axis=0) - aa  # each channel's sums over the others
+    fit = rest_xa / np.where(rest_aa > 0, rest_aa, 1.0) * a
     sigma = _spread(x - fit, floor)
     return fit, sigma
 
