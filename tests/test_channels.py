@@ -151,15 +151,20 @@ def test_update_holds_the_channel_out_and_names_the_member_first(frame, fault):
         assert abs(first["value"] - value) <= 3 * first["std"] + 0.01 * abs(value)
 
 
+def _files(frame, meas, tmp_path) -> tuple[str, str]:
+    """The portal's model file and `meas` as a modes file, for the command line."""
+    write_model_file(frame[0], tmp_path / "portal.toml")
+    write_modes_json(meas, tmp_path / "test.json")
+    return str(tmp_path / "portal.toml"), str(tmp_path / "test.json")
+
+
 @pytest.mark.slow
 def test_keep_sensors_keeps_the_channel_named(frame, tmp_path, capsys):
-    spec, *_ = frame
     meas, _, _, bad = _measured(frame, 1, "reversed")
-    write_model_file(spec, tmp_path / "portal.toml")
-    write_modes_json(meas, tmp_path / "test.json")
+    model, test = _files(frame, meas, tmp_path)
     js = tmp_path / "u.json"
-    argv = ["update", str(tmp_path / "portal.toml"), str(tmp_path / "test.json"), "--out", str(tmp_path / "u.toml"),
-            "--json", str(js), "--params", "EI", "--keep-sensors"]
+    argv = ["update", model, test, "--out", str(tmp_path / "u.toml"), "--json", str(js), "--params", "EI",
+            "--keep-sensors"]
     assert main(argv) == 0
     doc = json.loads(js.read_text())
     assert doc["held_out_sensors"] == [] and doc["channel_check"]["held_out"] is False
@@ -170,13 +175,10 @@ def test_keep_sensors_keeps_the_channel_named(frame, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_localize_ranks_without_the_channel(frame, tmp_path, capsys):
-    spec, *_ = frame
     meas, member, _, bad = _measured(frame, 2, "scaled")
-    write_model_file(spec, tmp_path / "portal.toml")
-    write_modes_json(meas, tmp_path / "test.json")
+    model, test = _files(frame, meas, tmp_path)
     js = tmp_path / "l.json"
-    assert main(["localize", str(tmp_path / "portal.toml"), str(tmp_path / "test.json"), "--json", str(js),
-                 "--params", "EI"]) == 0
+    assert main(["localize", model, test, "--json", str(js), "--params", "EI"]) == 0
     doc = json.loads(js.read_text())
     assert [tuple(h["sensor"]) for h in doc["held_out_sensors"]] == bad and doc["channel_check"]["held_out"]
     assert doc["selected"][0]["name"] == member
