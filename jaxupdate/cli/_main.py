@@ -153,40 +153,9 @@ def _kinds(text):
     return kinds
 
 
-def _bounds(text):
-    """`--bounds KEY=LO:HI,...` as bound rules (`model/_limits.py`); an empty end is open."""
-    import math
-
-    from ..model._limits import check_bound
-
-    def fail(message):
-        raise argparse.ArgumentTypeError(message)
-
-    rules = []
-    for item in (x.strip() for x in text.split(",")):
-        if not item:
-            continue
-        key, eq, rng = item.partition("=")
-        lo_text, colon, hi_text = rng.partition(":")
-        if not (eq and colon):
-            fail(f"expected KEY=LO:HI, got {item!r}")
-        try:
-            lo = float(lo_text) if lo_text.strip() else -math.inf
-            hi = float(hi_text) if hi_text.strip() else math.inf
-        except ValueError:
-            fail(f"expected numbers in KEY=LO:HI, got {item!r}")
-        rules.append(check_bound(key.strip(), lo, hi, fail))
-    if not rules:
-        fail(f"expected KEY=LO:HI,..., got {text!r}")
-    return tuple(rules)
-
-
-def _priors(text):
-    """`--prior KEY=STD,...` as prior rules (`model/_limits.py`), or `None` for `none`."""
-    from ..model._limits import check_prior
-
-    if text.strip().lower() == "none":
-        return None
+def _rules(text: str, form: str, numbers: str, parse, check) -> tuple:
+    """A comma list of `KEY=VALUE` (`form`, e.g. `KEY=LO:HI`) as the rules `check(key, *parse(value), fail)`
+    gives; `parse` returns `None` for a value not of the form and raises `ValueError` for `numbers` that are not."""
 
     def fail(message):
         raise argparse.ArgumentTypeError(message)
@@ -196,16 +165,44 @@ def _priors(text):
         if not item:
             continue
         key, eq, value = item.partition("=")
-        if not eq:
-            fail(f"expected KEY=STD, got {item!r}")
         try:
-            std = float(value)
+            args = parse(value) if eq else None
         except ValueError:
-            fail(f"expected a number in KEY=STD, got {item!r}")
-        rules.append(check_prior(key.strip(), std, fail))
-    if not rules:
-        fail(f"expected KEY=STD,... or 'none', got {text!r}")
+            fail(f"expected {numbers} in {form}, got {item!r}")
+        if args is None:
+            fail(f"expected {form}, got {item!r}")
+        rules.append(check(key.strip(), *args, fail))
     return tuple(rules)
+
+
+def _bounds(text):
+    """`--bounds KEY=LO:HI,...` as bound rules (`model/_limits.py`); an empty end is open."""
+    import math
+
+    from ..model._limits import check_bound
+
+    def parse(value):
+        lo, colon, hi = value.partition(":")
+        if not colon:
+            return None
+        return (float(lo) if lo.strip() else -math.inf, float(hi) if hi.strip() else math.inf)
+
+    rules = _rules(text, "KEY=LO:HI", "numbers", parse, check_bound)
+    if not rules:
+        raise argparse.ArgumentTypeError(f"expected KEY=LO:HI,..., got {text!r}")
+    return rules
+
+
+def _priors(text):
+    """`--prior KEY=STD,...` as prior rules (`model/_limits.py`), or `None` for `none`."""
+    from ..model._limits import check_prior
+
+    if text.strip().lower() == "none":
+        return None
+    rules = _rules(text, "KEY=STD", "a number", lambda value: (float(value),), check_prior)
+    if not rules:
+        raise argparse.ArgumentTypeError(f"expected KEY=STD,... or 'none', got {text!r}")
+    return rules
 
 
 def _warn_unmatched_bounds(model) -> None:
