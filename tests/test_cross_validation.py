@@ -68,3 +68,28 @@ def test_a_sound_selection_predicts_each_left_out_mode_better(building):
     doc = json.loads(json.dumps(result.to_json(measured.sensors)))
     assert [r["test"] for r in doc["cross_validation"]] == [1, 2, 3, 4]
     assert "better than the nominal model" in doc["cross_validation_summary"]
+
+
+def test_modes_the_fit_did_not_use_are_masked_not_fitted(building):
+    """The refits hold the fit's data (every mode not held out) and mask what the fit did not use: a mode
+    in the data but not in the fit (paired only after the fit, as the demo's mode 7) changes no figure."""
+    from jaxupdate import correct, correlate
+    from jaxupdate.base._constants import MAC_THRESHOLD
+    from jaxupdate.modal._pairing import FREQ_WINDOW
+    from jaxupdate.updating._cross_validation import leave_one_mode_out
+
+    model, (K0, M0, Kj) = building
+    measured = _measured(K0 - 0.3 * Kj[:, :, 1], M0, 1, 0.001, 0.01)
+    fit = correct(model, measured.select([0, 1, 2]), ["storey2.k"])
+    before = correlate(model, measured, np.zeros(model.affine.n_params))
+    opts = dict(mac_threshold=MAC_THRESHOLD, freq_window=FREQ_WINDOW)
+    alone = leave_one_mode_out(model, measured, [1, 2, 3], fit, before, **opts)
+    masked = leave_one_mode_out(model, measured, [1, 2, 3], fit, before, fit_modes=[1, 2, 3, 4], **opts)
+    assert [r["test"] for r in masked.rows] == [1, 2, 3]
+    # the same refits to round-off: the masked mode's rows are zero, the solver's iterates the same
+    np.testing.assert_allclose([r["predicted_error_pct"] for r in masked.rows],
+                               [r["predicted_error_pct"] for r in alone.rows], rtol=1e-9, atol=1e-12)
+    # and not those of a fit that used mode 4
+    used4 = leave_one_mode_out(model, measured, [1, 2, 3, 4], fit, before, **opts)
+    assert max(abs(a["predicted_error_pct"] - b["predicted_error_pct"])
+               for a, b in zip(masked.rows, used4.rows[:3])) > 1e-6

@@ -10,9 +10,13 @@ predicted worse than nominal by more than `WORSE_BY` standard deviations
 flags the update as over-fitted for that mode: the fit moved parameters to
 fit what the other modes do not support.
 
-The refits run the final fit's compiled programs: the left-out mode is masked
-(`ModalProblem.without`), the arrays keep their sizes. A mode the final model
-does not pair gets no figure (said in `note`).
+The refits run the final fit's compiled programs: the problem holds the same
+test modes as the fit's data (`fit_modes`, the modes not held out, paired at
+the final model), those the fit did not use and the left-out mode are masked
+(`ModalProblem.without`), so the arrays keep the fit's sizes and nothing is
+compiled again (a problem of only the used modes has other array sizes where a
+mode did not pair at nominal: about 10 s of compiles on the bundled frame). A
+mode the final model does not pair gets no figure (said in `note`).
 
 Reference: the leave-one-out cross-validation of Stone (1974), J. R. Stat.
 Soc. B 36; in model updating, e.g. Mottershead, Link & Friswell, MSSP 25
@@ -94,12 +98,15 @@ def leave_one_mode_out(
     *,
     mac_threshold: float,
     freq_window: float | None,
+    fit_modes: list[int] | None = None,
 ) -> CrossValidation:
     """Leave-one-mode-out of the final fit `fit` (module notes).
 
     **Arguments:** `model` (the candidates), `measured` (every test mode),
     `used` (1-based test modes the fit used), `fit` (its `CorrectionResult`),
-    `before` (the nominal `Correlation`), the pairing options of the fit.
+    `before` (the nominal `Correlation`), the pairing options of the fit,
+    `fit_modes` (1-based test modes of the fit's data, `used` among them: the
+    modes not held out; default `used`).
     """
     t0 = time.perf_counter()
     names = tuple(fit.names)
@@ -111,15 +118,21 @@ def leave_one_mode_out(
     # the start of each refit: the final fit's own parameters (the model's p: a joint's relative change, not k)
     start = np.array([fit.p[model.affine.param_index(n)] for n in names])
     rows = []
-    # the fit's data (the used modes), paired at the final model; each mode masked out of it in turn
-    data = measured.select([t - 1 for t in used])
+    # the fit's data, paired at the final model, the modes the fit did not use masked; each used mode
+    # masked out of it in turn
+    fit_modes = list(used) if fit_modes is None else list(fit_modes)
+    data = measured.select([t - 1 for t in fit_modes])
     try:
         problem = ModalProblem(model.affine, data, mac_threshold=mac_threshold, model_source=model.source,
                                freq_window=freq_window, limits=model.limits, p0=fit.p)
     except InputError as exc:
         return CrossValidation((), time.perf_counter() - t0, str(exc))
+    for slot, t in enumerate(fit_modes):
+        if t not in used and slot in problem.test and problem.n_pairs > 1:
+            problem = problem.without(slot)
     pairs = problem.pair(fit.p)[0]  # the final model's pairs, tracked from there by each refit
-    for slot, t in enumerate(used):
+    for t in used:
+        slot = fit_modes.index(t)
         row = {"test": t, "nominal_error_pct": nominal[t]["frequency_error_pct"] if t in nominal else None,
                "predicted_error_pct": None, "std_pct": _std_pct(measured, t - 1), "worse": False}
         if slot not in problem.test or problem.n_pairs < 2:

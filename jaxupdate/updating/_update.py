@@ -317,7 +317,8 @@ def update(
     cv = None
     if cross_validate:
         say(f"leaving each of {len(used)} used modes out in turn")
-        cv = leave_one_mode_out(cand, measured, used, fit, before, mac_threshold=mac_threshold, freq_window=freq_window)
+        cv = leave_one_mode_out(cand, measured, used, fit, before, mac_threshold=mac_threshold, freq_window=freq_window,
+                                fit_modes=[k + 1 for k in used0])
     return UpdateResult(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
