@@ -2,14 +2,17 @@
 
 The pinned portal with a hidden 10 % loss of C1.EI (noise 0.1 % / 1 %): the
 selection names it, NUTS samples it, and the JSON, the printed table and the
-ArviZ-style arrays carry the draws. The sampler itself is checked against the
-closed form and the Laplace intervals in `test_posterior.py`.
+ArviZ-style arrays carry the draws; mode 6 is held out, and the posterior
+predictive of every test mode's frequency is checked against `scipy.linalg.eigh`
+at the draws' median. The sampler itself is checked against the closed form and
+the Laplace intervals in `test_posterior.py`.
 """
 
 import json
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from jaxupdate import MeasuredModes, frame_affine_model, modal_analysis
 from jaxupdate.cli._main import main
@@ -32,8 +35,9 @@ def test_update_posterior_writes_json_table_and_draws(tmp_path, capsys):
                      tmp_path / "test.json")
     js, npz = tmp_path / "u.json", tmp_path / "draws.npz"
     argv = ["update", str(tmp_path / "portal.toml"), str(tmp_path / "test.json"), "--out", str(tmp_path / "u.toml"),
-            "--json", str(js), "--params", "EI", "--hold-out", "none", "--posterior-draws", "200",
-            "--posterior-chains", "2", "--posterior-warmup", "150", "--posterior-npz", str(npz)]
+            "--json", str(js), "--params", "EI", "--hold-out", "6", "--posterior-draws", "200",
+            "--posterior-chains", "2", "--posterior-warmup", "150", "--posterior-npz", str(npz),
+            "--report", str(tmp_path / "report")]
     assert main(argv) == 0
     out = capsys.readouterr().out
     doc = json.loads(js.read_text())
@@ -49,3 +53,27 @@ def test_update_posterior_writes_json_table_and_draws(tmp_path, capsys):
     arrays = np.load(npz)
     assert arrays["posterior/C1.EI"].shape == (2, 200)
     np.testing.assert_allclose(np.median(arrays["posterior/C1.EI"]), post["parameters"][0]["median"], rtol=1e-12)
+
+    # the posterior predictive: every paired test mode, the held-out one marked
+    pred = post["predicted"]
+    assert [r["test"] for r in pred] == [1, 2, 3, 4, 5, 6] and pred[-1]["role"] == "held out"
+    assert all(r["role"] == "used" for r in pred[:-1]) and "posterior predictive of the frequencies" in out
+    if [r["name"] for r in sel] == ["C1.EI"]:  # (what the selection names on this seed)
+        # one parameter, and each frequency a monotone function of it: the median frequency over the 200
+        # thinned draws is the frequency at their median parameter, to second order in the spacing of the two
+        # middle draws (about 1e-5 relative apart: 1e-10)
+        flat = arrays["posterior/C1.EI"].reshape(-1)
+        pick = np.unique(np.linspace(0, flat.size - 1, 200).round().astype(int))
+        K, M = (np.asarray(a) for a in truth.matrices(np.array([np.median(flat[pick])])))
+        f_ref = np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True)[:6]) / (2 * np.pi)
+        np.testing.assert_allclose([r["median_hz"] for r in pred], f_ref[[r["model"] - 1 for r in pred]], rtol=1e-8)
+    for r in pred:
+        # the data are drawn from the model class the posterior is over: each measured frequency within 4 of its
+        # predictive standard deviations (1 - 6e-5 per mode for a Gaussian)
+        assert r["predictive_q05_hz"] < r["median_hz"] < r["predictive_q95_hz"] and abs(r["z"]) < 4
+        assert r["mac_min"] > 0.99  # the draws' modes are the final model's (well separated: 1 to round-off)
+    # the report: the posterior's tables and its three figures
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "Posterior (NUTS, 2 chains x 200 draws" in page and "Posterior predictive of the frequencies" in page
+    for png in ("posterior_marginals.png", "posterior_predictive.png"):
+        assert (tmp_path / "report" / png).stat().st_size > 10_000 and png in page

@@ -80,6 +80,17 @@ def print_update(result, measured) -> None:
         print(table(["parameter", "fit", "Laplace std", "median", "5 % .. 95 %", "R-hat", "ESS bulk", "ESS tail"],
                     prow, title=f"posterior (NUTS, {post.chains} chains x {post.n_draws} draws, "
                                 f"{int(sum(post.divergences))} divergences, {post.time_s:.0f} s)"))
+        if post.predicted:
+            from ..updating._posterior import predictive_summary
+
+            qrow = [[f"{r['test']}-{r['model']}", r["role"], fmt(r["measured_hz"], ".4g"),
+                     fmt(r["measured_std_hz"], ".3g"), fmt(r["median_hz"], ".4g"),
+                     f"{fmt(r['predictive_q05_hz'], '.4g')} .. {fmt(r['predictive_q95_hz'], '.4g')}",
+                     fmt(r["z"], "+.2f"), "yes" if r["inside"] else "NO"] for r in post.predicted]
+            print(table(["test-model", "use", "f test Hz", "std Hz", "median Hz", "predictive 5 % .. 95 %", "z",
+                         "inside"], qrow, title=f"posterior predictive of the frequencies ({post.predicted[0]['draws']} "
+                                             "draws, measurement noise included)"))
+            print(predictive_summary(post.predicted))
         for w in post.warnings:
             print(f"warning: posterior: {w}")
     for w in c.warnings:

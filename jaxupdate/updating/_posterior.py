@@ -241,6 +241,10 @@ class Posterior:
     - `map_values`, `laplace_std`: the fit's estimate and linearized standard deviation.
     - `chains`, `n_draws`, `warmup`, `seed`, `vectorized`, `time_s` (warmup and draws, compilation included),
       `warnings`: the plain reasons not to trust it (empty: none).
+    - `p_index`, `p_draws`, `p_base`: the model's parameter vector of each draw is `p_base` with
+      `p_index` set to `p_draws[chain, draw]` (the model's `p`: a joint's relative change, not `k`).
+    - `predicted`: the posterior predictive of the test modes' frequencies (`predict_frequencies`;
+      empty until it is computed).
     """
 
     names: tuple[str, ...]
@@ -270,6 +274,10 @@ class Posterior:
     time_s: float
     sampler: str = "nuts"
     warnings: tuple[str, ...] = ()
+    p_index: np.ndarray | None = None
+    p_draws: np.ndarray | None = None
+    p_base: np.ndarray | None = None
+    predicted: tuple[dict, ...] = ()
 
     @property
     def trusted(self) -> bool:
@@ -312,6 +320,8 @@ class Posterior:
             "noise_scale": "the stated (or estimated) measurement uncertainty, variance factor fixed at 1",
             "trusted": self.trusted,
             "warnings": list(self.warnings),
+            **({"predicted": [dict(r) for r in self.predicted],
+                "predicted_summary": predictive_summary(self.predicted)} if self.predicted else {}),
         }
 
     def npz_bytes(self) -> bytes:
@@ -476,4 +486,108 @@ def sample_posterior(
         time_s=time.perf_counter() - t0,
         sampler=sampler,
         warnings=reasons,
+        p_index=np.asarray(slots.idx[:k]),
+        p_draws=to_parameters(theta, slots.codes, slots.refs, np, box=slots.host_box),
+        p_base=np.asarray(fit.p, dtype=np.float64).copy(),
     )
+
+
+#: The draws (evenly spaced over the chains) whose eigensolutions make the posterior predictive.
+PREDICTIVE_DRAWS = 200
+#: The central interval of the predictive (as the parameters' q05-q95).
+PREDICTIVE_LEVEL = 0.90
+
+
+def predict_frequencies(
+    model,
+    measured,
+    post: Posterior,
+    after,
+    roles: dict[int, str],
+    *,
+    n_draws: int = PREDICTIVE_DRAWS,
+    seed: int = 0,
+) -> tuple[dict, ...]:
+    """The posterior predictive of the paired test modes' frequencies.
+
+    For `n_draws` draws of `post` (evenly spaced over all chains), the model
+    at that draw is solved and each test mode paired in `after` (the
+    `Correlation` of the final model) is followed to the draw's mode of
+    highest MAC with the final model's shape at the sensors (its cluster basis
+    as paired), so a mode that changes order between draws stays itself. Per
+    test mode: the model frequency's median and central `PREDICTIVE_LEVEL`
+    interval over the draws (`q05_hz`, `q95_hz`: what the parameters'
+    uncertainty leaves), and the predictive interval of a *measurement*
+    (`predictive_q05_hz`, `predictive_q95_hz`: each draw's frequency times
+    `1 + e`, `e` normal with the mode's stated relative standard deviation, the
+    half-width's `UNIFORM_STD`, one draw of `e` per parameter draw, seeded by
+    `seed`); `inside`: the measured frequency lies in that interval; `z`: its
+    distance from the predictive median in predictive standard deviations;
+    `mac_min`: the smallest MAC of the followed mode to the final one over the
+    draws (well below 1: the draws' modes are not one mode). A held-out mode's
+    row is the check of the posterior on data it never saw.
+
+    **Arguments:** `model` (the `LoadedModel` of the fit), `measured` (every test mode), `post`,
+    `after`, `roles` (1-based test mode: `"used"`, `"held out"`, `"not in fit"`), `n_draws`, `seed`.
+    """
+    from ..correlation._distance import UNIFORM_STD
+    from ..modal._analysis import modal_analysis, pairing_modes
+    from ..modal._mac import mac
+
+    if post.p_draws is None or not after.pairs:
+        return ()
+    flat = post.p_draws.reshape(-1, post.p_draws.shape[-1])
+    pick = np.unique(np.linspace(0, flat.shape[0] - 1, min(int(n_draws), flat.shape[0])).round().astype(int))
+    n_modes = len(after.model_frequencies_hz)
+    refs = np.asarray(after.model_shapes)
+    f = np.full((pick.size, len(after.pairs)), np.nan)
+    mac_min = np.ones(len(after.pairs))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the nominal correlation said what the pairing of its modes warns of
+        for i, d in enumerate(pick):
+            p = post.p_base.copy()
+            p[post.p_index] = flat[d]
+            modes = pairing_modes(modal_analysis(model.affine, p, count=n_modes), measured.frequencies_hz)
+            phi = modes.elastic_shapes[after.rows]
+            m = np.asarray(mac(refs, phi))  # (final model mode, draw mode)
+            for j, row in enumerate(after.pairs):
+                col = int(np.argmax(m[row["model"] - 1]))
+                f[i, j] = modes.elastic_frequencies_hz[col]
+                mac_min[j] = min(mac_min[j], float(m[row["model"] - 1, col]))
+    rng = np.random.default_rng(seed)
+    tail = (1.0 - PREDICTIVE_LEVEL) / 2.0
+    per = measured.frequency_pct_per_mode
+    out = []
+    for j, row in enumerate(after.pairs):
+        t = int(row["test"])
+        half = float(per[t - 1]) if per is not None else float(measured.frequency_pct)
+        rel = half / 100.0 * UNIFORM_STD
+        noisy = f[:, j] * (1.0 + rel * rng.standard_normal(pick.size))
+        f_test = float(measured.frequencies_hz[t - 1])
+        lo, hi = np.quantile(noisy, [tail, 1.0 - tail])
+        sd = float(np.std(noisy, ddof=1))
+        out.append({
+            "test": t, "model": int(row["model"]), "role": roles.get(t, "used"), "measured_hz": f_test,
+            "measured_std_hz": rel * f_test, "median_hz": float(np.median(f[:, j])),
+            "q05_hz": float(np.quantile(f[:, j], tail)), "q95_hz": float(np.quantile(f[:, j], 1.0 - tail)),
+            "predictive_q05_hz": float(lo), "predictive_q95_hz": float(hi),
+            "inside": bool(lo <= f_test <= hi),
+            "z": float((f_test - np.median(noisy)) / sd) if sd > 0 else None,
+            "mac_min": mac_min[j], "draws": int(pick.size),
+        })
+    return tuple(out)
+
+
+def predictive_summary(rows) -> str:
+    """One sentence on the posterior predictive: how many used and held-out modes lie inside their
+    intervals."""
+    words = []
+    for role in ("used", "held out", "not in fit"):
+        sel = [r for r in rows if r["role"] == role]
+        if sel:
+            inside = sum(r["inside"] for r in sel)
+            outside = [str(r["test"]) for r in sel if not r["inside"]]
+            words.append(f"{inside} of {len(sel)} {role} mode(s) inside"
+                         + (f" (outside: {', '.join(outside)})" if outside else ""))
+    level = f"{100 * PREDICTIVE_LEVEL:.0f} %"
+    return f"posterior predictive ({level} intervals of a measured frequency): " + "; ".join(words)

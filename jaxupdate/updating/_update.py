@@ -308,12 +308,16 @@ def update(
     post = None
     if posterior is not None and fit.names:
         from ..correlation._distance import ModalProblem
-        from ._posterior import sample_posterior
+        from ._posterior import predict_frequencies, sample_posterior
 
         say(f"sampling the posterior of {len(fit.names)} parameters (NUTS)")
         problem = ModalProblem(cand.affine, with_uncertainty(data, unc), mac_threshold=mac_threshold,
                                model_source=cand.source, freq_window=freq_window, limits=cand.limits)
         post = sample_posterior(problem, fit, progress=say, **posterior)
+        say("the posterior predictive of the test modes' frequencies")
+        roles = {**{t: "used" for t in used}, **{t: "held out" for t in held}, **{t: "not in fit" for t in not_in_fit}}
+        post = dataclasses.replace(post, predicted=predict_frequencies(cand, measured, post, after, roles,
+                                                                       seed=post.seed))
     cv = None
     if cross_validate:
         say(f"leaving each of {len(used)} used modes out in turn")
