@@ -80,6 +80,12 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
                 f"{fmt(a['max_abs_frequency_error_pct'], '.2f')} %, smallest MAC {fmt(b['min_mac'], '.4f')} -> "
                 f"{fmt(a['min_mac'], '.4f')}."
             )
+    posterior = {}
+    if result.posterior is not None:
+        from ._posterior_report import posterior_figures, posterior_sections
+
+        posterior = dict(extra_figures=posterior_figures(result.posterior, result.correction.covariance),
+                         sections=posterior_sections(result.posterior))
     return ReportData(
         title=f"jaxupdate: {result.model.source}",
         summary=summary,
@@ -103,4 +109,5 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
         highlight=highlight,
         highlight_nodes=nodes,
         **report_fields(result, measured),  # the summary block, flags, grouped warnings, changes, shapes
+        **posterior,  # its tables and figures (`update --posterior`)
     )

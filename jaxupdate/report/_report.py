@@ -63,6 +63,8 @@ class ReportData:
     sensor_labels: list[str] = dataclasses.field(default_factory=list)
     #: The receptance's unit (length per force of the model's units).
     frf_unit: str = "m/N"
+    #: HTML blocks after the identified parameters (the posterior's tables: `_posterior_report`).
+    sections: list[str] = dataclasses.field(default_factory=list)
 
 
 def _table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
@@ -270,6 +272,7 @@ def write_report(folder, data: ReportData, inputs=()) -> Path:
                                        ("unit", "unit", ""), ("std_note", "note", ""),
                                        ("equally_good", "equally good alternatives", ""), ("check", "check", "")]))
             parts += [f"<p>{html.escape(line)}</p>" for line in _alternative_lines(data.selected)]
+        parts += data.sections
         parts.append("<h2>Correlation before updating</h2>" + _table(_pairs(data.before_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         parts.append("<h2>Correlation after updating</h2>" + _table(_pairs(data.after_pairs, data.held_out, data.not_in_fit), _PAIR_COLUMNS))
         for file, heading, caption in figs:
