@@ -17,7 +17,9 @@ exact binomial 99 % band for that number of seeds; the ratio of the actual
 error scatter to the stated standard deviation (RMS of error / stated std, 1
 when honest); the fraction of seeds flagged unreliable. Baseline in the same
 run: every mode's interval taken as stated (before the flags: "all"); after:
-the intervals of the modes not flagged ("unflagged"), with their count.
+the intervals of the modes not flagged ("unflagged"), with their count; and
+the intervals as the modes file writes them ("as written": a flagged mode's
+widened by `UNRELIABLE_INFLATION`, what an updating run reads).
 
 Run: `OPENBLAS_NUM_THREADS=1 nice -n 10 python benchmarks/identify_outside.py [--seeds 100] [--json out.json]`
 """
@@ -63,6 +65,7 @@ def measure(make, band, f_true, zeta_true, seeds: int, max_order: int = 40) -> d
     flagged = np.zeros((seeds, m), bool)
     zf = np.full((seeds, m), np.nan)
     zd = np.full((seeds, m), np.nan)
+    zw = np.full((seeds, m), np.nan)  # the error in the modes file's standard deviations (flagged ones widened)
     reasons = [dict() for _ in range(m)]
     t = time.perf_counter()
     for s in range(seeds):
@@ -75,6 +78,7 @@ def measure(make, band, f_true, zeta_true, seeds: int, max_order: int = 40) -> d
             zf[s, j] = (ident.frequencies_hz[k] - f) / ident.frequency_std_hz[k]
             zd[s, j] = (ident.damping[k] - z) / ident.damping_std[k]
             flagged[s, j] = not ident.uncertainty_reliable[k]
+            zw[s, j] = zf[s, j] / ident.inflation[k]
             for why in ident.unreliable_because[k]:
                 key = next(name for start, name in _REASONS if why.startswith(start))
                 reasons[j][key] = reasons[j].get(key, 0) + 1
@@ -95,6 +99,7 @@ def measure(make, band, f_true, zeta_true, seeds: int, max_order: int = 40) -> d
                     "freq_coverage": cov(zf[:, j], ok), "damping_coverage": cov(zd[:, j], ok),
                     "freq_scatter_to_stated": ratio(zf[:, j], ok), "damping_scatter_to_stated": ratio(zd[:, j], ok),
                     "freq_mean_error_in_stds": None if not ok.any() else round(float(np.mean(zf[ok, j])), 2)},
+            "as_written": {"freq_coverage": cov(zw[:, j], ok), "freq_scatter_to_stated": ratio(zw[:, j], ok)},
             "unflagged": {"n": int(keep.sum()), "band99": [round(b, 3) for b in binomial_band(int(keep.sum()))],
                           "freq_coverage": cov(zf[:, j], keep), "damping_coverage": cov(zd[:, j], keep),
                           "freq_scatter_to_stated": ratio(zf[:, j], keep)},
@@ -135,7 +140,9 @@ def main() -> None:
             print(f"  {md['f_hz']:7.2f} Hz found {md['found']:3d} flagged {md['flagged']:3d} | all: f {a['freq_coverage']} "
                   f"zeta {a['damping_coverage']} band {a['band99']} scatter/stated f {a['freq_scatter_to_stated']} "
                   f"zeta {a['damping_scatter_to_stated']} mean {a['freq_mean_error_in_stds']} | unflagged n {u['n']}: "
-                  f"f {u['freq_coverage']} zeta {u['damping_coverage']} band {u['band99']} {md['reasons'] or ''}")
+                  f"f {u['freq_coverage']} zeta {u['damping_coverage']} band {u['band99']} | as written: f "
+                  f"{md['as_written']['freq_coverage']} scatter/stated {md['as_written']['freq_scatter_to_stated']} "
+                  f"{md['reasons'] or ''}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)

@@ -103,3 +103,22 @@ def test_outside_simulator_refuses_bad_arguments():
         _outside_frf.exact_frf(damping="coulomb")
     with pytest.raises(ValueError, match="df_hz > 0"):
         _outside_frf.exact_frf(df_hz=0.0)
+
+
+def test_a_flagged_mode_is_written_wider_and_then_covers():
+    """At 0.25 Hz lines the edge mode's stated interval covers 0.73 over 100 seeds (`benchmarks/README.md`), below
+    the band: the modes file widens a flagged mode's half-widths by `UNRELIABLE_INFLATION`, and those cover."""
+    from jaxupdate.data._identify_checks import UNRELIABLE_INFLATION
+
+    f = _outside_frf.normal_modes()[0][:5]
+    hits, n = 0, 30
+    for s in range(n):
+        ident = identify(_outside_frf.outside_frf(2000 + s, df_hz=0.25), _outside_frf.band_hz())
+        m = ident.to_measured()
+        np.testing.assert_allclose(m.frequency_pct_per_mode, ident.frequency_pct * ident.inflation, rtol=1e-15)
+        assert ident.inflation.tolist() == [1.0] * 4 + [UNRELIABLE_INFLATION]
+        assert any(w.endswith(f"the modes file states it {UNRELIABLE_INFLATION:g}x wider") for w in ident.warnings)
+        k = int(np.argmin(np.abs(ident.frequencies_hz - f[4])))
+        hits += abs(ident.frequencies_hz[k] - f[4]) <= m.frequency_pct_per_mode[k] / 100 * ident.frequencies_hz[k]
+    # as written it covers at least the nominal rate's lower binomial 99 % band (widened: it over-covers)
+    assert hits / n >= _band(n)[0], hits

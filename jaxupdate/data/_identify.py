@@ -47,7 +47,7 @@ from ..base._errors import InputError
 from ._frf_data import MeasuredFRF
 from ._measured import MeasuredModes
 from ..base._constants import MPC_HOLD_OUT
-from ._identify_checks import driving_point_ratio, residual_correlation_z, unreliable_reasons
+from ._identify_checks import UNRELIABLE_INFLATION, driving_point_ratio, residual_correlation_z, unreliable_reasons
 from ._modal_fit import PoleResidueFit, fit_pole_residue, frequency_and_damping
 from ._stabilization import Stabilization, lscf_poles, pick_columns, stabilization
 
@@ -123,9 +123,16 @@ class IdentifiedModes:
         """`(mode,)` stated half-width of a shape component, percent of the largest (RMS over sensors)."""
         return 100.0 * HALF_WIDTH_SIGMAS * np.sqrt(np.mean(self.shape_std**2, axis=0))
 
+    @property
+    def inflation(self) -> np.ndarray:
+        """`(mode,)` the factor on the stated half-widths in the modes file: `UNRELIABLE_INFLATION` where the
+        uncertainty is flagged unreliable, 1 elsewhere."""
+        return np.where(self.uncertainty_reliable, 1.0, UNRELIABLE_INFLATION)
+
     def to_measured(self) -> MeasuredModes:
-        """The modes as `MeasuredModes`: per-mode uncertainty, and as scalars their quadratic means."""
-        fp, sp = self.frequency_pct, self.shape_pct
+        """The modes as `MeasuredModes`: per-mode uncertainty (a flagged mode's widened by `inflation`: what the
+        fit reads is what the checks trust), and as scalars their quadratic means."""
+        fp, sp = self.frequency_pct * self.inflation, self.shape_pct * self.inflation
         return MeasuredModes(
             sensors=self.sensors, frequencies_hz=self.frequencies_hz, shapes=self.shapes,
             frequency_pct=float(np.sqrt(np.mean(fp**2))), shape_pct=float(np.sqrt(np.mean(sp**2))),
@@ -152,6 +159,7 @@ class IdentifiedModes:
                     "stable_orders": len(self.stabilization.columns[self.stabilization.modes[j]]),
                     "uncertainty_reliable": bool(self.uncertainty_reliable[j]),
                     "unreliable_because": list(self.unreliable_because[j]) if self.unreliable_because else [],
+                    "uncertainty_inflation": float(self.inflation[j]),
                     "driving_point_ratio": _number(self.driving_point_ratio, j),
                     "residual_correlation_z": _number(self.residual_correlation_z, j),
                 }
@@ -280,7 +288,8 @@ def identify(
     why = unreliable_reasons(f, zeta, (f_min, f_max), dp, mz)
     for j in order:
         if why[j]:
-            notes.append(f"mode at {f[j]:.2f} Hz: stated uncertainty unreliable: {'; '.join(why[j])}")
+            notes.append(f"mode at {f[j]:.2f} Hz: stated uncertainty unreliable: {'; '.join(why[j])}; the modes "
+                         f"file states it {UNRELIABLE_INFLATION:g}x wider")
 
     pick = lambda a: a[..., order]
     return IdentifiedModes(

@@ -44,9 +44,19 @@ $\eta$ = 4 %, several stated standard deviations at 2 % noise); the data do
 not say which model holds, so the frequency is defined for viscous damping
 (`benchmarks/identify_outside.py` measures the hysteretic case and says so).
 
-A flag leaves the numbers as they are (they are what the fit gives) and adds
-a warning naming the mode and the reason; `IdentifiedModes.uncertainty_reliable`
-and the `identification` block of the modes file carry it per mode.
+A flag leaves the identified numbers as they are (they are what the fit
+gives) and adds a warning naming the mode and the reason;
+`IdentifiedModes.uncertainty_reliable` and the `identification` block of the
+modes file carry it per mode. What the fit reads is widened: the flagged
+mode's frequency and shape half-widths in the modes file
+(`IdentifiedModes.to_measured`) are `UNRELIABLE_INFLATION` times the stated
+ones, so that an updating run weighs the mode by what the checks trust
+rather than by a standard deviation known to be too small. The factor is the
+largest error scatter over stated standard deviation measured on the flagged
+modes of the outside data (RMS 3.04 for a mode whose neighbour went missing
+at a node, 1.3-1.9 at a band edge or a node; `benchmarks/README.md`), rounded
+up: the widened intervals of every flagged case cover at least as stated
+there (the "as written" column of `benchmarks/identify_outside.py`).
 """
 
 from __future__ import annotations
@@ -61,6 +71,8 @@ NODE_FRACTION = 0.1
 MISFIT_Z = 4.0
 #: Half-width of the lines around a pole that the misfit test reads, in units of zeta * f.
 MISFIT_HALF_WIDTH = 3.0
+#: A flagged mode's half-widths in the modes file, times the stated ones (module notes).
+UNRELIABLE_INFLATION = 3.0
 
 
 def outside_band(f_hz: np.ndarray, zeta: np.ndarray, band_hz: tuple[float, float]) -> np.ndarray:
