@@ -5,7 +5,12 @@ subdomains, the default candidates `EA,EI,rhoA,mass,spring` unless said):
 
 - `demo`: the bundled GARTEUR frame with `make demo`'s options (`--params A,EI`, 66 candidates);
 - `1e3`: a meshed 3-bay, 10-storey plane frame, about 1,000 DOF;
-- `1e4`: a meshed 10-bay, 30-storey plane frame, about 10,000 DOF (the sparse path).
+- `1e4`: a meshed 10-bay, 30-storey plane frame, about 10,000 DOF (the sparse path);
+- `bridge`: the footbridge size of issue 31 as a commercial code exports it: a
+  matrix model (`.mat`) of a three-span deck, 993 DOF with a lumped mass (its
+  331 rotations massless), 17 candidates: 13 deck slabs (each slab's whole
+  element stiffness, so `K0` is their sum plus the bearings) and 4 bearing
+  springs (vertical, at the span ends); a hidden -30 % on `slab5.k`.
 
 Each case runs `python -m jaxupdate update ...` as a child process through a
 small driver (this file with `--child`) that counts, inside the child, the
@@ -140,7 +145,59 @@ CASES = {
     "demo": None,
     "1e3": dict(bays=3, storeys=10, per=5, hidden="C1_2.EI", n_modes=8, loss=-0.35, f_pct=0.2, z_pct=2.0),
     "1e4": dict(bays=10, storeys=30, per=6, hidden="C1_6.EI", n_modes=8, loss=-0.6, f_pct=0.02, z_pct=1.0),
+    "bridge": None,
 }
+
+
+#: The bridge case: elements, span length (m), slabs, bearing stiffness (N/m), hidden change, modes, noise.
+BRIDGE = dict(n_el=330, span=33.0, slabs=13, k_bearing=2e9, hidden="slab5.k", loss=-0.3, n_modes=6, f_pct=0.2,
+              z_pct=2.0)
+
+
+def write_bridge(folder: Path):
+    """The bridge case's matrix model and measured modes (module notes): `(model, measured)`."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    from jaxupdate import FrameSpec, MeasuredModes, modal_analysis, validate_frame
+    from jaxupdate.io import load_model, read_matrix_model, write_matrix_model, write_model_file, write_modes_json
+
+    c = BRIDGE
+    n_el, length = c["n_el"], 3 * c["span"]
+    nodes = tuple((k + 1, length * k / n_el, 0.0) for k in range(n_el + 1))
+    per = -(-n_el // c["slabs"])
+    groups = [tuple(range(s * per + 1, min((s + 1) * per, n_el) + 1)) for s in range(c["slabs"])]
+    spec = validate_frame(FrameSpec(
+        name="bridge deck", mass="lumped", materials={"c": {"E": 3.5e10, "rho": 2500.0}},
+        sections={"deck": {"A": 0.8, "I": 0.05}}, nodes=nodes,
+        elements=tuple((k + 1, k + 1, k + 2, "c", "deck") for k in range(n_el)),
+        supports=((1, ("ux",)),), subdomains={f"slab{s + 1}": g for s, g in enumerate(groups)}))
+    write_model_file(spec, folder / "deck.toml")
+    frame = load_model(folder / "deck.toml", kinds=("EA", "EI")).affine
+    K_deck, M0 = frame.matrices_sparse()
+    Kj = [frame.influence_sparse(frame.param_index(f"slab{s + 1}.EA"))[0]
+          + frame.influence_sparse(frame.param_index(f"slab{s + 1}.EI"))[0] for s in range(c["slabs"])]
+    bearings = [1, n_el // 3 + 1, 2 * n_el // 3 + 1, n_el + 1]
+    for b in bearings:
+        j = frame.dof_index(f"{b}:uy")
+        Kj.append(sp.csr_matrix(([c["k_bearing"]], ([j], [j])), shape=K_deck.shape))
+    K0 = K_deck + sum(Kj[c["slabs"]:])
+    names = [f"slab{s + 1}.k" for s in range(c["slabs"])] + [f"bearing{b}.k" for b in range(1, 5)]
+    model_path = folder / "bridge.mat"
+    write_matrix_model(model_path, K0, M0, Kj, [sp.csr_matrix(K0.shape) for _ in names], names, frame.dof_labels)
+    model = read_matrix_model(model_path)
+    p = np.array([c["loss"] if n == c["hidden"] else 0.0 for n in names])
+    modes = modal_analysis(model, p, count=c["n_modes"])
+    sensors = [(n, "uy") for n in range(6, n_el, 11) if n not in bearings]
+    rows = [frame.dof_index(f"{n}:{d}") for n, d in sensors]
+    rng = np.random.default_rng(1)
+    f = modes.elastic_frequencies_hz * (1.0 + c["f_pct"] / 100 * rng.uniform(-1, 1, c["n_modes"]))
+    z = modes.elastic_shapes[rows]
+    z = z + c["z_pct"] / 100 * np.max(np.abs(z), axis=0) * rng.uniform(-1, 1, z.shape)
+    measured = folder / "measured.json"
+    write_modes_json(MeasuredModes(sensors=tuple(sensors), frequencies_hz=f, shapes=z, frequency_pct=c["f_pct"],
+                                   shape_pct=c["z_pct"]), measured)
+    return model_path, measured
 
 
 def write_case(name: str, folder: Path):
@@ -156,6 +213,9 @@ def write_case(name: str, folder: Path):
         write_model_file(garteur_nominal(), model)
         write_modes_json(garteur_measured(seed=0), measured)
         return model, measured, ["--params", "A,EI"], None
+    if name == "bridge":
+        model, measured = write_bridge(folder)
+        return model, measured, [], BRIDGE["hidden"]
     c = CASES[name]
     spec = storey_frame(c["bays"], c["storeys"], c["per"])
     write_model_file(spec, model)
@@ -213,7 +273,8 @@ def run_case(name: str, setting: str = "plain") -> dict:
     folder = Path(tempfile.mkdtemp(prefix=f"jaxupdate-bench-{name}-{setting}-"))
     model, measured, extra, hidden = write_case(name, folder)
     stats = folder / "stats.json"
-    argv = ["update", str(model), str(measured), *extra, "--out", str(folder / "updated.toml"),
+    suffix = model.suffix if model.suffix in (".mat", ".npz") else ".toml"  # a matrix model is written as one
+    argv = ["update", str(model), str(measured), *extra, "--out", str(folder / f"updated{suffix}"),
             "--json", str(folder / "update.json"), "--report", str(folder / "report")]
     env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES} | SETTINGS[setting]
     t0 = time.perf_counter()
