@@ -39,7 +39,11 @@ def test_update_posterior_writes_json_table_and_draws(tmp_path, capsys):
             "--posterior-chains", "2", "--posterior-warmup", "150", "--posterior-npz", str(npz),
             "--report", str(tmp_path / "report")]
     assert main(argv) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
+    # the progress of each chain: the warmup's end, each tenth of the draws
+    assert "posterior: chain 1/2: warmup done" in captured.err and "posterior: chain 2/2: 200/200 draws" in captured.err
+    assert "posterior: chain 1/2: 20/200 draws" in captured.err
     doc = json.loads(js.read_text())
     post, sel = doc["posterior"], doc["selected"]
     assert [p["name"] for p in post["parameters"]] == [r["name"] for r in sel] and sel[0]["name"] == "C1.EI"

@@ -158,8 +158,34 @@ def _laplace_theta(slots: _Slots, args, theta_map) -> np.ndarray:
     return (V / np.maximum(w, 1.0 / THETA_VAR_MAX)) @ V.T
 
 
+#: Progress lines per chain while it draws (`sample_posterior(progress=)`): one each tenth of the draws.
+PROGRESS_LINES = 10
+#: What the chains' host callback reports to: the `progress` function of the `sample_posterior` call running
+#: and its chain's label (a module-level hook, so that the compiled chains do not depend on the function).
+_progress_hook: dict = {"say": None, "label": "", "t0": 0.0}
+
+
+def _tick(i, n) -> None:
+    """The host side of a chain's progress: a line when draw `i` (0-based) of `n` ends a tenth of them, or when
+    the warmup ends (`i = -1`)."""
+    say = _progress_hook["say"]
+    if say is None:
+        return
+    i, n = int(i), int(n)
+    every = max(1, n // PROGRESS_LINES)
+    if i < 0 or (i + 1) % every == 0 or i + 1 == n:
+        done = "warmup done" if i < 0 else f"{i + 1}/{n} draws"
+        say(f"posterior: {_progress_hook['label']}{done} ({time.perf_counter() - _progress_hook['t0']:.0f} s)")
+
+
+def _report(i, n, after):
+    """`_tick(i, n)` on the host once `after` (a value of the chain) is computed; returns nothing."""
+    jax.debug.callback(lambda a, b, _: _tick(a, b), i, n, after)
+
+
 def _nuts_chain(log_density, warmup: int, draws: int):
-    """One chain: window adaptation from `start`, then `draws` NUTS steps; a pure function of `(key, start)`."""
+    """One chain: window adaptation from `start`, then `draws` NUTS steps; a pure function of `(key, start)`.
+    Reports its progress to `_progress_hook` (host callbacks: the warmup's end, each draw)."""
     import blackjax
 
     def run(key, start):
@@ -167,14 +193,17 @@ def _nuts_chain(log_density, warmup: int, draws: int):
         adapt = blackjax.window_adaptation(blackjax.nuts, log_density, is_mass_matrix_diagonal=False,
                                            max_num_doublings=MAX_DOUBLINGS, adaptation_info_fn=lambda *a: None)
         (state, params), _ = adapt.run(k_warm, start, num_steps=warmup)
+        _report(-1, draws, params["step_size"])
         step = blackjax.nuts(log_density, **params).step  # params hold max_num_doublings too
 
-        def one(state, k):
+        def one(state, xs):
+            k, i = xs
             state, info = step(k, state)
+            _report(i, draws, state.logdensity)
             return state, (state.position, state.logdensity, info.is_divergent, info.acceptance_rate,
                            info.num_integration_steps)
 
-        _, out = jax.lax.scan(one, state, jax.random.split(k_draw, draws))
+        _, out = jax.lax.scan(one, state, (jax.random.split(k_draw, draws), jnp.arange(draws)))
         return out, params["step_size"], params["inverse_mass_matrix"]
 
     return run
@@ -405,7 +434,8 @@ def sample_posterior(
     - `vectorized`: run the chains under `jax.vmap` instead of one after the other.
     - `sampler`: `"nuts"`, or `"random-walk"`: Metropolis with the Laplace covariance scaled by `2.38^2 / k`
       as its proposal (the baseline of `benchmarks/posterior.py`; `warmup` steps discarded).
-    - `progress`: called with one line per chain finished (and one when all are), e.g. `print`.
+    - `progress`: called with one line per chain at the end of its warmup and each tenth of its draws
+      (`PROGRESS_LINES`), and one per chain finished, e.g. `print` (NUTS; the baseline reports chains only).
 
     **Returns:** a `Posterior`; warns (`RuntimeWarning`) when it is not to be trusted.
     """
@@ -437,17 +467,23 @@ def sample_posterior(
     starts = jnp.asarray(JITTER * rng.standard_normal((chains, k)))
     keys = jax.random.split(jax.random.key(seed), chains)
     config = (sampler, warmup, draws, k)
-    if vectorized:
-        outs = [_chains_vmapped(keys, starts, dens, args, config)]
-        if progress is not None:
-            progress(f"posterior: {chains} chains done ({time.perf_counter() - t0:.1f} s)")
-    else:
-        outs = []
-        for c in range(chains):
-            out = jax.block_until_ready(_chain(keys[c], starts[c], dens, args, config))
-            outs.append(jax.tree.map(lambda a: a[None], out))
+    _progress_hook.update(say=progress if sampler == "nuts" else None, t0=t0)
+    try:
+        if vectorized:
+            _progress_hook["label"] = f"{chains} chains (vectorized): "
+            outs = [jax.block_until_ready(_chains_vmapped(keys, starts, dens, args, config))]
             if progress is not None:
-                progress(f"posterior: chain {c + 1}/{chains} done ({time.perf_counter() - t0:.1f} s)")
+                progress(f"posterior: {chains} chains done ({time.perf_counter() - t0:.1f} s)")
+        else:
+            outs = []
+            for c in range(chains):
+                _progress_hook["label"] = f"chain {c + 1}/{chains}: "
+                out = jax.block_until_ready(_chain(keys[c], starts[c], dens, args, config))
+                outs.append(jax.tree.map(lambda a: a[None], out))
+                if progress is not None:
+                    progress(f"posterior: chain {c + 1}/{chains} done ({time.perf_counter() - t0:.1f} s)")
+    finally:
+        _progress_hook["say"] = None
     (z, lp, diverging, accept, n_steps), step_size, _ = jax.tree.map(
         lambda *a: np.concatenate([np.asarray(x) for x in a]), *outs)
     theta = theta_map + z @ L.T
