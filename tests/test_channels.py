@@ -163,8 +163,10 @@ def test_keep_sensors_keeps_the_channel_named(frame, tmp_path, capsys):
     meas, _, _, bad = _measured(frame, 1, "reversed")
     model, test = _files(frame, meas, tmp_path)
     js = tmp_path / "u.json"
+    # every candidate corrected at once: the check runs before any selection, and a stepwise search through the
+    # fits a reversed channel distorts is what costs (88 s against a few)
     argv = ["update", model, test, "--out", str(tmp_path / "u.toml"), "--json", str(js), "--params", "EI",
-            "--keep-sensors"]
+            "--keep-sensors", "--select", "all"]
     assert main(argv) == 0
     doc = json.loads(js.read_text())
     assert doc["held_out_sensors"] == [] and doc["channel_check"]["held_out"] is False

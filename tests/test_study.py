@@ -21,7 +21,7 @@ from jaxupdate.study._report import summarize
 from jaxupdate.io import write_model_file
 from jaxupdate.study._file import read_study
 
-N_SEEDS = 20
+N_SEEDS = 12  # each realization is a whole update; seeds 1-12 draw each of the three candidates (C1.EI at 11)
 
 STUDY = """format = "jaxupdate.study/1"
 name = "portal, one stiffness loss drawn per seed"
@@ -100,7 +100,7 @@ def test_noise_stays_within_the_paper_bounds_and_depends_on_the_seed_alone(spec)
         (("method = \"subspace\"", "method = \"best\""), "update.method"),
         (("max_params = 1", "max_params = 0"), "update.max_params"),
         (("[noise]", "[noise]\nlevel = 3"), "noise.level"),
-        (("seeds = \"1-20\"", "seeds = \"5-1\""), "seeds"),
+        ((f"seeds = \"1-{N_SEEDS}\"", "seeds = \"5-1\""), "seeds"),
         (("count = 1", "count = 4"), "synthetic.draw.count"),
         (("model = \"portal.toml\"", "model = \"missing.toml\""), "model"),
         (("params = \"EI\"", "params = \"EI,stiff\""), "update.params"),

@@ -140,9 +140,14 @@ def leave_one_mode_out(
             rows.append(row)
             continue
         loo = fit_parameters(problem.without(slot), names, start=start, p_base=fit.p, pairs=pairs, max_outer=3)
-        after = correlate(model, measured.select([t - 1]), loo.p, mac_threshold=0.0, freq_window=freq_window)
-        if after.pairs and row["nominal_error_pct"] is not None:
-            pred = after.pairs[0]["frequency_error_pct"]
+        # the refitted model against every test mode (one mode alone would read as a unit slip when its
+        # frequency is near 2 pi times the model's first; and the pairing has its context)
+        after = {r["test"]: r for r in correlate(model, measured, loo.p, mac_threshold=mac_threshold,
+                                                 freq_window=freq_window).pairs}
+        if t not in after:
+            row["note"] = "not paired by the model fitted without it"
+        elif row["nominal_error_pct"] is not None:
+            pred = after[t]["frequency_error_pct"]
             row["predicted_error_pct"] = pred
             row["worse"] = bool(abs(pred) > abs(row["nominal_error_pct"]) + WORSE_BY * row["std_pct"])
         rows.append(row)
