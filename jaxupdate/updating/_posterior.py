@@ -161,8 +161,10 @@ def _laplace_theta(slots: _Slots, args, theta_map) -> np.ndarray:
 #: Progress lines per chain while it draws (`sample_posterior(progress=)`): one each tenth of the draws.
 PROGRESS_LINES = 10
 #: What the chains' host callback reports to: the `progress` function of the `sample_posterior` call running
-#: and its chain's label (a module-level hook, so that the compiled chains do not depend on the function).
-_progress_hook: dict = {"say": None, "label": "", "t0": 0.0}
+#: and its chain's label (a module-level hook, so that the compiled chains do not depend on the function; one
+#: sampling per process reports, the last started), and the last line said (vectorized chains call back once
+#: per chain for the same draw: said once).
+_progress_hook: dict = {"say": None, "label": "", "t0": 0.0, "last": None}
 
 
 def _tick(i, n) -> None:
@@ -173,7 +175,8 @@ def _tick(i, n) -> None:
         return
     i, n = int(i), int(n)
     every = max(1, n // PROGRESS_LINES)
-    if i < 0 or (i + 1) % every == 0 or i + 1 == n:
+    if (i < 0 or (i + 1) % every == 0 or i + 1 == n) and _progress_hook["last"] != (_progress_hook["label"], i):
+        _progress_hook["last"] = (_progress_hook["label"], i)
         done = "warmup done" if i < 0 else f"{i + 1}/{n} draws"
         say(f"posterior: {_progress_hook['label']}{done} ({time.perf_counter() - _progress_hook['t0']:.0f} s)")
 
@@ -467,7 +470,7 @@ def sample_posterior(
     starts = jnp.asarray(JITTER * rng.standard_normal((chains, k)))
     keys = jax.random.split(jax.random.key(seed), chains)
     config = (sampler, warmup, draws, k)
-    _progress_hook.update(say=progress if sampler == "nuts" else None, t0=t0)
+    _progress_hook.update(say=progress if sampler == "nuts" else None, t0=t0, last=None)
     try:
         if vectorized:
             _progress_hook["label"] = f"{chains} chains (vectorized): "
