@@ -37,7 +37,10 @@ adds the whitened row `g / s` to the residual, `g` its relative change (or
 its mass in kg; its value for a matrix parameter) and `log(k / ref)` for a
 spring or a joint (`ref`: nominal rigid for a joint, the DOF's own stiffness
 for a spring). The fit is then the maximum a posteriori estimate under a
-Gaussian prior centred on the nominal model; `chi2` is the objective (data
+Gaussian prior centred on the nominal model for a relative change, a mass
+and a matrix parameter, and on `k = ref` for a spring or a joint (a joint's
+rigid nominal; for a spring, which the nominal model lacks, a spring as stiff
+as the structure at that DOF: `log k` is not defined at `k = 0`); `chi2` is the objective (data
 rows plus `chi2_prior`), its `dof` counts the prior rows, and the covariance
 is the inverse of the augmented normal matrix `J^T J + diag(g'^2 / s^2)`
 (the Laplace approximation of the posterior). A combination the data cannot

@@ -150,10 +150,16 @@ def _log_density(dens, args) -> Callable:
     return log_density
 
 
+@eqx.filter_jit
+def _residual_jacobian(theta, pad, args):
+    """`d r / d theta` of `_fit_residual` at `theta` (the fitted slots, `pad` the unused ones): compiled once per
+    size, not per call."""
+    return jax.jacfwd(lambda t: _fit_residual(jnp.concatenate([t, pad]), args))(theta)
+
+
 def _laplace_theta(slots: _Slots, args, theta_map) -> np.ndarray:
     """The Laplace covariance of `theta` at the MAP: `(J^T J)^{-1}` of the whole residual, variances capped."""
-    pad = jnp.zeros(slots.pad)
-    J = np.asarray(jax.jit(jax.jacfwd(lambda t: _fit_residual(jnp.concatenate([t, pad]), args)))(theta_map))
+    J = np.asarray(_residual_jacobian(theta_map, jnp.zeros(slots.pad), args))
     w, V = np.linalg.eigh(J.T @ J)
     return (V / np.maximum(w, 1.0 / THETA_VAR_MAX)) @ V.T
 
