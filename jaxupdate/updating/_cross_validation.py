@@ -84,9 +84,7 @@ class CrossValidation:
 
 def _std_pct(measured: MeasuredModes, k: int) -> float:
     """The frequency standard deviation of test mode `k` (0-based), in %: the stated half-width's `UNIFORM_STD`."""
-    per = measured.frequency_pct_per_mode
-    half = float(per[k]) if per is not None else float(measured.frequency_pct)
-    return half * UNIFORM_STD
+    return float(measured.frequency_pct_of_modes()[k]) * UNIFORM_STD
 
 
 def leave_one_mode_out(

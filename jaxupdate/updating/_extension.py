@@ -231,7 +231,7 @@ def try_extensions(model: LoadedModel, data: MeasuredModes, fit: CorrectionResul
         problem = ModalProblem(affine, data, mac_threshold=mac_threshold, model_source=model.source,
                                freq_window=freq_window, limits=model.limits)
         p0 = np.array([fit.p[model.affine.param_index(n)] if n in fit.names else 0.0 for n in affine.param_names])
-        names, ext_fit, steps = extend_selection(problem, fit.names, p0, significance=alpha, max_added=MAX_ADDED,
+        names, ext_fit = extend_selection(problem, fit.names, p0, significance=alpha, max_added=MAX_ADDED,
                                                  shortlist=SHORTLIST, per_family=1)
         trial = {"family": family, "n_candidates": len(offered), "added": [n for n in names if n not in fit.names],
                  "dropped": [n for n in fit.names if n not in names],

@@ -386,13 +386,6 @@ class Posterior:
         return path
 
 
-def _contract_values(problem: ModalProblem, slots: _Slots, theta) -> np.ndarray:
-    """Contract values of `theta` draws `(..., k)`: `p`, or `k = ref (1 + p)` for a joint (`fit_parameters`)."""
-    p = to_parameters(np.asarray(theta), slots.codes, slots.refs, np, box=slots.host_box)
-    joint = problem.transform_codes(True)[slots.idx] == JOINT
-    return np.where(joint, slots.refs * (1.0 + p), p)
-
-
 def _diagnostics(draws: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rank-normalized split R-hat, bulk and tail ESS per parameter of `(chain, draw, parameter)` draws."""
     from blackjax import diagnostics as dx
@@ -496,7 +489,9 @@ def sample_posterior(
     (z, lp, diverging, accept, n_steps), step_size, _ = jax.tree.map(
         lambda *a: np.concatenate([np.asarray(x) for x in a]), *outs)
     theta = theta_map + z @ L.T
-    values = _contract_values(problem, slots, theta)
+    # the model's p of each draw, and its contract value: p, or k = ref (1 + p) for a joint (`fit_parameters`)
+    p_draws = to_parameters(np.asarray(theta), slots.codes, slots.refs, np, box=slots.host_box)
+    values = np.where(joint, slots.refs * (1.0 + p_draws), p_draws)
     r_hat, ess_bulk, ess_tail = _diagnostics(values)
     divergences = np.sum(diverging, axis=1)
     flat = values.reshape(-1, k)
@@ -531,8 +526,8 @@ def sample_posterior(
         time_s=time.perf_counter() - t0,
         sampler=sampler,
         warnings=reasons,
-        p_index=np.asarray(slots.idx[:k]),
-        p_draws=to_parameters(theta, slots.codes, slots.refs, np, box=slots.host_box),
+        p_index=np.asarray(slots.idx),
+        p_draws=p_draws,
         p_base=np.asarray(fit.p, dtype=np.float64).copy(),
     )
 
@@ -601,12 +596,11 @@ def predict_frequencies(
                 mac_min[j] = min(mac_min[j], float(m[row["model"] - 1, col]))
     rng = np.random.default_rng(seed)
     tail = (1.0 - PREDICTIVE_LEVEL) / 2.0
-    per = measured.frequency_pct_per_mode
+    half = measured.frequency_pct_of_modes()
     out = []
     for j, row in enumerate(after.pairs):
         t = int(row["test"])
-        half = float(per[t - 1]) if per is not None else float(measured.frequency_pct)
-        rel = half / 100.0 * UNIFORM_STD
+        rel = float(half[t - 1]) / 100.0 * UNIFORM_STD
         noisy = f[:, j] * (1.0 + rel * rng.standard_normal(pick.size))
         f_test = float(measured.frequencies_hz[t - 1])
         lo, hi = np.quantile(noisy, [tail, 1.0 - tail])

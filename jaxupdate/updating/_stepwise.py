@@ -638,7 +638,7 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
 
     Each addition is followed by the backward elimination of the earlier picks it makes superfluous.
 
-    **Returns:** `(names, fit, steps)`: the selection, its final fit, the steps (added and removed).
+    **Returns:** `(names, fit)`: the selection and its final fit.
     """
     names = problem.names
     setup = _Setup(problem, float(significance), int(shortlist), int(per_family), bool(bounds))
@@ -647,16 +647,14 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
     state = _State(p0, pairs, problem.chi2(p0, pairs), [names.index(n) for n in base])
     if state.selected:
         state.take(setup.fit(state.selected, p0[state.selected], p0, pairs, max_outer=3, **STEP_FIT))
-    steps = []
     for _ in range(int(max_added)):
         step, res, _ = _one_step(setup, state)
         if res is None or step.action == "reject":
             break
-        steps.append(step)
         state.selected.append(names.index(step.name))
         state.take(res)
         # what the addition makes superfluous goes (two point masses standing in for a joint)
-        steps += _backward(setup, state, len(state.selected))
+        _backward(setup, state, len(state.selected))
     if state.selected:
         state.take(setup.fit(state.selected, state.p[state.selected], state.p, state.pairs))
-    return tuple(names[i] for i in state.selected), state.fit, tuple(steps)
+    return tuple(names[i] for i in state.selected), state.fit
