@@ -101,8 +101,9 @@ def _selection_counts(selected, truth_sd, truth_p):
     }
 
 
-def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dict:
-    """Every method on one seed (see the module notes)."""
+def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True, priors: bool = True) -> dict:
+    """Every method on one seed (see the module notes); `priors=False` drops the default priors
+    (`--prior none`)."""
     _setup()
     from jaxupdate import correct, correlate, default_hold_out, localize
     from jaxupdate.examples.garteur import (
@@ -116,7 +117,9 @@ def run_seed(seed: int, methods: tuple[str, ...], nonlinear: bool = True) -> dic
     )
     from jaxupdate import LoadedModel
 
-    model = LoadedModel(garteur_model(), garteur_nominal(), "garteur")
+    from jaxupdate import Limits
+
+    model = LoadedModel(garteur_model(), garteur_nominal(), "garteur", Limits(default_priors=priors))
     pert = garteur_perturbation(seed)
     meas = garteur_measured(seed, perturbation=pert)
     truth_sd, truth_p = perturbed_subdomains(pert), perturbed_parameters(pert)
@@ -378,6 +381,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1, help="seeds run on a local Dask cluster of this many processes")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="run the seeds on a running Dask cluster")
     ap.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear refit of the paper methods' selections")
+    ap.add_argument("--prior", choices=("default", "none"), default="default",
+                    help="the engine's default priors (default) or none (maximum likelihood, as before v1.2's defaults)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, subspace and fuzzy only, linear updates only")
     ap.add_argument("--json", metavar="FILE", help="write per-method means (and per-seed rows) as JSON")
     args = ap.parse_args(argv)
@@ -404,7 +409,7 @@ def main(argv=None) -> int:
             def submit():
                 while queue and len(pending) < slots and (args.budget_s is None or time.perf_counter() - t0 < args.budget_s):
                     s = queue.pop(0)
-                    fut = client.submit(run_seed, s, methods, not args.no_nonlinear, pure=False, key=f"localization-seed-{s}")
+                    fut = client.submit(run_seed, s, methods, not args.no_nonlinear, args.prior != "none", pure=False, key=f"localization-seed-{s}")
                     pending[fut] = s
                     ac.add(fut)
 
@@ -422,7 +427,7 @@ def main(argv=None) -> int:
         for s in seeds:
             if args.budget_s is not None and time.perf_counter() - t0 >= args.budget_s:
                 break
-            results.append(run_seed(s, methods, not args.no_nonlinear))
+            results.append(run_seed(s, methods, not args.no_nonlinear, args.prior != "none"))
             print(f"seed {s} done at {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     results.sort(key=lambda r: r["seed"])
     summary = summarize(results, methods)

@@ -50,6 +50,8 @@ from .model._frame import validate as validate_frame
 from .model._frame3d import Frame3DSpec as Frame3DSpec
 from .model._frame3d import validate3d as validate_frame3d
 from .model._loaded import LoadedModel as LoadedModel
+from .model._limits import DEFAULT_PRIORS as DEFAULT_PRIORS
+from .model._limits import Limits as Limits
 from .model._sparse import make_sparse_affine as make_sparse_affine
 from .model._frames import select_model as select_model
 from .model._frames import sparse_frame_affine_model as sparse_frame_affine_model
@@ -141,6 +143,8 @@ __all__ = [
     "Frame3DSpec",
     "validate_frame3d",
     "LoadedModel",
+    "Limits",
+    "DEFAULT_PRIORS",
     "make_sparse_affine",
     "select_model",
     "sparse_frame_affine_model",

@@ -1,5 +1,6 @@
 """Correction by Levenberg-Marquardt (optimistix): recovery, bounds, re-pairing, uncertainty."""
 
+import dataclasses
 import json
 
 import jax
@@ -53,7 +54,8 @@ def test_transforms_respect_bounds_and_invert():
 def test_noise_free_recovery_of_two_effects(spec, model):
     truth = {"C00.EI": -0.3, "mass.25": 30.0}
     measured = simulate(spec, truth, 0, eig_pct=0.0, shape_pct=0.0, stated=(0.5, 10.0))
-    res = correct(model, measured, list(truth))
+    # maximum likelihood: on exact data it is the truth (the point mass's default prior would pull it)
+    res = correct(dataclasses.replace(model, limits=Limits(default_priors=False)), measured, list(truth))
     assert res.converged, res.result
     np.testing.assert_allclose(res.values, list(truth.values()), rtol=1e-5)
     assert res.chi2 < 1e-6 * res.chi2_start
@@ -68,7 +70,7 @@ def test_large_change_and_spring_on_log_scale(spec, model, truth):
     # A 60 % stiffness loss reorders modes (re-pairing); a spring starts from the
     # nominal pin (zero stiffness), which the log scale reaches from below.
     measured = simulate(spec, truth, 0, eig_pct=0.0, shape_pct=0.0, stated=(0.5, 10.0))
-    res = correct(model, measured, list(truth))
+    res = correct(dataclasses.replace(model, limits=Limits(default_priors=False)), measured, list(truth))  # as above
     np.testing.assert_allclose(res.values, list(truth.values()), rtol=1e-4)
     assert res.converged
 
@@ -108,10 +110,16 @@ def test_jacobian_matches_finite_differences(spec, model, limits):
     full = slots.p(th)
     np.testing.assert_allclose(full[slots.idx], [-0.1, 5.0, 1e5], rtol=1e-12)
     b, S = prob.distance_and_sensitivity(full, prob.nominal_pairs)
-    # the data rows, then one prior row per slot: zero here (no prior stated) in value and derivative
+    # the data rows, then one prior row per slot (their derivatives are checked by the differences above): the
+    # kinds' defaults, none on C10.EI, the mass in kg over its standard deviation, log(k / ref) over 3 for the
+    # spring, zero on the padding
     n = b.size
     r = res(th)
-    assert r.size == n + th.size and np.all(r[n:] == 0.0) and np.all(J[n:] == 0.0)
+    i_m, i_s = prob.names.index("mass.20"), prob.names.index("spring.2.rz")
+    want = [0.0, 5.0 / prob.prior_std[i_m], np.log(1e5 / prob.refs[i_s]) / prob.prior_std[i_s]]
+    assert np.isinf(prob.prior_std[prob.names.index("C10.EI")]) and prob.prior_std[i_s] == 3.0
+    assert r.size == n + th.size and np.all(r[n + len(names):] == 0.0) and np.all(J[n + len(names):] == 0.0)
+    np.testing.assert_allclose(r[n:n + len(names)], want, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(b, r[:n], atol=1e-10 * np.abs(b).max())
     np.testing.assert_allclose(-S[:, slots.idx] * slots.dp_dtheta(th), J[:n, : len(names)], atol=1e-8 * np.abs(J).max())
 

@@ -5,7 +5,8 @@ and the prior bounds it.
 the nominal rotational spring of 2e6 N m/rad at the left base) with two
 parameters: the bending stiffness of the left column `C1.EI` (a relative
 change) and a rotational spring `spring.1.rz` added at that base (N m/rad, on a
-log scale: `k = ref exp(theta)`, flat prior in `log k`, `_correction`). The
+log scale: `k = ref exp(theta)`, flat prior in `log k`: the spring's default
+prior dropped, `Limits(default_priors=False)`; `_correction`). The
 data see the two mostly through one combination, the rotational stiffness of
 the column's foot: a stiffer column and a softer spring move the sway modes
 alike. The truth adds 2e6 N m/rad (the base's spring doubled, the column
@@ -65,6 +66,7 @@ z (`pytest -s`); over the sampler seeds 0, 1, 2 the effects' z were 4.7 (the
 quantile asymmetry, seed 1) and more.
 """
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -72,8 +74,7 @@ import pytest
 
 from blackjax.diagnostics import effective_sample_size
 
-from jaxupdate import MeasuredModes, ModalProblem, fit_parameters, frame_affine_model, modal_analysis
-from jaxupdate.model._limits import Limits
+from jaxupdate import Limits, MeasuredModes, ModalProblem, fit_parameters, frame_affine_model, modal_analysis
 from jaxupdate.updating._posterior import sample_posterior
 
 from _frames import portal
@@ -151,7 +152,9 @@ def ridge():
     meas = MeasuredModes(sensors=tuple(sensors), frequencies_hz=modes.elastic_frequencies_hz,
                          shapes=modes.elastic_shapes[rows], frequency_pct=FREQUENCY_PCT, shape_pct=SHAPE_PCT)
     out = {}
-    for tag, limits in (("flat", None), ("prior", Limits(priors=((NAMES[0], PRIOR_STD),)))):
+    # "flat": no prior at all, not even the spring's default (the ridge the data leave); "prior": one on C1.EI
+    flat = Limits(default_priors=False)
+    for tag, limits in (("flat", flat), ("prior", dataclasses.replace(flat, priors=((NAMES[0], PRIOR_STD),)))):
         problem = ModalProblem(model, meas, limits=limits)
         fit = fit_parameters(problem, NAMES)
         assert fit.converged

@@ -71,7 +71,7 @@ def test_one_parameter_posterior_in_closed_form(tmp_path, measured):
     np.testing.assert_allclose(fit.values, mean, rtol=1e-8)
     np.testing.assert_allclose(fit.covariance, np.linalg.inv(precision), rtol=1e-8)
     # the prior pulled the estimate towards the nominal model: below the data-only estimate 0.12
-    data_only = correct(load_model(_model(tmp_path, ["all.k"])), measured, "all")
+    data_only = correct(load_model(_model(tmp_path, ["all.k"]), priors=None), measured, "all")
     assert 0.0 < fit.values[0] < data_only.values[0]
     # the objective: data rows plus the prior row, whose dof counts the prior row
     r = b - A @ fit.values
@@ -85,7 +85,7 @@ def test_one_parameter_posterior_in_closed_form(tmp_path, measured):
 
 def test_a_pair_the_data_cannot_tell_apart_is_resolved_by_the_prior(tmp_path, measured):
     names = ["left.k", "right.k"]  # both scale the whole stiffness: the data see only their sum
-    plain = correct(load_model(_model(tmp_path, names)), measured, "all")
+    plain = correct(load_model(_model(tmp_path, names), priors=None), measured, "all")  # no prior, no default
     assert plain.rank == 1 and plain.unidentifiable
     assert not np.all(np.isfinite(plain.std))
     s = np.array([0.1, 0.2])
@@ -122,3 +122,41 @@ def test_the_command_line_lays_priors_over_the_file_and_none_drops_them(tmp_path
     with pytest.raises(SystemExit):
         main(["update", str(path), str(mpath), "--out", str(tmp_path / "x.npz"), "--prior", "EI=-1"])
     assert "expected a positive standard deviation" in capsys.readouterr().err
+
+
+def test_every_kind_takes_its_default_prior_unless_a_rule_or_none_says_otherwise():
+    """The defaults of `_limits.DEFAULT_PRIORS` by kind; a point mass's from the structure's mass, here a
+    free-free steel beam of 1 m whose mass is `rho A L` (every DOF free: the unit translation is a
+    rigid-body mode and `r^T M r` its mass)."""
+    from jaxupdate import frame_affine_model, modal_analysis
+    from jaxupdate.correlation._distance import structure_mass
+    from jaxupdate.model._limits import DEFAULT_PRIORS, MASS_PRIOR_FRACTION, Limits
+
+    from _frames import A, RHO, beam
+
+    spec = beam(4)
+    model = frame_affine_model(spec, kinds=("EA", "EI", "rhoA", "mass"))
+    assert structure_mass(model) == pytest.approx(RHO * A * 1.0, rel=1e-12)
+    modes = modal_analysis(model, count=4)
+    rows = [model.dof_index(f"{n}:uy") for n in range(1, 6)]
+    meas = MeasuredModes(sensors=tuple((n, "uy") for n in range(1, 6)), frequencies_hz=modes.elastic_frequencies_hz[:3],
+                         shapes=modes.elastic_shapes[rows, :3], frequency_pct=0.5, shape_pct=5.0)
+    # no default on member stiffness, sections and smeared mass; a quarter of the beam's mass on a point mass
+    expect = {"EA": np.inf, "EI": np.inf, "rhoA": np.inf, "mass": MASS_PRIOR_FRACTION * RHO * A * 1.0}
+    problem = ModalProblem(model, meas)
+    assert set(problem.kinds) == set(expect)
+    for name, kind, s, default in zip(problem.names, problem.kinds, problem.prior_std, problem.prior_default):
+        assert s == pytest.approx(expect[kind], rel=1e-12) and default == np.isfinite(s), name
+    # springs 3 in log k, matrix factors 0.5, joints none (a free beam has no support to spring)
+    assert Limits().prior_of("spring.1.uy", "spring") == DEFAULT_PRIORS["spring"] == 3.0
+    assert Limits().prior_of("slab1.k", "other") == DEFAULT_PRIORS["other"] == 0.5
+    assert Limits().prior_of("joint.3.i.rz", "joint") is None
+    # a stated rule wins for its kind, its parameter or its pattern, and is not a default
+    stated = ModalProblem(model, meas, limits=Limits(priors=(("EI", 0.1), ("mass.3", 2.0))))
+    for name, kind, s, default in zip(stated.names, stated.kinds, stated.prior_std, stated.prior_default):
+        want = 2.0 if name == "mass.3" else 0.1 if kind == "EI" else expect[kind]
+        assert s == pytest.approx(want, rel=1e-12), name
+        assert default == (kind == "mass" and name != "mass.3"), name
+    # `--prior none`: no rule, no default
+    none = ModalProblem(model, meas, limits=Limits(priors=(("EI", 0.1),)).with_priors(None))
+    assert np.all(np.isinf(none.prior_std)) and not none.prior_default.any()

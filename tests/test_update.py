@@ -66,7 +66,9 @@ def test_shear_building_select_all_recovers_every_storey(tmp_path, capsys):
     mpath = tmp_path / "sb_modes.json"
     write_modes_json(meas, mpath)
     out, js = tmp_path / "sb_updated.npz", tmp_path / "u.json"
-    assert main(["update", str(path), str(mpath), "--select", "all", "--hold-out", "none", "--out", str(out), "--json", str(js)]) == 0
+    # exact data: the maximum likelihood estimate is the truth (a matrix factor's default prior, 0.5, would pull it)
+    assert main(["update", str(path), str(mpath), "--select", "all", "--hold-out", "none", "--out", str(out), "--json",
+                 str(js), "--prior", "none"]) == 0
     data = json.loads(js.read_text())
     got = {r["name"]: r["value"] for r in data["selected"]}
     np.testing.assert_allclose([got[n] for n in names], truth, atol=1e-4)

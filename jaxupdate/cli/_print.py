@@ -66,6 +66,13 @@ def print_update(result, measured) -> None:
         head.append("at bound")
         for row, r in zip(rows, selected):
             row.append(r.get("at_bound") or "")
+    if any(r.get("prior_std") is not None for r in selected):
+        # how far the data moved each parameter against its prior (near 1: the prior's value, not the data's)
+        head += ["prior std", "post/prior"]
+        for row, r in zip(rows, selected):
+            s = r.get("prior_std")
+            row += ["none" if s is None else fmt(s, ".3g") + (" (default)" if r.get("prior_default") else ""),
+                    "-" if s is None else fmt(r.get("posterior_to_prior"), ".2f")]
     c = result.correction
     print(table(head, rows,
                 title=f"corrected {len(rows)} parameters ({c.iterations} steps, {'converged' if c.converged else 'NOT converged: ' + c.result})"))

@@ -117,6 +117,19 @@ def parameter_references(model: AffineModel) -> np.ndarray:
     return refs
 
 
+def structure_mass(model: AffineModel) -> float | None:
+    """The structure's mass on its free DOFs: the largest `r^T M0 r` over the unit translations `r` in x, y
+    and z (the scale of a point mass's default prior, `_limits.MASS_PRIOR_FRACTION`); `None` when the DOF
+    labels name no translation (matrix models)."""
+    labels = [str(label).rsplit(":", 1)[-1] for label in model.dof_labels]
+    r = np.array([[lab == d for d in ("ux", "uy", "uz")] for lab in labels], dtype=np.float64).reshape(-1, 3)
+    if not r.any():
+        return None
+    mr = np.asarray(model.mass_times(jnp.zeros(model.n_params), jnp.asarray(r)))
+    m = float(np.max(np.sum(r * mr, axis=0)))
+    return m if np.isfinite(m) and m > 0.0 else None
+
+
 def row_weights(measured: MeasuredModes, weighting: str) -> tuple[float, float]:
     """`(w_lambda, w_shape)`: the factors applied to the dimensionless rows (module notes)."""
     if weighting not in WEIGHTINGS:
@@ -457,7 +470,9 @@ class ModalProblem:
     - `p0`: the parameters at which the used test modes are chosen (nominal).
     - `limits`: the model's `Limits` (user bounds, the factors of parts of a
       matrix model): resolved per parameter into `lower`, `upper` (contract
-      units, `-inf`/`inf` where open), `prior_std` (`inf`: none) and the transform codes.
+      units, `-inf`/`inf` where open), `prior_std` (`inf`: none; a kind's
+      default where no rule applies, `_limits.DEFAULT_PRIORS`), `prior_default`
+      and the transform codes.
 
     **Attributes:** `test` (used test modes, 0-based), `window` (model mode
     indices, rigid modes counted), `rows` (sensor DOFs), `n_rows`, `names`,
@@ -530,8 +545,12 @@ class ModalProblem:
         box = [limits.bound_of(n, k) or (-np.inf, np.inf) for n, k in zip(self.names, self.kinds)]
         self.lower = np.array([b[0] for b in box], dtype=np.float64)
         self.upper = np.array([b[1] for b in box], dtype=np.float64)
-        prior = [limits.prior_of(n, k) for n, k in zip(self.names, self.kinds)]
+        mass = structure_mass(model) if "mass" in self.kinds else None
+        prior = [limits.prior_of(n, k, mass) for n, k in zip(self.names, self.kinds)]
         self.prior_std = np.array([np.inf if s is None else s for s in prior], dtype=np.float64)
+        #: per parameter: its prior is its kind's default (`_limits.DEFAULT_PRIORS`), not a stated rule
+        self.prior_default = np.array([s is not None and limits.prior_is_default(n, k)
+                                       for n, k, s in zip(self.names, self.kinds, prior)], dtype=bool)
         self.n_pairs = int(self.test.size)
         self.n_slots = n_t
         self.n_sensors = int(self.rows.size)

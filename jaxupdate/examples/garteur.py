@@ -199,7 +199,9 @@ def garteur_oracle(model, measured, perturbation, *, significance: float = 0.01,
     subdomain is dropped from the set in turn (the rest refitted): it is
     *detectable* when that raises the chi-square by more than the
     `1 - significance` quantile of `chi2(1)`, the evidence a fit-based
-    localization needs to name it.
+    localization needs to name it. The fits are maximum likelihood (no prior,
+    not even the engine's defaults): the oracle measures what the data alone
+    say, the reference a selection is judged against whatever its priors.
 
     **Arguments:** `model` a `LoadedModel` of the nominal frame (or its
     `AffineModel`), `measured` the test modes used, `perturbation` as
@@ -211,10 +213,10 @@ def garteur_oracle(model, measured, perturbation, *, significance: float = 0.01,
     """
     import scipy.stats
 
-    from jaxupdate import fit_parameters, ModalProblem
+    from jaxupdate import fit_parameters, Limits, ModalProblem
 
     affine = getattr(model, "affine", model)
-    problem = ModalProblem(affine, measured)
+    problem = ModalProblem(affine, measured, limits=Limits(default_priors=False))
     params = perturbed_parameters(perturbation)
     fit = fit_parameters(problem, params, **fit_options)
     drop = {}

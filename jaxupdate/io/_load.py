@@ -30,7 +30,8 @@ def load_model(path, kinds=DEFAULT_KINDS, params=None, ignore_cards=(), groups=N
     - `ignore_cards`: card types of a deck to drop knowingly (`io/_nastran.py`).
     - `groups`: a deck's subdomains from a groups file or `"deck"` (its element sets; `io/_nastran_groups.py`).
     - `bounds`: bound rules `(key, lo, hi)` laid over the file's (`--bounds`; `model/_limits.py`).
-    - `priors`: prior rules `(key, std)` laid over the file's (`--prior`), or `None` for no prior at all.
+    - `priors`: prior rules `(key, std)` laid over the file's and the kinds' defaults (`--prior`), or
+      `None` for no prior at all, not even a default (`--prior none`).
     """
     loaded = _load(path, kinds, params, ignore_cards, groups)
     return dataclasses.replace(loaded, limits=loaded.limits.overridden(bounds).with_priors(priors))

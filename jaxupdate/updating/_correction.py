@@ -439,7 +439,8 @@ class CorrectionResult:
     - `time_s`: wall time.
     - `chi2_prior`: the prior rows' part of `chi2` (0 without priors);
       `prior_std`: per parameter (`inf`: none), of the relative change, the
-      mass or `log k` (`prior_log`).
+      mass or `log k` (`prior_log`); `prior_default`: per parameter, its
+      prior is its kind's default (`_limits.DEFAULT_PRIORS`).
     - `at_bound`: per parameter `"lower"`, `"upper"` or `None`: the estimate
       sits at a user bound or at the edge of the physical domain (the data
       want more than the bound allows; `_Slots.at_bound`).
@@ -469,6 +470,7 @@ class CorrectionResult:
     chi2_prior: float = 0.0
     prior_std: tuple[float, ...] = ()
     prior_log: tuple[bool, ...] = ()
+    prior_default: tuple[bool, ...] = ()
 
     def selected(self) -> list[dict]:
         """Per parameter: name, value, std; a std that is not determined is `None` with `std_note` saying why."""
@@ -481,6 +483,7 @@ class CorrectionResult:
         for j, row in enumerate(rows):
             s = self.prior_std[j] if self.prior_std else np.inf
             row["prior_std"] = float(s) if np.isfinite(s) else None
+            row["prior_default"] = bool(self.prior_default[j]) if self.prior_default and np.isfinite(s) else False
             row["posterior_to_prior"] = self.posterior_to_prior(j)
         return rows
 
@@ -687,6 +690,7 @@ def fit_parameters(
         at_bound=tuple(slots.at_bound(theta)),
         chi2_prior=float(prior_r @ prior_r),
         prior_std=tuple(float(x) for x in slots.prior_std),
+        prior_default=tuple(bool(problem.prior_default[i]) for i in slots.idx),
         prior_log=tuple(bool(x) for x in slots.prior_log),
     )
 
