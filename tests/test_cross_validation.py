@@ -60,6 +60,7 @@ def test_a_sound_selection_predicts_each_left_out_mode_better(building):
     assert result.correction.names == ("storey2.k",)
     cv = result.cross_validation
     assert cv.better() is True and not cv.worse()
+    assert cv.choice is None  # nothing flagged: no shorter selection is tried
     # each left-out mode within a few of its standard deviations (the noise drawn is 0.1 %, 1.7 of the stated
     # uniform half-width's standard deviations); the nominal model is far off on the modes storey 2 moves
     for r in cv.rows:
@@ -93,3 +94,38 @@ def test_modes_the_fit_did_not_use_are_masked_not_fitted(building):
     used4 = leave_one_mode_out(model, measured, [1, 2, 3, 4], fit, before, **opts)
     assert max(abs(a["predicted_error_pct"] - b["predicted_error_pct"])
                for a, b in zip(masked.rows, used4.rows[:3])) > 1e-6
+
+
+def test_a_flagged_stepwise_selection_gives_way_to_the_shorter_one_that_predicts_better(building):
+    """Physics outside the candidates: floor 2 40 % heavier, stiffness candidates only. The stepwise picks
+    two storeys; left out, mode 3 is predicted worse than nominal, so the first pick alone is fitted and
+    left out in turn too, and kept where it predicts the left-out modes better (measured: RMS 23.0 against
+    23.8 standard deviations)."""
+    from jaxupdate import correct
+
+    model, (K0, M0, _) = building
+    M = M0.copy()
+    M[1, 1] *= 1.4
+    rng = np.random.default_rng(1)
+    w, v = scipy.linalg.eigh(K0, M)
+    measured = MeasuredModes(
+        sensors=tuple((j + 1, "ux") for j in range(4)),
+        frequencies_hz=np.sqrt(w) / (2 * np.pi) * (1.0 + 0.002 * rng.standard_normal(4)),
+        shapes=v + 0.02 * np.abs(v).max(axis=0) * rng.standard_normal((4, 4)), frequency_pct=0.2, shape_pct=2.0,
+    )
+    result = update(model, measured, hold_out=[])
+    assert result.localization.selected == ("storey3.k", "storey2.k")
+    cv = result.cross_validation
+    tried = cv.choice["tried"]
+    assert [t["parameters"] for t in tried] == [["storey3.k", "storey2.k"], ["storey3.k"]]
+    assert tried[0]["worse"] == [3]
+    # the kept selection is the one of the smallest RMS, and it is what was corrected and reported
+    assert cv.choice["chosen"] == ["storey3.k"] == list(result.correction.names)
+    assert cv.rms_z() == min(t["rms_z"] for t in tried) < tried[0]["rms_z"]
+    ref = correct(model, measured, ["storey3.k"])
+    # the same fit (a converged one: compared in its standard deviations, what the data determine)
+    assert abs(result.correction.values[0] - ref.values[0]) < 1e-3 * ref.std[0]
+    assert "the stepwise stop prefers the first 1 of 2 picks (storey3.k)" in cv.summary()
+    doc = json.loads(json.dumps(result.to_json(measured.sensors)))
+    assert doc["cross_validation_choice"]["chosen"] == ["storey3.k"]
+    assert [r["name"] for r in doc["selected"]] == ["storey3.k"]

@@ -18,6 +18,16 @@ compiled again (a problem of only the used modes has other array sizes where a
 mode did not pair at nominal: about 10 s of compiles on the bundled frame). A
 mode the final model does not pair gets no figure (said in `note`).
 
+**The stepwise stop prefers the selection that predicts** (`prefer_predicting`):
+when the final stepwise selection predicts a left-out mode worse than nominal
+(flagged above), every shorter selection the data supported on the way (the
+first `j` picks, each significant when it was added) is fitted and left out
+mode by mode in turn, and the one that predicts the left-out modes best
+(smallest RMS of the standardized errors, a flagged one only when all are)
+is kept, said in the summary and in the JSON (`cross_validation_choice`). A
+selection that is not flagged is kept without this search (it costs a fit
+and a leave-one-mode-out per shorter selection).
+
 Reference: the leave-one-out cross-validation of Stone (1974), J. R. Stat.
 Soc. B 36; in model updating, e.g. Mottershead, Link & Friswell, MSSP 25
 (2011) (the validation of an updated model on data the fit did not use).
@@ -48,10 +58,17 @@ class CrossValidation:
     rows: tuple[dict, ...]
     time_s: float
     note: str | None = None
+    #: the stepwise stop's choice by prediction (`prefer_predicting`), JSON-ready; `None` when not searched
+    choice: dict | None = None
 
     def worse(self) -> list[int]:
         """The test modes the update predicts worse than nominal by more than `WORSE_BY` standard deviations."""
         return [r["test"] for r in self.rows if r.get("worse")]
+
+    def rms_z(self) -> float | None:
+        """RMS of the left-out modes' predicted errors over their standard deviations; `None` without figures."""
+        rows = [r for r in self.rows if r.get("predicted_error_pct") is not None]
+        return float(np.sqrt(np.mean([(r["predicted_error_pct"] / r["std_pct"]) ** 2 for r in rows]))) if rows else None
 
     def better(self) -> bool | None:
         """Whether the update predicts the left-out modes better than nominal (RMS of the standardized
@@ -76,6 +93,8 @@ class CrossValidation:
         if worse:
             words += (f"; mode(s) {', '.join(map(str, worse))} predicted worse than nominal by more than "
                       f"{WORSE_BY:g} standard deviations: the selection is fitted to what the other modes do not support")
+        if self.choice is not None:
+            words += "; " + self.choice["words"]
         return words
 
     def to_json(self) -> list[dict]:
@@ -150,3 +169,40 @@ def leave_one_mode_out(
             row["worse"] = bool(abs(pred) > abs(row["nominal_error_pct"]) + WORSE_BY * row["std_pct"])
         rows.append(row)
     return CrossValidation(tuple(rows), time.perf_counter() - t0)
+
+
+def prefer_predicting(fit: CorrectionResult, cv: CrossValidation, refit, validate) -> tuple[CorrectionResult, CrossValidation]:
+    """The stepwise stop's preference for the selection that predicts (module notes).
+
+    **Arguments:** `fit`, `cv`: the final fit of the selection (its `names` in
+    the order of the picks) and its leave-one-mode-out; `refit(names)` fits
+    a shorter selection, `validate(fit)` leaves its modes out in turn.
+
+    **Returns:** `(fit, cv)` of the selection kept; its `cv.choice` says what
+    was tried (`None` when `cv` flags no mode or one pick was made).
+    """
+    names = tuple(fit.names)
+    if not cv.worse() or len(names) < 2:
+        return fit, cv
+    t0 = time.perf_counter()
+    tried = [(fit, cv)]
+    for j in range(len(names) - 1, 0, -1):
+        f_j = refit(list(names[:j]))
+        tried.append((f_j, validate(f_j)))
+    scored = [(f, c) for f, c in tried if c.rms_z() is not None]
+    if not scored:
+        return fit, cv
+    clean = [(f, c) for f, c in scored if not c.worse()]
+    best_fit, best_cv = min(clean or scored, key=lambda fc: fc[1].rms_z())
+    rows = [{"parameters": list(f.names), "rms_z": c.rms_z(), "worse": c.worse()} for f, c in tried]
+    kept = len(best_fit.names)
+    if best_fit is fit:
+        words = (f"no shorter selection the data supported predicts the left-out modes better (tried the first "
+                 f"{', '.join(str(len(f.names)) for f, _ in tried[1:])} picks): all {len(names)} kept")
+    else:
+        words = (f"the stepwise stop prefers the first {kept} of {len(names)} picks ({', '.join(best_fit.names)}): "
+                 f"they predict the left-out modes at {best_cv.rms_z():.3g} standard deviations (RMS) against "
+                 f"{cv.rms_z():.3g} for all {len(names)}")
+    choice = {"tried": rows, "chosen": list(best_fit.names), "selected_by_stepwise": list(names), "words": words,
+              "time_s": time.perf_counter() - t0}
+    return best_fit, dataclasses.replace(best_cv, choice=choice)

@@ -27,6 +27,7 @@ the first correction); `uncertainty_used` says which.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import warnings
 
@@ -35,7 +36,7 @@ import numpy as np
 from ..base._arguments import count, fraction, open_fraction
 from ..base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
 from ._correction import CorrectionResult, correct
-from ._cross_validation import CrossValidation, leave_one_mode_out
+from ._cross_validation import CrossValidation, leave_one_mode_out, prefer_predicting
 from ._extension import Extension, try_extensions
 from ..modal._pairing import FREQ_WINDOW
 from ..base._errors import InputError
@@ -150,6 +151,8 @@ class UpdateResult:
         if self.cross_validation is not None:
             out["cross_validation"] = self.cross_validation.to_json()
             out["cross_validation_summary"] = self.cross_validation.summary()
+            if self.cross_validation.choice is not None:
+                out["cross_validation_choice"] = {k: v for k, v in self.cross_validation.choice.items() if k != "words"}
         return out
 
 
@@ -299,12 +302,26 @@ def update(
                 before = correlate(cand, measured, np.zeros(cand.affine.n_params), mac_threshold=mac_threshold,
                                    freq_window=freq_window)
     measured = with_uncertainty(measured, unc)
-    p = np.asarray(fit.p, dtype=np.float64)
-    say("correlating the updated model")
-    after = correlate(cand, measured, p, mac_threshold=mac_threshold, freq_window=freq_window)
     paired0 = {r["test"] for r in before.pairs}
     used = [k + 1 for k in used0 if k + 1 in paired0]
     not_in_fit = [k + 1 for k in used0 if k + 1 not in paired0]
+    cv = None
+    if cross_validate:
+        say(f"leaving each of {len(used)} used modes out in turn")
+        validate = functools.partial(leave_one_mode_out, cand, measured, used, before=before, mac_threshold=mac_threshold,
+                                     freq_window=freq_window, fit_modes=[k + 1 for k in used0])
+        cv = validate(fit=fit)
+        if loc is not None and method == "stepwise":
+            fitted = with_uncertainty(data, unc)
+
+            def refit(names):
+                say(f"a selection predicts a left-out mode worse than nominal: fitting its first {len(names)} picks")
+                return correct(cand, fitted, names, mac_threshold=mac_threshold, freq_window=freq_window)
+
+            fit, cv = prefer_predicting(fit, cv, refit, lambda f: validate(fit=f))
+    p = np.asarray(fit.p, dtype=np.float64)
+    say("correlating the updated model")
+    after = correlate(cand, measured, p, mac_threshold=mac_threshold, freq_window=freq_window)
     post = None
     if posterior is not None and fit.names:
         from ..correlation._distance import ModalProblem
@@ -318,11 +335,6 @@ def update(
         roles = {**{t: "used" for t in used}, **{t: "held out" for t in held}, **{t: "not in fit" for t in not_in_fit}}
         post = dataclasses.replace(post, predicted=predict_frequencies(cand, measured, post, after, roles,
                                                                        seed=post.seed))
-    cv = None
-    if cross_validate:
-        say(f"leaving each of {len(used)} used modes out in turn")
-        cv = leave_one_mode_out(cand, measured, used, fit, before, mac_threshold=mac_threshold, freq_window=freq_window,
-                                fit_modes=[k + 1 for k in used0])
     return UpdateResult(
         model=cand, p=p, localization=loc, correction=fit, before=before, after=after,
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
