@@ -376,7 +376,12 @@ def unreadable_arrays(path) -> str | None:
                     for k in z.files:
                         np.asarray(z[k])
             else:
-                scipy.io.loadmat(path)
+                # in a process of its own: loadmat's compiled parser crashes on some damaged bytes (a
+                # segmentation fault, jaxupdate/io/_mat5_check.py), which would take the test run with it
+                run = subprocess.run([sys.executable, "-c", "import sys, scipy.io; scipy.io.loadmat(sys.argv[1])",
+                                      str(path)], capture_output=True, timeout=120)
+                if run.returncode:
+                    return ".mat reader: " + ("crashed" if run.returncode < 0 else "refused")
     except Exception as exc:  # noqa: BLE001 - any failure of the format's own reader is damage
         return f"{path.suffix} reader: {type(exc).__name__}"
     return None

@@ -13,6 +13,7 @@ booleans: the parameter's `K_j`, `M_j` is a part of `K0`, `M0`, so its factor
 
 from __future__ import annotations
 
+import io
 import warnings
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from ..model._affine import AffineModel, make_affine
 from ..model._sparse import SPARSE_THRESHOLD, make_sparse_affine
 from ..model._dofs import parse_dof_label
 from ..base._errors import InputError
+from ._mat5_check import check_mat5
 from ..model._limits import Limits, check_bound, check_prior
 
 SYMMETRY_RTOL = 1e-8
@@ -138,6 +140,9 @@ def _load_raw(path: Path) -> dict:
     if not path.is_file():
         raise InputError("no such file", source=src)
     suffix = path.suffix.lower()
+    if suffix == ".mat":
+        raw = path.read_bytes()
+        check_mat5(raw, src)  # loadmat's compiled parser crashes the process on some damaged bytes
     try:
         if suffix == ".npz":
             # np.load on a file object leaves closing it to us, also when it fails.
@@ -148,7 +153,7 @@ def _load_raw(path: Path) -> dict:
                 with z:
                     return {k: z[k] for k in z.files}
         if suffix == ".mat":
-            return {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
+            return {k: v for k, v in scipy.io.loadmat(io.BytesIO(raw)).items() if not k.startswith("__")}
     except MemoryError:
         raise InputError("cannot read matrix model: it claims more memory than there is", source=src) from None
     except Exception as exc:  # noqa: BLE001 - numpy, zipfile, zlib and scipy.io raise many types on hostile bytes
