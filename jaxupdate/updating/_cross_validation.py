@@ -25,8 +25,9 @@ first `j` picks, each significant when it was added) is fitted and left out
 mode by mode in turn, and the one that predicts the left-out modes best
 (smallest RMS of the standardized errors, a flagged one only when all are)
 is kept, said in the summary and in the JSON (`cross_validation_choice`). A
-selection that is not flagged is kept without this search (it costs a fit
-and a leave-one-mode-out per shorter selection).
+selection that is not flagged, or that an adopted extension completed
+(`_update`), is kept without this search (it costs a fit and a
+leave-one-mode-out per shorter selection).
 
 Reference: the leave-one-out cross-validation of Stone (1974), J. R. Stat.
 Soc. B 36; in model updating, e.g. Mottershead, Link & Friswell, MSSP 25

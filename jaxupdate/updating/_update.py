@@ -270,7 +270,7 @@ def update(
         raise InputError(f"expected 'auto' or 'all', got {select!r}", source="argument", field="--select")
     affine, _ = candidate_model(model, kinds)
     cand = LoadedModel(affine, model.spec, model.source, model.limits)
-    extension = None
+    extension, extended = None, False
     say("correlating the initial model")
     measured, channels, before = checked_channels(cand, measured, keep_sensors, mac_threshold, freq_window, say)
     held = _resolve_hold_out(hold_out, before, measured)
@@ -298,7 +298,7 @@ def update(
             extension, adopted = try_extensions(cand, fixed, fit, alpha=alpha, mac_threshold=mac_threshold,
                                                 freq_window=freq_window, estimated=unc["source"] != "stated", say=say)
             if adopted is not None:
-                cand, fit = adopted
+                (cand, fit), extended = adopted, True
                 before = correlate(cand, measured, np.zeros(cand.affine.n_params), mac_threshold=mac_threshold,
                                    freq_window=freq_window)
     measured = with_uncertainty(measured, unc)
@@ -311,7 +311,8 @@ def update(
         validate = functools.partial(leave_one_mode_out, cand, measured, used, before=before, mac_threshold=mac_threshold,
                                      freq_window=freq_window, fit_modes=[k + 1 for k in used0])
         cv = validate(fit=fit)
-        if loc is not None and method == "stepwise":
+        # the stepwise selection only; an extension adopted is kept as it explains the data (`_extension`)
+        if loc is not None and method == "stepwise" and not extended:
             fitted = with_uncertainty(data, unc)
 
             def refit(names):
