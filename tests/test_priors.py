@@ -68,7 +68,10 @@ def test_one_parameter_posterior_in_closed_form(tmp_path, measured):
     precision = A.T @ A + np.diag([1.0 / s**2])
     mean = np.linalg.solve(precision, A.T @ b)
     fit = correct(model, measured, "all")
-    np.testing.assert_allclose(fit.values, mean, rtol=1e-8)
+    # the estimate to the solver's convergence, in the metric the posterior determines (a millionth of its
+    # standard deviation: digits beyond depend on the BLAS kernel); the covariance is exact, the residual affine
+    sd = np.sqrt(np.diag(np.linalg.inv(precision)))
+    assert np.all(np.abs(fit.values - mean) < 1e-6 * sd), (fit.values - mean) / sd
     np.testing.assert_allclose(fit.covariance, np.linalg.inv(precision), rtol=1e-8)
     # the prior pulled the estimate towards the nominal model: below the data-only estimate 0.12
     data_only = correct(load_model(_model(tmp_path, ["all.k"]), priors=None), measured, "all")
@@ -93,7 +96,8 @@ def test_a_pair_the_data_cannot_tell_apart_is_resolved_by_the_prior(tmp_path, me
     b, A = _affine_residual(model, measured)
     precision = A.T @ A + np.diag(1.0 / s**2)
     fit = correct(model, measured, "all")
-    np.testing.assert_allclose(fit.values, np.linalg.solve(precision, A.T @ b), rtol=1e-8)
+    sd = np.sqrt(np.diag(np.linalg.inv(precision)))  # as above: to the solver's convergence, in standard deviations
+    assert np.all(np.abs(fit.values - np.linalg.solve(precision, A.T @ b)) < 1e-6 * sd)
     np.testing.assert_allclose(fit.covariance, np.linalg.inv(precision), rtol=1e-8, atol=1e-14)
     # finite and prior-sized: the difference is known only from the priors, the sum from the data
     assert np.all(np.isfinite(fit.std)) and np.all(fit.std > 0.3 * s) and np.all(fit.std < s)
