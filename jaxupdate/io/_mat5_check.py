@@ -108,7 +108,7 @@ def _variable(t: int, data: bytes, order: str, depth: int) -> None:
     _matrix(data, order, depth)
 
 
-def _numbers(t: int, data: bytes, what: str, order: str) -> int:
+def _numbers(t: int, data: bytes, what: str) -> int:
     """How many numbers of type `t` `data` holds (whole: its size a multiple of the type's)."""
     size = _SIZES.get(t)
     if size is None:
@@ -122,7 +122,7 @@ def _ints(t: int, data: bytes, what: str, order: str) -> list[int]:
     codes = {1: "b", 2: "B", 3: "h", 4: "H", 5: "i", 6: "I", 12: "q", 13: "Q"}
     if t not in codes:
         raise _Damaged(f"{what} of data type {t}, not integers")
-    n = _numbers(t, data, what, order)
+    n = _numbers(t, data, what)
     return list(struct.unpack(f"{order}{n}{codes[t]}", data))
 
 
@@ -152,20 +152,21 @@ def _matrix(data: bytes, order: str, depth: int) -> None:
         for t, d in rest:
             if cls == _CHAR and t == 16:  # UTF-8: a character may take several bytes
                 continue
-            if _numbers(t, d, label, order) != count:
-                raise _Damaged(f"{label}: {_numbers(t, d, label, order)} numbers for dimensions {dims}")
+            n = _numbers(t, d, label)
+            if n != count:
+                raise _Damaged(f"{label}: {n} numbers for dimensions {dims}")
         return
     if cls == _SPARSE:
         if len(dims) != 2:
             raise _Damaged(f"{label}: a sparse matrix of dimensions {dims}")
         if len(rest) != (4 if complex_ else 3):
             raise _Damaged(f"{label}: {len(rest)} parts of a sparse matrix")
-        ir = _numbers(rest[0][0], rest[0][1], f"{label} row indices", order)
+        ir = _numbers(rest[0][0], rest[0][1], f"{label} row indices")
         jc = _ints(rest[1][0], rest[1][1], f"{label} column starts", order)
         if len(jc) != dims[1] + 1 or jc[0] != 0 or any(b < a for a, b in zip(jc, jc[1:])):
             raise _Damaged(f"{label}: column starts inconsistent with {dims[1]} columns")
         nnz = jc[-1]
-        if ir < nnz or any(_numbers(t, d, label, order) < nnz for t, d in rest[2:]):
+        if ir < nnz or any(_numbers(t, d, label) < nnz for t, d in rest[2:]):
             raise _Damaged(f"{label}: fewer than its {nnz} entries")
         return
     if cls == _CELL:
