@@ -110,7 +110,8 @@ def print_update(result, measured) -> None:
         b = before.get(r["test"])
         trows.append([
             f"{r['test']}-{r['model']}",
-            "held out" if r["test"] in result.held_out else ("used" if r["test"] in result.used else "not in fit"),
+            "held out" if r["test"] in result.held_out else (
+                ("used (joined)" if r["test"] in result.joined else "used") if r["test"] in result.used else "not in fit"),
             fmt(r["f_test_hz"], ".2f"),
             fmt(b["frequency_error_pct"], "+.2f") if b else "-", fmt(r["frequency_error_pct"], "+.3f"),
             fmt(b["mac"], ".4f") if b else "-", fmt(r["mac"], ".4f"),

@@ -32,6 +32,14 @@ changes they are re-paired (same assignment, no threshold) among a window of
 the lowest `n_test + n_extra` elastic model modes, so a mode swap is followed.
 The residual keeps one fixed length, and the jitted functions compile once
 per model size.
+
+A test mode the nominal model cannot pair *joins* once a model being fitted
+pairs it (`joinable`, `joined`): a copy of the problem with the mode's rows
+unmasked, the arrays and so the compiled programs unchanged. The rows of a
+problem never change inside a fit, so a chi-square compares with another of
+the same problem only; the callers refit their selection on the copy before
+the next comparison, and say which modes joined where (`_stepwise`, the
+`join` of `correct`).
 """
 
 from __future__ import annotations
@@ -473,10 +481,14 @@ class ModalProblem:
       units, `-inf`/`inf` where open), `prior_std` (`inf`: none; a kind's
       default where no rule applies, `_limits.DEFAULT_PRIORS`), `prior_default`
       and the transform codes.
+    - `join`: test modes (0-based) used although the pairing at `p0` leaves
+      them unpaired: modes that joined an earlier fit (`joined`; `modes_of`
+      gives a fit's), so that a problem built for that fit has its rows.
 
     **Attributes:** `test` (used test modes, 0-based), `window` (model mode
     indices, rigid modes counted), `rows` (sensor DOFs), `n_rows`, `names`,
-    `kinds`, `refs` (see `parameter_references`).
+    `kinds`, `refs` (see `parameter_references`), `joined_modes` (the used
+    test modes unpaired at `p0`, 0-based).
     """
 
     def __init__(
@@ -491,6 +503,7 @@ class ModalProblem:
         model_source: str | None = None,
         freq_window: float | None = FREQ_WINDOW,
         limits: Limits | None = None,
+        join=(),
     ):
         check_x64("ModalProblem")
         mac_threshold = fraction(mac_threshold, "mac_threshold")
@@ -499,6 +512,7 @@ class ModalProblem:
         self.measured = measured
         self.weighting = weighting
         self.freq_window = freq_window
+        self.mac_threshold = mac_threshold
         self.w_lam, self.w_z = row_weights(measured, weighting)
         self.rows = sensor_rows(model, measured.sensors, measured.source, model_source)
         p0 = np.zeros(model.n_params) if p0 is None else np.asarray(p0, dtype=np.float64)
@@ -528,8 +542,12 @@ class ModalProblem:
         self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz, clusters)
         self.n_turns = _turn_count(pairing, clusters)
         # per used test mode: paired with a member of a nominal cluster (`cluster_slots`)
-        self._symmetric = np.isin(np.asarray(pairing.model), [i for c in clusters for i in c])
+        self._in_cluster = frozenset(int(i) for c in clusters for i in c)
+        self._symmetric = np.isin(np.asarray(pairing.model), sorted(self._in_cluster))
         self.test = np.asarray(pairing.test)
+        #: test modes unpaired at `p0` that may join once a fitted model pairs them (`joinable`)
+        self._offered = frozenset(int(t) for t in pairing.unpaired_test)
+        self.joined_modes = np.zeros(0, dtype=np.int64)
         # All test modes stay in the arrays (unused ones masked), so the jitted
         # residuals keep one shape per model and data size.
         n_t = measured.n_modes
@@ -570,6 +588,63 @@ class ModalProblem:
         self._last_linearization = None
         self._last_args = None
         self._remember_turns(p0, pairing.clusters)
+        join = sorted({int(t) for t in join} & self._offered)
+        if join:
+            # their starting partners: the best free model modes at `p0` (`pair` gives every used mode one)
+            self._admit(join, np.zeros(len(join), dtype=np.int64))
+            self._admit(join, self.pair(p0)[0][join])
+
+    def _admit(self, slots, partners) -> None:
+        """Use the test modes `slots` (0-based, unused) from now on, their model modes `partners` (window
+        indices) as their starting pairs: `use` unmasked, the arrays (and the programs compiled for them)
+        unchanged."""
+        slots = np.asarray(slots, dtype=np.int64)
+        self.test = np.union1d(self.test, slots).astype(np.int64)
+        self._pairs0 = self._pairs0.copy()
+        self._pairs0[slots] = np.asarray(partners, dtype=np.int64)
+        self._symmetric = np.isin(self._pairs0[self.test], sorted(self._in_cluster))
+        self._use = self._use.copy()
+        self._use[slots] = 1.0
+        self._j = {**self._j, "use": jnp.asarray(self._use)}
+        self._offered = self._offered - {int(t) for t in slots}
+        self.joined_modes = np.union1d(self.joined_modes, slots).astype(np.int64)
+        self.n_pairs = int(self.test.size)
+        self.n_rows = self.n_pairs * (self.n_sensors + 1)
+        self._last_linearization = self._last_args = None
+
+    def joinable(self, p, pairs) -> dict[int, int]:
+        """The test modes unpaired at `p0` that the model at `p` pairs: `{test mode: window index}`.
+
+        Every test mode given is paired at `p` as `correlate` pairs them
+        (`pair_modes` with this problem's MAC threshold and frequency window);
+        an unused one joins when it pairs there with a model mode that no used
+        test mode holds in `pairs` (the used modes keep theirs).
+        """
+        if not self._offered:
+            return {}
+        lam_w, phi_w = self._window_at(p)
+        z_w = phi_w[self.rows]
+        if not np.all(np.isfinite(z_w)):
+            return {}
+        slots = np.array(sorted(set(int(t) for t in self.test) | self._offered))
+        f_w = np.sqrt(np.maximum(lam_w, 0.0)) / (2.0 * np.pi)
+        f_t = np.sqrt(self.lam_test[slots]) / (2.0 * np.pi)
+        pr = pair_modes(self.z_test[:, slots], z_w, f_t, f_w, mac_threshold=self.mac_threshold,
+                        freq_window=self.freq_window)
+        held = {int(i) for i in np.asarray(pairs)[self.test]}
+        return {int(slots[t]): int(m) for t, m in zip(pr.test, pr.model)
+                if int(slots[t]) in self._offered and int(m) not in held}
+
+    def joined(self, modes: dict[int, int]) -> "ModalProblem":
+        """A copy of this problem with the test modes `modes` (`{test mode: window index}`, `joinable`)
+        in its rows; this problem is left as it is."""
+        if not modes:
+            return self
+        out = copy.copy(self)
+        out._turns, out._windows = dict(self._turns), dict(self._windows)
+        keys = sorted(modes)
+        out._admit(keys, [modes[k] for k in keys])
+        return out
 
     def without(self, slot: int) -> "ModalProblem":
         """This problem with used test mode `slot` (0-based among all test modes) left out of the rows.
@@ -591,6 +666,8 @@ class ModalProblem:
         out.n_pairs = int(out.test.size)
         out.n_rows = out.n_pairs * (out.n_sensors + 1)
         out._pairs0 = self._pairs0.copy()
+        out._offered = self._offered - {int(slot)}  # a mode left out does not come back by joining
+        out.joined_modes = self.joined_modes[self.joined_modes != int(slot)]
         out._turns, out._windows = dict(self._turns), dict(self._windows)
         out._last_linearization = out._last_args = None
         return out

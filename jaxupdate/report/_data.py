@@ -62,7 +62,9 @@ def report_data(result: UpdateResult, measured: MeasuredModes, *, frf_sensor: in
     summary = [
         f"Model {result.model.source}, measured modes {measured.source}: {len(result.used)} test modes used in the fit "
         f"({', '.join(map(str, result.used))}), {len(result.held_out)} held out ({', '.join(map(str, result.held_out)) or 'none'})"
-        + (f", {len(result.not_in_fit)} not in the fit (unpaired at the initial model: {', '.join(map(str, result.not_in_fit))})." if result.not_in_fit else "."),
+        + (f"; {', '.join(map(str, result.joined))} of them unpaired at the initial model, joined once the fitted "
+           "model paired them" if result.joined else "")
+        + (f", {len(result.not_in_fit)} not in the fit (paired by no fitted model: {', '.join(map(str, result.not_in_fit))})." if result.not_in_fit else "."),
         f"Method: {result.method}; {len(result.correction.names)} parameters corrected; "
         f"{result.correction.iterations} Levenberg-Marquardt steps; {result.time_s:.1f} s.",
     ]

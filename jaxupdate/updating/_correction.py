@@ -51,6 +51,13 @@ each Levenberg-Marquardt solve they are re-paired by MAC at the solution and
 the solve is repeated if the pairing changed (up to `max_outer` times), so a
 mode swap during the correction is followed.
 
+**Modes that join** (`correct`, `fit_joining`): a test mode the nominal model
+cannot pair is not in the rows of the first fit; when the fitted model pairs
+it (`ModalProblem.joinable`: MAC threshold and frequency window, with a model
+mode no used test mode holds), it joins and the selection is fitted again
+from there, until no more join (at most `MAX_JOINS` rounds). Each fit keeps
+its rows fixed; `joined` names the modes that joined.
+
 **Uncertainty:** with whitened residuals `r(theta)` and `J = dr/dtheta` at
 the solution, `cov(theta) = (J^T J)^{-1}` and `cov(p) = D cov(theta) D`,
 `D = dp/dtheta` (Friswell & Mottershead 1995, ch. 7; the Gauss-Newton
@@ -106,6 +113,8 @@ AT_BOUND_THETA = 0.05
 #: A relative change whose factor `1 + p` is below this is at the physical domain's lower edge (the part all
 #: but removed: a fit that wants to go further wants a negative stiffness or mass).
 DOMAIN_FACTOR_FLOOR = 0.05
+#: Most rounds of test modes joining a fit once the fitted model pairs them (`fit_joining`): each round refits.
+MAX_JOINS = 3
 
 
 def _natural(v, codes, refs, xp=np):
@@ -444,6 +453,9 @@ class CorrectionResult:
     - `at_bound`: per parameter `"lower"`, `"upper"` or `None`: the estimate
       sits at a user bound or at the edge of the physical domain (the data
       want more than the bound allows; `_Slots.at_bound`).
+    - `joined`: the test modes (1-based, of the data fitted) in the fit's rows
+      that the nominal model could not pair: they joined once a fitted model
+      paired them (module notes).
     """
 
     names: tuple[str, ...]
@@ -471,6 +483,7 @@ class CorrectionResult:
     prior_std: tuple[float, ...] = ()
     prior_log: tuple[bool, ...] = ()
     prior_default: tuple[bool, ...] = ()
+    joined: tuple[int, ...] = ()
 
     def selected(self) -> list[dict]:
         """Per parameter: name, value, std; a std that is not determined is `None` with `std_note` saying why."""
@@ -522,7 +535,14 @@ class CorrectionResult:
             "converged": self.converged,
             "identifiability": self.identifiability(),
             "pairs": self.pairs.to_json(),
+            "joined": list(self.joined),
         }
+
+
+def modes_of(fit: CorrectionResult) -> list[int]:
+    """The test modes (0-based, of the data fitted) in the rows of `fit`: a problem built with
+    `join=modes_of(fit)` has the rows the fit had (`ModalProblem`)."""
+    return [int(t) - 1 for t in fit.pairs.test]
 
 
 def _default_start(problem: ModalProblem, slots: _Slots, pairs) -> np.ndarray:
@@ -692,7 +712,24 @@ def fit_parameters(
         prior_std=tuple(float(x) for x in slots.prior_std),
         prior_default=tuple(bool(problem.prior_default[i]) for i in slots.idx),
         prior_log=tuple(bool(x) for x in slots.prior_log),
+        joined=tuple(int(t) + 1 for t in problem.joined_modes),
     )
+
+
+def fit_joining(problem: ModalProblem, names: Sequence[str], **kw) -> tuple[ModalProblem, CorrectionResult]:
+    """`fit_parameters`, then the test modes the fitted model pairs join and the fit runs again from its
+    solution, until none join (at most `MAX_JOINS` rounds; module notes). **Returns:** `(problem, fit)`,
+    the problem with the modes that joined."""
+    fit = fit_parameters(problem, names, **kw)
+    for _ in range(MAX_JOINS):
+        new = problem.joinable(fit.p, fit.pairs_index)
+        if not new:
+            break
+        problem = problem.joined(new)
+        idx = [problem.names.index(n) for n in fit.names]
+        kw = {**kw, "start": np.asarray(fit.p)[idx], "p_base": fit.p, "pairs": None}
+        fit = fit_parameters(problem, names, **kw)
+    return problem, fit
 
 
 def _bound_warnings(names, at_bound) -> tuple[str, ...]:
@@ -777,12 +814,14 @@ def correct(
     max_steps: int = 100,
     max_outer: int = 5,
     freq_window: float | None = FREQ_WINDOW,
+    join: bool = True,
 ) -> CorrectionResult:
     """Correct the parameters `params` of a model against measured modes.
 
     The entry point of the correction step (`jaxupdate update`): builds the
     `ModalProblem` (modes paired at the nominal model, rows weighted by the
-    uncertainty block) and calls `fit_parameters`.
+    uncertainty block) and calls `fit_parameters`; with `join` (default), the
+    test modes the fitted model pairs join and the fit runs again (`fit_joining`).
 
     **Arguments:**
 
@@ -805,4 +844,5 @@ def correct(
         limits=model.limits if isinstance(model, LoadedModel) else None,
     )
     names = problem.names if isinstance(params, str) and params == "all" else tuple(params)
-    return fit_parameters(problem, names, start=start, bounds=bounds, max_steps=max_steps, max_outer=max_outer)
+    kw = dict(start=start, bounds=bounds, max_steps=max_steps, max_outer=max_outer)
+    return fit_joining(problem, names, **kw)[1] if join else fit_parameters(problem, names, **kw)

@@ -164,7 +164,11 @@ def leave_one_mode_out(
                                                  freq_window=freq_window).pairs}
         if t not in after:
             row["note"] = "not paired by the model fitted without it"
-        elif row["nominal_error_pct"] is not None:
+        elif row["nominal_error_pct"] is None:
+            # a mode that joined the fit: the nominal model has no partner to compare with
+            row["note"] = (f"unpaired at the nominal model (joined the fit); the model fitted without it pairs it "
+                           f"{after[t]['frequency_error_pct']:+.3g} % off")
+        else:
             pred = after[t]["frequency_error_pct"]
             row["predicted_error_pct"] = pred
             row["worse"] = bool(abs(pred) > abs(row["nominal_error_pct"]) + WORSE_BY * row["std_pct"])

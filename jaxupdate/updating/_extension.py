@@ -68,7 +68,7 @@ from ..correlation._distance import ModalProblem, param_kind
 from ..data._measured import MeasuredModes
 from ..model._assembly import EXTENSION_KINDS
 from ..model._loaded import LoadedModel
-from ._correction import CorrectionResult
+from ._correction import CorrectionResult, modes_of
 from ._stepwise import extend_selection, largest_residual
 
 #: What each family adds, in the summary's words.
@@ -123,9 +123,9 @@ class Verdict:
 def fit_verdict(model: LoadedModel, data: MeasuredModes, fit: CorrectionResult, alpha: float, *,
                 mac_threshold: float, freq_window: float | None) -> Verdict:
     """The tests on `fit` (a selection's final fit of `data`), at level `alpha`: on the fit's own rows (the
-    modes paired at the nominal model, at the fit's final pairing), not on modes that pair only after it."""
+    modes paired at the nominal model and those that joined the fit, `modes_of`), at its final pairing."""
     problem = ModalProblem(model.affine, data, mac_threshold=mac_threshold, model_source=model.source,
-                           freq_window=freq_window, limits=model.limits)
+                           freq_window=freq_window, limits=model.limits, join=modes_of(fit))
     b = problem.distance(fit.p, fit.pairs_index)
     z, bound, _ = largest_residual(problem, b, 1.0, alpha)
     dof = max(int(fit.dof), 1)
@@ -229,7 +229,7 @@ def try_extensions(model: LoadedModel, data: MeasuredModes, fit: CorrectionResul
         affine = _subset_model(full, list(fit.names) + offered)
         cand = LoadedModel(affine, model.spec, model.source, model.limits)
         problem = ModalProblem(affine, data, mac_threshold=mac_threshold, model_source=model.source,
-                               freq_window=freq_window, limits=model.limits)
+                               freq_window=freq_window, limits=model.limits, join=modes_of(fit))
         p0 = np.array([fit.p[model.affine.param_index(n)] if n in fit.names else 0.0 for n in affine.param_names])
         names, ext_fit = extend_selection(problem, fit.names, p0, significance=alpha, max_added=MAX_ADDED,
                                                  shortlist=SHORTLIST, per_family=1)

@@ -169,6 +169,7 @@ class LocalizationResult:
         lines = [table(headers, rows, title=f"localization ({self.method})")]
         if self.criterion != "average_surface" and len(self.path):
             lines.append(f"{crit} before selection: {self.path[0]:.6g}")
+        lines += join_lines(self.steps)
         lines.append(f"stopped: {self.stop_reason}")
         if self.uncertainty is not None:
             lines.append(uncertainty_words(self.uncertainty))
@@ -177,6 +178,22 @@ class LocalizationResult:
                 f"{k} rows {v['factor']:.2f} ({v['verdict']})" for k, v in self.variance.items()))
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
+
+
+def join_lines(steps) -> list[str]:
+    """One line per `"join"` and `"exchange"` step of the stepwise method: which test modes joined its rows
+    after which pick, which pick gave way to which on the new rows."""
+    out = []
+    for k, st in enumerate(steps):
+        if st.action == "exchange":
+            out.append(f"exchanged: {st.replaces} gave way to {st.name} on the rows with the modes that joined: chi-square "
+                       f"{st.chi2 + st.change:.1f} -> {st.chi2:.1f}")
+        elif st.action == "join":
+            picks = sum(s.action.startswith("add") for s in steps[:k]) - sum(s.action == "remove" for s in steps[:k])
+            them = "them" if len(st.modes) > 1 else "it"
+            out.append(f"joined: {st.name} (unpaired at the nominal model) joined the fit with {picks} parameter(s) selected, "
+                       f"once the fitted model paired {them}: chi-square {st.chi2:.1f} on the rows with {them}")
+    return out
 
 
 def _jsonable(x):
@@ -460,6 +477,9 @@ def _stepwise_unit(ctx: _Context, shortlist: int) -> LocalizationResult:
         ctx.warnings.append(f"the final fit did not converge ({fit.result})")
     if fit is not None:
         ctx.warnings += [w for w in fit.warnings if w not in ctx.warnings]  # rank deficiency, ill-conditioning
+    joined = [m for st in out.steps if st.action == "join" for m in st.modes]
+    if joined:
+        ctx.details["joined_test_modes"] = joined
     return ctx.result(
         selected=out.selected, values=fit.values if fit is not None else np.zeros(0), criterion="chi2",
         path=out.path, stop_reason=out.stop_reason, warnings=tuple(ctx.warnings),
@@ -513,7 +533,9 @@ def _context(model, measured, method, kinds, tol, max_params, stop, weighting, m
     }
     if unused:
         window = f" within {100 * freq_window:g} % in frequency (or MAC >= {pairing.mac_override:g} within a factor 2)" if freq_window else ""
-        warns.append(f"test modes {unused} pair with no model mode at MAC >= {mac_threshold:g}{window} and are not used")
+        later = " until a fitted model pairs them" if method == "stepwise" else ""
+        warns.append(f"test modes {unused} pair with no model mode at MAC >= {mac_threshold:g}{window} at the nominal "
+                     f"model and are not used{later}")
     if pairing.out_of_window.size:
         warns.append(f"test modes {[int(t) + 1 for t in pairing.out_of_window]} have a MAC partner outside the "
                      "frequency window (spatial aliasing through the sensors?): left unpaired")
@@ -606,19 +628,20 @@ def localize(
 def _variance_of_selection(model, kinds, measured, selected, mac_threshold, freq_window, fit=None) -> dict:
     """`variance_factors` at the nonlinear fit of `selected` (none: at the nominal model; `fit`: that fit,
     made already), rows weighted by `measured`'s uncertainty."""
-    from ._correction import correct
+    from ._correction import correct, modes_of
     from ._stepwise import variance_factors
 
     affine, source = candidate_model(model, kinds)
     limits = model.limits if isinstance(model, LoadedModel) else None
-    problem = ModalProblem(affine, measured, weighting="uncertainty", mac_threshold=mac_threshold,
-                           model_source=source, freq_window=freq_window, limits=limits)
-    p, pairs = np.zeros(len(problem.names)), problem.nominal_pairs
     if selected and fit is None:
         spec = model.spec if isinstance(model, LoadedModel) else None
         loaded = LoadedModel(affine, spec, source, model.limits) if isinstance(model, LoadedModel) else affine
         fit = correct(loaded, measured, list(selected),
                       mac_threshold=mac_threshold, freq_window=freq_window)
+    problem = ModalProblem(affine, measured, weighting="uncertainty", mac_threshold=mac_threshold,
+                           model_source=source, freq_window=freq_window, limits=limits,
+                           join=modes_of(fit) if selected else ())
+    p, pairs = np.zeros(len(problem.names)), problem.nominal_pairs
     if selected:
         p, pairs = np.asarray(fit.p, dtype=np.float64), fit.pairs_index
     b, S = problem.distance_and_sensitivity(p, pairs)

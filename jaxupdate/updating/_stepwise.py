@@ -25,6 +25,23 @@ nonlinearly, modes re-paired):
    the rule's stop: with `stop=False` the picks past it are a ranking of
    insignificant candidates, which elimination would only make cycle.
 
+**Modes that join** (`_join`): a test mode the nominal model cannot pair
+(MAC threshold, frequency window) is not in the first rows. After each step
+kept, the modes the current model pairs with a model mode no used test mode
+holds join (`ModalProblem.joinable`); the selection is refitted on the rows
+with them and a `"join"` step says which modes joined and what the
+chi-square is on the new rows. Every test below compares two fits of the same
+rows: the rows change between steps only, never inside one.
+
+The picks made before a join were chosen on fewer rows, and a local change
+seen through few modes is easily taken for its neighbour's (a tip mass for
+the one next to it, which the arm modes that join then contradict). So after
+a join each earlier pick is *exchanged* (`_exchange`; the replacement step of
+Miller, *Subset Selection in Regression*, 2002, ch. 3) for the candidate
+refitted in its place on the new rows, among those refitted with it at its
+step, when that lowers the chi-square by more than the `1 - alpha` quantile
+of `chi2(1)`: an `"exchange"` step names both.
+
 **Significance** (level `alpha`, default 0.01). The omnibus chi-square is
 reported, not a gate: a single clear discrepancy must not hide behind many
 rows that agree. A pick is kept when
@@ -68,7 +85,7 @@ import dataclasses
 import numpy as np
 import scipy.stats
 
-from ._correction import SCREEN_STEPS, CorrectionResult, Screening, fit_parameters, screening_fit
+from ._correction import MAX_JOINS, SCREEN_STEPS, CorrectionResult, Screening, fit_parameters, screening_fit
 from ..correlation._distance import EXTENSIONS, ModalProblem
 from ..model._joints import compliance_start
 
@@ -130,9 +147,13 @@ class Step:
 
     - `action`: `"add"` (the pick kept), `"remove"` (backward elimination),
       `"reject"` (the best candidate failed the tests: the rule fired here;
-      with `stop=False` it is added all the same, `"add past rule"`).
-    - `name`: the parameter; `chi2`: the chi-square after the step.
-    - `change`: the chi-square drop (add) or increase (remove).
+      with `stop=False` it is added all the same, `"add past rule"`),
+      `"join"` (test modes the model now pairs joined the rows: `modes`),
+      `"exchange"` (after a join, `replaces` gave way to `name`).
+    - `name`: the parameter (a join: the modes in words); `chi2`: the
+      chi-square after the step (a join: on the new rows, the selection refitted).
+    - `change`: the chi-square drop (add) or increase (remove; a join: the
+      increase from the new rows).
     - `statistic`, `threshold`: the test (`change / factor` against the
       quantile); `factor`: the variance factor `f` used.
     - `route`: `"likelihood ratio"`, `"largest residual"` or `""`.
@@ -141,6 +162,8 @@ class Step:
       and its Bonferroni bound.
     - `tried`: the candidates refitted (`Trial`).
     - `warnings`: what went wrong at this step, in words.
+    - `modes`: the test modes that joined (1-based, of the data given; a join only).
+    - `replaces`: the pick an exchange replaced.
     """
 
     action: str
@@ -156,9 +179,12 @@ class Step:
     z_bound: float = float("nan")
     tried: tuple[Trial, ...] = ()
     warnings: tuple[str, ...] = ()
+    modes: tuple[int, ...] = ()
+    replaces: str = ""
 
     def to_json(self) -> dict:
         out = dataclasses.asdict(self)
+        out["modes"] = list(self.modes)
         out["tried"] = [t.to_json() for t in self.tried]
         out["warnings"] = list(self.warnings)
         return out
@@ -489,11 +515,94 @@ def _backward(setup: _Setup, state: _State, max_removals: int) -> list[Step]:
     return steps
 
 
+def _join(setup: _Setup, state: _State, steps: list) -> _Setup:
+    """The test modes the current model pairs join the rows (module notes): `setup` with the problem that
+    has them, the selection refitted there (`state`) and its picks exchanged where the new rows say so
+    (`_exchange`), a `"join"` step in `steps` per round (an exchange may let more modes pair); `setup`
+    when none join."""
+    for _ in range(MAX_JOINS):
+        new = setup.problem.joinable(state.p, state.pairs)
+        if not new:
+            break
+        setup = dataclasses.replace(setup, problem=setup.problem.joined(new))
+        before = state.chi2
+        pairs = setup.problem.pair(state.p)[0]
+        if state.selected:
+            state.take(setup.fit(state.selected, state.p[state.selected], state.p, pairs, max_outer=3, **STEP_FIT))
+        else:
+            state.pairs, state.chi2 = pairs, setup.problem.chi2(state.p, pairs)
+        modes = tuple(int(k) + 1 for k in sorted(new))
+        words = f"test mode{'s' if len(modes) > 1 else ''} {', '.join(map(str, modes))}"
+        steps.append(Step("join", words, state.chi2, state.chi2 - before, modes=modes))
+        _exchange(setup, state, steps)
+    return setup
+
+
+def _start_in_place(setup: _Setup, state: _State, i: int, j: int, linear_step: float, value=None):
+    """`(trial, start, p_base)`: the selection with pick `i` replaced by candidate `j`, from the current
+    model with `i` at nominal; `j` starts at `value` (the model's `p`) when given, an extension else at the
+    linear step it had when it was tried."""
+    trial = [s if s != i else j for s in state.selected]
+    p_base = state.p.copy()
+    p_base[i] = 0.0
+    start = p_base[trial].copy()
+    if value is not None:
+        start[trial.index(j)] = value
+    elif setup.problem.kinds[j] in ("mass", "spring"):
+        start[trial.index(j)] = max(linear_step, 0.0)
+    elif setup.problem.kinds[j] == "joint":
+        start[trial.index(j)] = compliance_start(0.0, linear_step)
+    return trial, start, p_base
+
+
+def _exchange(setup: _Setup, state: _State, steps: list) -> None:
+    """After a join: each pick made on fewer rows gives way to the candidate refitted in its place that
+    lowers the chi-square significantly (module notes), an `"exchange"` step each."""
+    names, kinds = setup.names, setup.problem.kinds
+    limit = float(scipy.stats.chi2.ppf(1.0 - setup.alpha, 1))
+    added = {s.name: s for s in steps if s.action.startswith("add") or s.action == "exchange"}
+    for i in list(state.selected):
+        step = added.get(names[i])
+        # the rivals: those refitted with it at its step, and every candidate of its kind (its linear score
+        # on the rows of its step may have left the right one out: the tip mass of a mast's arm ranked
+        # below the mass next to it); one of its kind starts where the pick is (the mass moved to its node)
+        rivals = [t for t in (step.tried if step is not None else ()) if names.index(t.name) not in state.selected]
+        seen = {t.name for t in rivals}
+        rivals += [Trial(n, float("nan"), float(state.p[i]), float("nan")) for j, n in enumerate(names)
+                   if kinds[j] == kinds[i] and j not in state.selected and n not in seen]
+        if not rivals:
+            continue
+        jobs = {}
+        for t in rivals:
+            j = names.index(t.name)
+            value = state.p[i] if kinds[j] == kinds[i] else None
+            trial, start, p_base = _start_in_place(setup, state, i, j, t.linear_step, value)
+            # tracked from the modes at its start, paired there: with the pick removed and the rival in,
+            # the current pairs (window indices at the current model) need not hold
+            p_base[trial] = start
+            jobs[j] = (trial, start, p_base, setup.problem.pair(p_base)[0])
+        fits = _screen_in_stages(setup, jobs)
+        # the rivals' linear figures are those of their step (an alternative's start, `_alternatives`)
+        tried = tuple(dataclasses.replace(t, chi2=float(fits[names.index(t.name)].chi2)) for t in rivals)
+        j, f = min(fits.items(), key=lambda kv: kv[1].chi2 if np.isfinite(kv[1].chi2) else np.inf)
+        if not (np.isfinite(f.chi2) and f.chi2 < state.chi2 - limit):
+            continue
+        trial, _, p_base, pairs = jobs[j]
+        res = setup.fit(trial, f.p[trial], p_base, pairs, max_outer=3, **STEP_FIT)
+        if not res.chi2 < state.chi2 - limit:
+            continue
+        before = state.chi2
+        state.selected[state.selected.index(i)] = j
+        state.take(res)
+        steps.append(Step("exchange", names[j], res.chi2, before - res.chi2, statistic=before - res.chi2,
+                          threshold=limit, tried=tried, replaces=names[i]))
+
+
 def _alternatives(setup: _Setup, state: _State, steps) -> tuple[tuple[Alternative, ...], ...]:
     """For each pick of the final selection, the candidates the data cannot tell from it (module notes)."""
     names = setup.names
     limit = float(scipy.stats.chi2.ppf(1.0 - setup.alpha, 1))
-    chosen = {n: s for s in steps if s.action.startswith("add") for n in [s.name]}
+    chosen = {s.name: s for s in steps if s.action.startswith("add") or s.action == "exchange"}
     out = []
     for i in state.selected:
         step = chosen.get(names[i])
@@ -503,14 +612,7 @@ def _alternatives(setup: _Setup, state: _State, steps) -> tuple[tuple[Alternativ
             j = names.index(t.name)
             if j in state.selected:
                 continue
-            trial = [s if s != i else j for s in state.selected]
-            p_base = state.p.copy()
-            p_base[i] = 0.0
-            start = p_base[trial].copy()
-            if setup.problem.kinds[j] in ("mass", "spring"):
-                start[trial.index(j)] = max(t.linear_step, 0.0)
-            elif setup.problem.kinds[j] == "joint":
-                start[trial.index(j)] = compliance_start(0.0, t.linear_step)
+            trial, start, p_base = _start_in_place(setup, state, i, j, t.linear_step)
             screened = setup.screen(trial, start, p_base, state.pairs)
             chi_j, p_j = screened.chi2, screened.p
             if np.isfinite(chi_j) and chi_j - state.chi2 <= limit:
@@ -605,6 +707,7 @@ def stepwise_selection(
             # D01_3.EI added and removed in turn for 20 steps)
             steps += _backward(setup, state, max_params - sum(s.action == "remove" for s in steps))
         path.append(state.chi2)
+        setup = _join(setup, state, steps)
     return _finish(setup, state, path, steps, warns, stop_reason, stop_index, rule)
 
 
@@ -636,7 +739,8 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
     """Forward steps from the selection `base` (names, fitted at `p_start`) over the problem's other
     candidates, with the stepwise tests (`_extension`: the families a run lacked, added to what it found).
 
-    Each addition is followed by the backward elimination of the earlier picks it makes superfluous.
+    Each addition is followed by the backward elimination of the earlier picks it makes superfluous, and
+    the test modes the model then pairs join its rows (`_join`).
 
     **Returns:** `(names, fit)`: the selection and its final fit.
     """
@@ -655,6 +759,7 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
         state.take(res)
         # what the addition makes superfluous goes (two point masses standing in for a joint)
         _backward(setup, state, len(state.selected))
+        setup = _join(setup, state, [])
     if state.selected:
         state.take(setup.fit(state.selected, state.p[state.selected], state.p, state.pairs))
     return tuple(names[i] for i in state.selected), state.fit

@@ -18,6 +18,11 @@
 6. leave each used mode out of the final fit in turn and predict it
    (`_cross_validation`): the gain on modes the fit never saw.
 
+A test mode given to the fit that the nominal model cannot pair joins the
+fit once a fitted model pairs it (`_stepwise`, `correct`: the rows of each
+fit fixed, the selection refitted with the new ones between steps); `joined`
+names those modes, `not_in_fit` the ones no fitted model paired.
+
 Data that state no uncertainty (`MeasuredModes.uncertainty_stated` false)
 are fitted with one estimated from the residual of a first selection made
 with the defaults (`_estimated`; `localize` does it, and for `select="all"`
@@ -35,7 +40,7 @@ import numpy as np
 
 from ..base._arguments import count, fraction, open_fraction
 from ..base._constants import MAC_THRESHOLD, MPC_HOLD_OUT
-from ._correction import CorrectionResult, correct
+from ._correction import CorrectionResult, correct, modes_of
 from ._cross_validation import CrossValidation, leave_one_mode_out, prefer_predicting
 from ._extension import Extension, try_extensions
 from ..modal._pairing import FREQ_WINDOW
@@ -56,9 +61,11 @@ class UpdateResult:
 
     `model` is the candidate model the parameters belong to, `p` its full
     parameter vector after correction; `used` (the modes the fit saw),
-    `not_in_fit` (given to the fit but unpaired at the initial model, so never
-    used), `held_out` and `far_from_real` (the held-out modes identified far
-    from real: `complex_test_modes`) are 1-based test mode numbers.
+    `joined` (those of `used` unpaired at the initial model, which joined once
+    a fitted model paired them), `not_in_fit` (given to the fit but paired by
+    no fitted model, so never used), `held_out` and `far_from_real` (the
+    held-out modes identified far from real: `complex_test_modes`) are 1-based
+    test mode numbers.
     """
 
     model: LoadedModel
@@ -80,6 +87,7 @@ class UpdateResult:
     posterior: object | None = None  # a `_posterior.Posterior` (with `posterior=`)
     sensors_held_out: bool = True
     measured: MeasuredModes | None = None
+    joined: list[int] = dataclasses.field(default_factory=list)
 
     def held_out_sensors(self) -> list[dict]:
         """The channels named by the channel check and held out of the run (empty when `keep_sensors`)."""
@@ -130,6 +138,7 @@ class UpdateResult:
             "used_test_modes": self.used,
             "held_out_test_modes": self.held_out,
             "not_in_fit_test_modes": self.not_in_fit,
+            "joined_test_modes": self.joined,
             "far_from_real_test_modes": self.far_from_real,
             "gain": self.gain(),
             "correction": {
@@ -302,15 +311,18 @@ def update(
                 before = correlate(cand, measured, np.zeros(cand.affine.n_params), mac_threshold=mac_threshold,
                                    freq_window=freq_window)
     measured = with_uncertainty(measured, unc)
-    paired0 = {r["test"] for r in before.pairs}
-    used = [k + 1 for k in used0 if k + 1 in paired0]
-    not_in_fit = [k + 1 for k in used0 if k + 1 not in paired0]
+
+    def used_by(f):
+        """The test modes (1-based, of `measured`) in the rows of the fit `f`."""
+        return [used0[k] + 1 for k in modes_of(f)]
+
+    used = used_by(fit)
     cv = None
     if cross_validate:
         say(f"leaving each of {len(used)} used modes out in turn")
-        validate = functools.partial(leave_one_mode_out, cand, measured, used, before=before, mac_threshold=mac_threshold,
+        validate = functools.partial(leave_one_mode_out, cand, measured, before=before, mac_threshold=mac_threshold,
                                      freq_window=freq_window, fit_modes=[k + 1 for k in used0])
-        cv = validate(fit=fit)
+        cv = validate(used, fit=fit)
         # the stepwise selection only; an extension adopted is kept as it explains the data (`_extension`)
         if loc is not None and method == "stepwise" and not extended:
             fitted = with_uncertainty(data, unc)
@@ -319,7 +331,14 @@ def update(
                 say(f"a selection predicts a left-out mode worse than nominal: fitting its first {len(names)} picks")
                 return correct(cand, fitted, names, mac_threshold=mac_threshold, freq_window=freq_window)
 
-            fit, cv = prefer_predicting(fit, cv, refit, lambda f: validate(fit=f))
+            fit, cv = prefer_predicting(fit, cv, refit, lambda f: validate(used_by(f), fit=f))
+    used = used_by(fit)
+    paired0 = {r["test"] for r in before.pairs}
+    joined = [t for t in used if t not in paired0]
+    not_in_fit = [k + 1 for k in used0 if k + 1 not in used]
+    if joined:
+        say(f"test mode(s) {', '.join(map(str, joined))}, unpaired at the initial model, joined the fit once the "
+            "fitted model paired them")
     p = np.asarray(fit.p, dtype=np.float64)
     say("correlating the updated model")
     after = correlate(cand, measured, p, mac_threshold=mac_threshold, freq_window=freq_window)
@@ -330,7 +349,8 @@ def update(
 
         say(f"sampling the posterior of {len(fit.names)} parameters (NUTS)")
         problem = ModalProblem(cand.affine, with_uncertainty(data, unc), mac_threshold=mac_threshold,
-                               model_source=cand.source, freq_window=freq_window, limits=cand.limits)
+                               model_source=cand.source, freq_window=freq_window, limits=cand.limits,
+                               join=modes_of(fit))
         post = sample_posterior(problem, fit, progress=say, **posterior)
         say("the posterior predictive of the test modes' frequencies")
         roles = {**{t: "used" for t in used}, **{t: "held out" for t in held}, **{t: "not in fit" for t in not_in_fit}}
@@ -341,7 +361,7 @@ def update(
         used=used, held_out=held, not_in_fit=not_in_fit, method="all" if select == "all" else method, time_s=time.perf_counter() - t0,
         far_from_real=[k for k in complex_test_modes(measured) if k in held], cross_validation=cv, uncertainty=unc,
         channels=channels, sensors_held_out=not keep_sensors, measured=measured, extension=extension,
-        posterior=post,
+        posterior=post, joined=joined,
     )
 
 
