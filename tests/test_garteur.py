@@ -67,7 +67,7 @@ def test_oracle_detects_the_strong_perturbations_and_fits_to_the_noise():
     # refit of ten parameters on the 222-DOF frame costs seconds.
     import scipy.stats
 
-    from jaxupdate.updating._correction import fit_parameters
+    from jaxupdate.updating._correction import fit_parameters, modes_of
     from jaxupdate.correlation._distance import ModalProblem
     from jaxupdate.examples import garteur_oracle, perturbed_parameters
     from jaxupdate.examples.garteur import garteur_model
@@ -80,7 +80,8 @@ def test_oracle_detects_the_strong_perturbations_and_fits_to_the_noise():
     assert fit.names == tuple(perturbed_parameters(pert))
     assert fit.chi2 < 0.2 * fit.chi2_start
     assert fit.rank == len(fit.names) and np.all(np.isfinite(fit.std))  # the true set is identifiable
-    problem = ModalProblem(model, measured)  # garteur_model() is the AffineModel
+    # garteur_model() is the AffineModel; the rows of the oracle's fit (with the modes that joined it)
+    problem = ModalProblem(model, measured, join=modes_of(fit))
     q = scipy.stats.chi2.ppf(0.99, 1)
     drop = {}
     for sd in ("D11_1", "D00_3"):

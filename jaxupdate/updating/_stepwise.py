@@ -26,12 +26,18 @@ nonlinearly, modes re-paired):
    insignificant candidates, which elimination would only make cycle.
 
 **Modes that join** (`_join`): a test mode the nominal model cannot pair
-(MAC threshold, frequency window) is not in the first rows. After each step
-kept, the modes the current model pairs with a model mode no used test mode
+(MAC threshold, frequency window) is not in the first rows. When the rule
+stops, the modes the fitted model pairs with a model mode no used test mode
 holds join (`ModalProblem.joinable`); the selection is refitted on the rows
-with them and a `"join"` step says which modes joined and what the
-chi-square is on the new rows. Every test below compares two fits of the same
-rows: the rows change between steps only, never inside one.
+with them, a `"join"` step says which modes joined and what the chi-square is
+on the new rows, and the selection goes on from there with the same tests
+until the rule stops again with no mode left to join. Every test below
+compares two fits of the same rows: the rows change between steps only, never
+inside one. The modes join at the stop, not after every step: a mode that a
+model still far from the data pairs is poorly fitted there, and its rows then
+steer the next picks (on the GARTEUR frame, seed 7: a mode joined after the
+first pick raised the chi-square from 3595 to 5004, and the selection ended
+6 % above the truly perturbed parameters' fit on the same rows).
 
 The picks made before a join were chosen on fewer rows, and a local change
 seen through few modes is easily taken for its neighbour's (a tip mass for
@@ -563,9 +569,14 @@ def _exchange(setup: _Setup, state: _State, steps: list) -> None:
     added = {s.name: s for s in steps if s.action.startswith("add") or s.action == "exchange"}
     for i in list(state.selected):
         step = added.get(names[i])
-        # the rivals: those refitted with it at its step, and every candidate of its kind (its linear score
-        # on the rows of its step may have left the right one out: the tip mass of a mast's arm ranked
-        # below the mass next to it); one of its kind starts where the pick is (the mass moved to its node)
+        # located physics only (a mass, a spring, a joint), whose neighbour's stands in for it through few
+        # modes: the rivals are those refitted with it at its step and every candidate of its kind (its
+        # linear score on the rows of its step may have left the right one out: the tip mass of a mast's
+        # arm ranked below the mass next to it), started where the pick is (the mass moved to its node). A
+        # subdomain pick stays: the selection goes on after the join, and backward elimination drops what
+        # the new rows make superfluous (exchanging the GARTEUR demo's eight picks cost 8-36 s)
+        if kinds[i] not in EXTENSIONS:
+            continue
         rivals = [t for t in (step.tried if step is not None else ()) if names.index(t.name) not in state.selected]
         seen = {t.name for t in rivals}
         rivals += [Trial(n, float("nan"), float(state.p[i]), float("nan")) for j, n in enumerate(names)
@@ -691,11 +702,17 @@ def stepwise_selection(
             stop_reason = step
             break
         if step.action == "reject":
+            if stop:
+                steps.append(step)
+                grown = _join(setup, state, steps)
+                if grown is not setup:
+                    # the rows grew: the selection goes on from the fit on them, with the same tests
+                    setup = grown
+                    continue
             if stop_index is None:
                 stop_index, stop_reason = len(state.selected), _stop_words(setup, state, step)
                 rule = (tuple(names[i] for i in state.selected), state.p.copy())
             if stop:
-                steps.append(step)
                 break
             step = dataclasses.replace(step, action="add past rule")
         steps.append(step)
@@ -707,7 +724,6 @@ def stepwise_selection(
             # D01_3.EI added and removed in turn for 20 steps)
             steps += _backward(setup, state, max_params - sum(s.action == "remove" for s in steps))
         path.append(state.chi2)
-        setup = _join(setup, state, steps)
     return _finish(setup, state, path, steps, warns, stop_reason, stop_index, rule)
 
 
@@ -739,8 +755,8 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
     """Forward steps from the selection `base` (names, fitted at `p_start`) over the problem's other
     candidates, with the stepwise tests (`_extension`: the families a run lacked, added to what it found).
 
-    Each addition is followed by the backward elimination of the earlier picks it makes superfluous, and
-    the test modes the model then pairs join its rows (`_join`).
+    Each addition is followed by the backward elimination of the earlier picks it makes superfluous; at
+    the stop, the test modes the model then pairs join its rows and the steps go on (`_join`).
 
     **Returns:** `(names, fit)`: the selection and its final fit.
     """
@@ -754,12 +770,15 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
     for _ in range(int(max_added)):
         step, res, _ = _one_step(setup, state)
         if res is None or step.action == "reject":
-            break
+            grown = _join(setup, state, []) if res is not None else setup
+            if grown is setup:
+                break
+            setup = grown  # modes joined at the stop: on from the fit on the rows with them
+            continue
         state.selected.append(names.index(step.name))
         state.take(res)
         # what the addition makes superfluous goes (two point masses standing in for a joint)
         _backward(setup, state, len(state.selected))
-        setup = _join(setup, state, [])
     if state.selected:
         state.take(setup.fit(state.selected, state.p[state.selected], state.p, state.pairs))
     return tuple(names[i] for i in state.selected), state.fit
