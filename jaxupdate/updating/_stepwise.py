@@ -39,14 +39,17 @@ steer the next picks (on the GARTEUR frame, seed 7: a mode joined after the
 first pick raised the chi-square from 3595 to 5004, and the selection ended
 6 % above the truly perturbed parameters' fit on the same rows).
 
-The picks made before a join were chosen on fewer rows, and a local change
+The picks made before a join were chosen on fewer rows, and a located change
 seen through few modes is easily taken for its neighbour's (a tip mass for
 the one next to it, which the arm modes that join then contradict). So after
-a join each earlier pick is *exchanged* (`_exchange`; the replacement step of
-Miller, *Subset Selection in Regression*, 2002, ch. 3) for the candidate
-refitted in its place on the new rows, among those refitted with it at its
-step, when that lowers the chi-square by more than the `1 - alpha` quantile
-of `chi2(1)`: an `"exchange"` step names both.
+a join each earlier pick of a mass, a spring or a joint is *exchanged*
+(`_exchange`; the replacement step of Miller, *Subset Selection in
+Regression*, 2002, ch. 3) for the candidate refitted in its place on the new
+rows (those refitted with it at its step, and every candidate of its kind),
+when that lowers the chi-square by more than the `1 - alpha` quantile of
+`chi2(1)`: an `"exchange"` step names both. A subdomain pick stays; the
+selection goes on after the join, and backward elimination drops what the
+new rows make superfluous.
 
 **Significance** (level `alpha`, default 0.01). The omnibus chi-square is
 reported, not a gate: a single clear discrepancy must not hide behind many
@@ -562,8 +565,9 @@ def _start_in_place(setup: _Setup, state: _State, i: int, j: int, linear_step: f
 
 
 def _exchange(setup: _Setup, state: _State, steps: list) -> None:
-    """After a join: each pick made on fewer rows gives way to the candidate refitted in its place that
-    lowers the chi-square significantly (module notes), an `"exchange"` step each."""
+    """After a join: each located pick (a mass, a spring, a joint) made on fewer rows gives way to the
+    candidate refitted in its place that lowers the chi-square significantly (module notes), an
+    `"exchange"` step each."""
     names, kinds = setup.names, setup.problem.kinds
     limit = float(scipy.stats.chi2.ppf(1.0 - setup.alpha, 1))
     added = {s.name: s for s in steps if s.action.startswith("add") or s.action == "exchange"}
@@ -767,7 +771,8 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
     state = _State(p0, pairs, problem.chi2(p0, pairs), [names.index(n) for n in base])
     if state.selected:
         state.take(setup.fit(state.selected, p0[state.selected], p0, pairs, max_outer=3, **STEP_FIT))
-    for _ in range(int(max_added)):
+    added = 0
+    while added < int(max_added):  # a join adds test modes, so it ends: each mode joins once
         step, res, _ = _one_step(setup, state)
         if res is None or step.action == "reject":
             grown = _join(setup, state, []) if res is not None else setup
@@ -775,6 +780,7 @@ def extend_selection(problem: ModalProblem, base, p_start, *, significance: floa
                 break
             setup = grown  # modes joined at the stop: on from the fit on the rows with them
             continue
+        added += 1
         state.selected.append(names.index(step.name))
         state.take(res)
         # what the addition makes superfluous goes (two point masses standing in for a joint)
