@@ -541,13 +541,11 @@ class ModalProblem:
         clusters = model_clusters(modes.elastic_frequencies_hz)
         self._partial = _partial_clusters(pairing, measured.frequencies_hz, modes.elastic_frequencies_hz, clusters)
         self.n_turns = _turn_count(pairing, clusters)
-        # per used test mode: paired with a member of a nominal cluster (`cluster_slots`)
-        self._in_cluster = frozenset(int(i) for c in clusters for i in c)
-        self._symmetric = np.isin(np.asarray(pairing.model), sorted(self._in_cluster))
+        # the members of the nominal clusters (window indices: `_symmetric`)
+        self._in_cluster = sorted(int(i) for c in clusters for i in c)
         self.test = np.asarray(pairing.test)
         #: test modes unpaired at `p0` that may join once a fitted model pairs them (`joinable`)
         self._offered = frozenset(int(t) for t in pairing.unpaired_test)
-        self.joined_modes = np.zeros(0, dtype=np.int64)
         # All test modes stay in the arrays (unused ones masked), so the jitted
         # residuals keep one shape per model and data size.
         n_t = measured.n_modes
@@ -569,10 +567,8 @@ class ModalProblem:
         #: per parameter: its prior is its kind's default (`_limits.DEFAULT_PRIORS`), not a stated rule
         self.prior_default = np.array([s is not None and limits.prior_is_default(n, k)
                                        for n, k, s in zip(self.names, self.kinds, prior)], dtype=bool)
-        self.n_pairs = int(self.test.size)
         self.n_slots = n_t
         self.n_sensors = int(self.rows.size)
-        self.n_rows = self.n_pairs * (self.n_sensors + 1)
         self._j = dict(
             lam_t=jnp.asarray(self.lam_test),
             z_t=jnp.asarray(self.z_test),
@@ -590,9 +586,27 @@ class ModalProblem:
         self._remember_turns(p0, pairing.clusters)
         join = sorted({int(t) for t in join} & self._offered)
         if join:
-            # their starting partners: the best free model modes at `p0` (`pair` gives every used mode one)
             self._admit(join, np.zeros(len(join), dtype=np.int64))
-            self._admit(join, self.pair(p0)[0][join])
+            # their starting partners: the best free model modes at `p0` (`pair` gives every used mode one)
+            self._pairs0[join] = self.pair(p0)[0][join]
+
+    @property
+    def n_pairs(self) -> int:
+        return int(self.test.size)
+
+    @property
+    def n_rows(self) -> int:
+        return self.n_pairs * (self.n_sensors + 1)
+
+    @property
+    def joined_modes(self) -> np.ndarray:
+        """The used test modes (0-based) that the pairing at `p0` left unpaired: they joined (`joined`, `join`)."""
+        return np.setdiff1d(self.test, self.nominal_pairing.test).astype(np.int64)
+
+    @property
+    def _symmetric(self) -> np.ndarray:
+        """Per used test mode: its starting partner is a member of a nominal cluster (`cluster_slots`)."""
+        return np.isin(self._pairs0[self.test], self._in_cluster)
 
     def _admit(self, slots, partners) -> None:
         """Use the test modes `slots` (0-based, unused) from now on, their model modes `partners` (window
@@ -602,14 +616,10 @@ class ModalProblem:
         self.test = np.union1d(self.test, slots).astype(np.int64)
         self._pairs0 = self._pairs0.copy()
         self._pairs0[slots] = np.asarray(partners, dtype=np.int64)
-        self._symmetric = np.isin(self._pairs0[self.test], sorted(self._in_cluster))
         self._use = self._use.copy()
         self._use[slots] = 1.0
         self._j = {**self._j, "use": jnp.asarray(self._use)}
         self._offered = self._offered - {int(t) for t in slots}
-        self.joined_modes = np.union1d(self.joined_modes, slots).astype(np.int64)
-        self.n_pairs = int(self.test.size)
-        self.n_rows = self.n_pairs * (self.n_sensors + 1)
         self._last_linearization = self._last_args = None
 
     def joinable(self, p, pairs) -> dict[int, int]:
@@ -659,15 +669,11 @@ class ModalProblem:
             raise ValueError(f"test mode {slot} is not used")
         out = copy.copy(self)
         out.test = self.test[keep]
-        out._symmetric = self._symmetric[keep]
         out._use = self._use.copy()
         out._use[int(slot)] = 0.0
         out._j = {**self._j, "use": jnp.asarray(out._use)}
-        out.n_pairs = int(out.test.size)
-        out.n_rows = out.n_pairs * (out.n_sensors + 1)
         out._pairs0 = self._pairs0.copy()
         out._offered = self._offered - {int(slot)}  # a mode left out does not come back by joining
-        out.joined_modes = self.joined_modes[self.joined_modes != int(slot)]
         out._turns, out._windows = dict(self._turns), dict(self._windows)
         out._last_linearization = out._last_args = None
         return out
